@@ -1,0 +1,54 @@
+"""Input validation shared by the wrappers, the schedule and the entropy helpers.
+
+Every error names the parameter, the value it got, and what is allowed.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from typing import Any
+
+import numpy as np
+
+
+def as_numpy(value: Any) -> np.ndarray:
+    """Return ``value`` as a float64 numpy array; CPU torch tensors are accepted.
+
+    torch is never imported here: anything with ``detach()`` is treated as a tensor.
+    """
+    if hasattr(value, "detach"):
+        value = value.detach().cpu().numpy()
+    return np.asarray(value, dtype=np.float64)
+
+
+def require_length(name: str, value: Any) -> int:
+    """A trajectory length: an integer >= 1 (python or numpy integer, not bool)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise TypeError(
+            f"{name} must be an integer number of steps >= 1, got {value!r} "
+            f"({type(value).__name__})"
+        )
+    if value < 1:
+        raise ValueError(f"{name} must be an integer number of steps >= 1, got {value!r}")
+    return int(value)
+
+
+def require_finite(name: str, value: Any) -> float:
+    """A finite real scalar (python/numpy number, 0-d or 1-element array or tensor)."""
+    if isinstance(value, bool):
+        raise TypeError(f"{name} must be a finite real number, got {value!r} (bool)")
+    try:
+        array = as_numpy(value)
+    except (TypeError, ValueError) as error:
+        raise TypeError(
+            f"{name} must be a finite real number, got {value!r} ({type(value).__name__})"
+        ) from error
+    if array.size != 1:
+        raise ValueError(
+            f"{name} must be a single finite real number, got an array of shape {array.shape}"
+        )
+    number = float(array.reshape(()))
+    if not math.isfinite(number):
+        raise ValueError(f"{name} must be a finite real number, got {number!r}")
+    return number

@@ -1,0 +1,333 @@
+"""Wrappers that mark trajectory boundaries in ``info`` for any learner to honour.
+
+A learner that honours the flag performs one policy update at every step where
+``info["trajectory_boundary"]`` is True, using exactly the transitions since the previous
+boundary. The wrappers never touch observations, actions or rewards.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, Literal, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+
+from cce_wrappers._checks import as_numpy, require_finite, require_length
+from cce_wrappers.probes import FixedProbeStates, GridProbeStates, ProbeStates, ReservoirProbeStates
+from cce_wrappers.schedule import EntropyMapping, EntropyToLength, linear_mapping
+
+__all__ = ["ConfidenceControlledExploration", "FixedTrajectoryLength", "TrajectoryBoundaryWrapper"]
+
+#: ``fn(observations) -> per-state entropies``: a batch of probe states in, shape ``(n,)`` out.
+EntropyProbe = Callable[[np.ndarray], Any]
+
+
+class TrajectoryBoundaryWrapper(gym.Wrapper):
+    """Base class: counts steps and emits the boundary keys; subclasses choose the length.
+
+    At every step ``info`` gets:
+
+    - ``"trajectory_boundary"`` (``bool``): True at the K-th step of a trajectory and at the
+      last step of an episode (terminated or truncated). Counters restart after it.
+    - ``"trajectory_length"`` (``int``): the K in force for the current trajectory.
+    - ``"policy_entropy"`` (``float``): the entropy that chose that K; absent until the
+      learner first reports one (a NaN placeholder would break ``check_env``: nan != nan).
+
+    ``reset`` adds ``"trajectory_length"`` (and ``"policy_entropy"``) too. The wrapper also
+    keeps the sample accounting of the paper: :attr:`samples_used`,
+    :attr:`episodes_started`, :attr:`trajectories_completed` and :attr:`budget_saved`.
+
+    Args:
+        env: the environment to wrap.
+        max_episode_steps: ``T`` of the sample budget ``E * T``; by default read from
+            ``env.spec.max_episode_steps``. Only :attr:`budget_saved` needs it.
+    """
+
+    def __init__(self, env: gym.Env, *, max_episode_steps: int | None = None) -> None:
+        super().__init__(env)
+        spec_steps = env.spec.max_episode_steps if env.spec is not None else None
+        if max_episode_steps is not None:
+            max_episode_steps = require_length("max_episode_steps", max_episode_steps)
+            if spec_steps is not None and spec_steps != max_episode_steps:
+                raise ValueError(
+                    f"max_episode_steps={max_episode_steps} disagrees with the env's own "
+                    f"limit spec.max_episode_steps={spec_steps}; pass the env's value or "
+                    "leave max_episode_steps unset"
+                )
+        self.max_episode_steps: int | None = max_episode_steps or spec_steps
+        self.samples_used = 0
+        self.episodes_started = 0
+        self.trajectories_completed = 0
+        self._trajectory_length = 1
+        self._policy_entropy: float | None = None
+        self._steps_in_trajectory = 0
+        # Probe states see every observation passed on (set by the pull protocol).
+        self._probe_states: ProbeStates | None = None
+
+    # -- hooks for subclasses -------------------------------------------------------------
+    def _start_episode(self, observation: Any) -> None:
+        """Called by ``reset`` before it returns: may set the length for the new episode."""
+
+    def _end_trajectory(self, episode_over: bool) -> None:
+        """Called after a boundary step: may set the length for the next trajectory."""
+
+    # -- gymnasium API ----------------------------------------------------------------------
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
+        observation, info = self.env.reset(seed=seed, options=options)
+        self.episodes_started += 1
+        self._steps_in_trajectory = 0
+        if self._probe_states is not None:
+            self._probe_states.observe(observation)
+        self._start_episode(observation)
+        info["trajectory_length"] = self._trajectory_length
+        if self._policy_entropy is not None:
+            info["policy_entropy"] = self._policy_entropy
+        return observation, info
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        observation, reward, terminated, truncated, info = self.env.step(action)
+        # The hot path of every learner: kept to a few attribute reads and dict writes
+        # (benchmarks/wrapper_overhead.py).
+        self.samples_used += 1
+        info["trajectory_length"] = self._trajectory_length
+        if self._policy_entropy is not None:
+            info["policy_entropy"] = self._policy_entropy
+        if self._probe_states is not None:
+            self._probe_states.observe(observation)
+        steps = self._steps_in_trajectory + 1
+        if steps >= self._trajectory_length or terminated or truncated:
+            info["trajectory_boundary"] = True
+            self.trajectories_completed += 1
+            self._steps_in_trajectory = 0
+            self._end_trajectory(bool(terminated or truncated))
+        else:
+            info["trajectory_boundary"] = False
+            self._steps_in_trajectory = steps
+        return observation, reward, terminated, truncated, info
+
+    # -- state ------------------------------------------------------------------------------
+    @property
+    def trajectory_length(self) -> int:
+        """The K in force for the current trajectory."""
+        return self._trajectory_length
+
+    @property
+    def policy_entropy(self) -> float | None:
+        """The entropy that chose :attr:`trajectory_length`; None before any report."""
+        return self._policy_entropy
+
+    @property
+    def budget_saved(self) -> float:
+        """``1 - samples_used / (episodes_started * T)``; 0.0 before the first episode."""
+        if self.max_episode_steps is None:
+            raise ValueError(
+                "budget_saved needs the episode step limit T, but the env has no "
+                "spec.max_episode_steps: pass max_episode_steps= to the wrapper"
+            )
+        if self.episodes_started == 0:
+            return 0.0
+        return 1.0 - self.samples_used / (self.episodes_started * self.max_episode_steps)
+
+    def report_entropy(self, entropy: float) -> int:
+        """Push protocol: the learner reports its policy entropy; returns the next length."""
+        raise NotImplementedError
+
+
+class ConfidenceControlledExploration(TrajectoryBoundaryWrapper, gym.utils.RecordConstructorArgs):
+    """Trajectory lengths chosen from policy entropy (CCE, paper Algorithm 1 and eq. 5).
+
+    At every episode start the length becomes
+    ``K_c = round(alpha - (H_c - floor) / (H_0 - floor) * (alpha - k0))`` (clipped to
+    ``[k_min, k_max]``), where ``H_c`` is the latest entropy: reported by the learner with
+    :meth:`report_entropy` (push), or measured by the wrapper through a probe set with
+    :meth:`set_entropy_probe` (pull). ``K_c`` stays fixed for the episode, as in Algorithm 1;
+    ``update_length_at="trajectory"`` applies a new length at the next trajectory instead.
+
+    Args:
+        env: the environment to wrap.
+        k0: initial trajectory length ``K_0`` (integer >= 1).
+        alpha: sensitivity ``alpha >= k0``; the length at the entropy floor.
+        initial_entropy: ``H_0``; by default the first reported (or measured) entropy.
+        mapping: any monotonically non-increasing ``(ratio, k0, alpha) -> length``;
+            checked on a grid of ratios. Default: the paper's linear eq. 5.
+        k_min, k_max: clip range of the length (default ``[1, no limit]``).
+        entropy_floor: entropy measured from (default 0); ``H_0`` must lie above it.
+        update_length_at: ``"episode"`` (Algorithm 1) or ``"trajectory"``.
+        max_episode_steps: ``T`` for :attr:`budget_saved`; default ``env.spec``'s.
+
+    Example:
+        >>> import gymnasium as gym
+        >>> from cce_wrappers import ConfidenceControlledExploration
+        >>> env = ConfidenceControlledExploration(gym.make("Pendulum-v1"), k0=50, alpha=500)
+        >>> _, info = env.reset(seed=0)
+        >>> info["trajectory_length"]
+        50
+        >>> env.report_entropy(2.0)  # the first report is H_0: the length stays k0
+        50
+        >>> env.report_entropy(1.0)  # half the entropy: longer trajectories, next episode
+        275
+        >>> _, _, _, _, info = env.step(env.action_space.sample())
+        >>> info["trajectory_length"], info["trajectory_boundary"]
+        (50, False)
+        >>> _, info = env.reset()
+        >>> info["trajectory_length"], info["policy_entropy"]
+        (275, 1.0)
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        k0: int,
+        alpha: float,
+        *,
+        initial_entropy: float | None = None,
+        mapping: EntropyMapping = linear_mapping,
+        k_min: int = 1,
+        k_max: int | None = None,
+        entropy_floor: float = 0.0,
+        update_length_at: Literal["episode", "trajectory"] = "episode",
+        max_episode_steps: int | None = None,
+    ) -> None:
+        gym.utils.RecordConstructorArgs.__init__(
+            self, k0=k0, alpha=alpha, initial_entropy=initial_entropy, mapping=mapping,
+            k_min=k_min, k_max=k_max, entropy_floor=entropy_floor,
+            update_length_at=update_length_at, max_episode_steps=max_episode_steps,
+        )
+        TrajectoryBoundaryWrapper.__init__(self, env, max_episode_steps=max_episode_steps)
+        if update_length_at not in ("episode", "trajectory"):
+            raise ValueError(f"update_length_at must be 'episode' or 'trajectory', got "
+                             f"{update_length_at!r}")
+        self.update_length_at = update_length_at
+        self.schedule = EntropyToLength(
+            k0, alpha, mapping=mapping, k_min=k_min, k_max=k_max,
+            entropy_floor=entropy_floor, initial_entropy=initial_entropy,
+        )
+        self._trajectory_length = self.schedule.k0
+        self._next_length = self.schedule.k0
+        self._next_entropy: float | None = None
+        self._probe: EntropyProbe | None = None
+
+    @property
+    def next_trajectory_length(self) -> int:
+        """The length the next episode (or trajectory, see ``update_length_at``) will use."""
+        return self._next_length
+
+    def report_entropy(self, entropy: float) -> int:
+        """Push protocol: record the policy's entropy ``H_c``; returns the next ``K_c``.
+
+        The first report becomes ``H_0`` unless ``initial_entropy`` was given. The length in
+        force does not change until the next episode start (or trajectory start with
+        ``update_length_at="trajectory"``). Vector envs:
+        ``envs.unwrapped.call("report_entropy", h)``.
+        """
+        if self._probe is not None:
+            raise RuntimeError(
+                "this wrapper measures entropy itself through the probe given to "
+                "set_entropy_probe(); a pushed value would be overwritten at the next "
+                "measurement. Call set_entropy_probe(None) to go back to reporting."
+            )
+        return self._record_entropy(entropy)
+
+    def _record_entropy(self, entropy: float) -> int:
+        entropy = require_finite("entropy", entropy)
+        self._next_length = self.schedule.length(entropy)
+        self._next_entropy = entropy
+        return self._next_length
+
+    def set_entropy_probe(
+        self,
+        probe: EntropyProbe | None,
+        states: ProbeStates | np.ndarray | Literal["grid", "reservoir"] = "reservoir",
+    ) -> None:
+        """Pull protocol: the wrapper measures entropy itself at every length update.
+
+        Args:
+            probe: ``fn(observations) -> per-state entropies`` (numpy or CPU torch, shape
+                ``(n,)`` for ``n`` states); averaged over the states. ``None`` removes the
+                probe and returns to the push protocol.
+            states: the probe states: ``"reservoir"`` (default: a uniform, seeded sample of
+                up to 256 observations seen), ``"grid"`` (5 points per axis of a bounded
+                ``Box`` observation space), an array of states, or any
+                :class:`~cce_wrappers.probes.ProbeStates`.
+        """
+        if probe is None:
+            self._probe, self._probe_states = None, None
+            return
+        if not callable(probe):
+            raise TypeError(f"probe must be callable observations -> entropies, got {probe!r}")
+        if isinstance(states, str):
+            if states == "reservoir":
+                states = ReservoirProbeStates()
+            elif states == "grid":
+                states = GridProbeStates(self.observation_space)
+            else:
+                raise ValueError(f"states must be 'reservoir', 'grid', an array or a "
+                                 f"ProbeStates, got {states!r}")
+        elif not isinstance(states, ProbeStates):
+            states = FixedProbeStates(states)
+        self._probe, self._probe_states = probe, states
+
+    def measure_entropy(self) -> float:
+        """Evaluate the probe over its states and return the mean entropy."""
+        if self._probe is None or self._probe_states is None:
+            raise RuntimeError("no entropy probe is set: call set_entropy_probe(fn) first")
+        states = self._probe_states.states()
+        entropies = as_numpy(self._probe(states))
+        if entropies.shape != (len(states),):
+            raise ValueError(
+                f"the entropy probe must return one entropy per state, shape "
+                f"({len(states)},), but returned shape {entropies.shape}"
+            )
+        if not np.all(np.isfinite(entropies)):
+            raise ValueError(f"the entropy probe returned non-finite entropies: {entropies}")
+        return float(entropies.mean())
+
+    def _apply_next_length(self) -> None:
+        if self._probe is not None:
+            self._record_entropy(self.measure_entropy())
+        self._trajectory_length = self._next_length
+        self._policy_entropy = self._next_entropy
+
+    def _start_episode(self, observation: Any) -> None:
+        self._apply_next_length()
+
+    def _end_trajectory(self, episode_over: bool) -> None:
+        # At an episode end the next reset applies the length anyway.
+        if self.update_length_at == "trajectory" and not episode_over:
+            self._apply_next_length()
+
+
+class FixedTrajectoryLength(TrajectoryBoundaryWrapper, gym.utils.RecordConstructorArgs):
+    """A constant trajectory length ``k``: the fixed-K baselines, on the same code path.
+
+    Entropy reports are accepted so that one learner serves CCE and the baselines: they
+    are validated (NaN/inf still raise) and recorded in ``info["policy_entropy"]`` from the
+    next episode on, but they never change the length.
+
+    Example:
+        >>> import gymnasium as gym
+        >>> from cce_wrappers import FixedTrajectoryLength
+        >>> env = FixedTrajectoryLength(gym.make("Pendulum-v1"), k=2)
+        >>> _ = env.reset(seed=0)
+        >>> [env.step(env.action_space.sample())[4]["trajectory_boundary"] for _ in range(4)]
+        [False, True, False, True]
+        >>> env.report_entropy(1.5)
+        2
+    """
+
+    def __init__(self, env: gym.Env, k: int, *, max_episode_steps: int | None = None) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, k=k, max_episode_steps=max_episode_steps)
+        TrajectoryBoundaryWrapper.__init__(self, env, max_episode_steps=max_episode_steps)
+        self._trajectory_length = require_length("k", k)
+        self._next_entropy: float | None = None
+
+    def report_entropy(self, entropy: float) -> int:
+        """Record the entropy for logging; the length stays ``k``."""
+        self._next_entropy = require_finite("entropy", entropy)
+        return self._trajectory_length
+
+    def _start_episode(self, observation: Any) -> None:
+        self._policy_entropy = self._next_entropy

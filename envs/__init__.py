@@ -1,0 +1,1 @@
+"""Environments of the CCE paper, registered on import."""

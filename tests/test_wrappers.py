@@ -1,0 +1,326 @@
+"""Boundary timing of the CCE and fixed-length wrappers, checked against an independent
+simulation of the paper's Algorithm 1."""
+
+from __future__ import annotations
+
+import pickle
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from gymnasium.wrappers import TimeLimit
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from cce_wrappers import (
+    ConfidenceControlledExploration,
+    EntropyToLength,
+    FixedTrajectoryLength,
+    diagonal_gaussian_entropy,
+)
+from tests.scheduled_env import ScheduledEpisodeEnv
+
+
+def paper_length(entropy: float, initial_entropy: float, k0: int, alpha: float) -> int:
+    """Eq. 5 as printed, clipped below at 1."""
+    return max(1, round(alpha - (entropy / initial_entropy) * (alpha - k0)))
+
+
+def algorithm_1_boundaries(
+    lengths: list[int], steps: list[int], ended: list[bool]
+) -> list[list[int]]:
+    """Algorithm 1's loops: the steps (1-based, per episode) after which an update happens.
+
+    Episode ``i`` runs ``steps[i]`` steps with length ``lengths[i]``; it updates after every
+    full trajectory and, when the episode ended (goal or T; ``ended[i]``), after its last
+    step. A learner that resets early ends its last, partial trajectory without an update.
+    """
+    updates = []
+    for length, episode_steps, episode_ended in zip(lengths, steps, ended, strict=True):
+        episode_updates, t = [], 0
+        while t < episode_steps:
+            k = 0
+            while k < length and t < episode_steps:
+                k, t = k + 1, t + 1
+            if k == length or episode_ended:
+                episode_updates.append(t)
+        updates.append(episode_updates)
+    return updates
+
+
+episode_plan = st.lists(
+    st.tuples(
+        st.integers(1, 60),  # the step at which the env terminates (> T: truncated at T)
+        st.integers(1, 60),  # the step at which the learner resets early (> end: never)
+        st.floats(0.05, 3.0),  # entropy reported before this episode
+        st.lists(st.tuples(st.integers(0, 59), st.floats(0.05, 3.0)), max_size=3),
+    ),
+    min_size=1,
+    max_size=8,
+)
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    k0=st.integers(1, 20),
+    alpha_gap=st.integers(0, 80),
+    horizon=st.integers(1, 40),
+    plan=episode_plan,
+)
+def test_boundaries_match_algorithm_1(k0, alpha_gap, horizon, plan):
+    """Every K_c-th step of a trajectory and every episode end are flagged; K_c is set by
+    the last entropy reported before the episode starts, never mid-episode."""
+    alpha = k0 + alpha_gap
+    termination_steps = [p[0] for p in plan]
+    env = ConfidenceControlledExploration(
+        TimeLimit(ScheduledEpisodeEnv(termination_steps), max_episode_steps=horizon),
+        k0=k0,
+        alpha=alpha,
+    )
+    initial_entropy = None
+    expected_lengths, actual_steps, ended, flagged = [], [], [], []
+    for terminate_at, reset_at, entropy, mid_episode_reports in plan:
+        if initial_entropy is None:
+            initial_entropy = entropy
+        env.report_entropy(entropy)
+        expected_lengths.append(paper_length(entropy, initial_entropy, k0, alpha))
+        _, info = env.reset()
+        assert info["trajectory_length"] == expected_lengths[-1]
+        natural_end = min(terminate_at, horizon)
+        actual_steps.append(min(natural_end, reset_at))
+        ended.append(reset_at >= natural_end)
+        episode_flags = []
+        for t in range(1, actual_steps[-1] + 1):
+            for report_step, report in mid_episode_reports:
+                if report_step == t - 1:
+                    env.report_entropy(report)  # must not change this episode's K
+            _, _, terminated, truncated, info = env.step(env.action_space.sample())
+            assert info["trajectory_length"] == expected_lengths[-1]
+            assert type(info["trajectory_boundary"]) is bool
+            if info["trajectory_boundary"]:
+                episode_flags.append(t)
+            assert (terminated or truncated) == (t == natural_end)
+        flagged.append(episode_flags)
+    expected = algorithm_1_boundaries(expected_lengths, actual_steps, ended)
+    assert flagged == expected
+    assert env.samples_used == sum(actual_steps)
+    assert env.episodes_started == len(plan)
+    assert env.trajectories_completed == sum(len(e) for e in expected)
+
+
+@settings(max_examples=100, deadline=None)
+@given(
+    k0=st.integers(1, 10),
+    alpha_gap=st.integers(0, 40),
+    entropies=st.lists(st.floats(0.1, 2.0), min_size=1, max_size=30),
+)
+def test_trajectory_update_mode_applies_new_length_at_next_trajectory(k0, alpha_gap, entropies):
+    """With update_length_at="trajectory", the K of each trajectory follows the last report
+    made before that trajectory started."""
+    alpha = k0 + alpha_gap
+    env = ConfidenceControlledExploration(
+        gym.make("ScheduledEpisode-v0", max_episode_steps=10_000), k0=k0, alpha=alpha,
+        update_length_at="trajectory",
+    )
+    env.reset(seed=0)
+    initial = entropies[0]
+    for entropy in entropies:
+        expected = paper_length(entropy, initial, k0, alpha)
+        env.report_entropy(entropy)
+        # The current trajectory keeps its K until its boundary.
+        while True:
+            info = env.step(env.action_space.sample())[4]
+            if info["trajectory_boundary"]:
+                break
+        assert env.trajectory_length == expected
+        flags = [env.step(env.action_space.sample())[4] for _ in range(expected)]
+        assert [f["trajectory_boundary"] for f in flags] == [False] * (expected - 1) + [True]
+        assert all(f["trajectory_length"] == expected for f in flags)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    k0=st.integers(1, 500),
+    alpha_gap=st.integers(0, 5000),
+    initial=st.floats(1e-3, 100.0),
+    ratio=st.floats(0.0, 3.0),
+)
+def test_default_mapping_is_equation_5(k0, alpha_gap, initial, ratio):
+    alpha = k0 + alpha_gap
+    schedule = EntropyToLength(k0, alpha, initial_entropy=initial)
+    entropy = ratio * initial
+    assert schedule.length(entropy) == paper_length(entropy, initial, k0, alpha)
+
+
+@settings(max_examples=100, deadline=None)
+@given(
+    k0=st.integers(1, 50),
+    alpha_gap=st.integers(1, 500),
+    entropies=st.lists(st.floats(0.01, 5.0), min_size=2, max_size=20),
+)
+def test_lower_entropy_never_gives_shorter_trajectories(k0, alpha_gap, entropies):
+    schedule = EntropyToLength(k0, k0 + alpha_gap, initial_entropy=1.0)
+    ordered = sorted(entropies)
+    lengths = [schedule.length(h) for h in ordered]
+    assert lengths == sorted(lengths, reverse=True)
+
+
+# -- exact values from the paper ----------------------------------------------------------
+def test_initial_entropy_gives_k0():
+    assert EntropyToLength(180, 3200, initial_entropy=2.5).length(2.5) == 180
+    assert EntropyToLength(200, 3200).length(-1.0 + 4.0) == 200  # first value becomes H_0
+
+
+def test_paper_example_ratio_096_gives_301():
+    # round(3200 - 0.96 * 3020) = round(300.8) = 301
+    assert EntropyToLength(180, 3200, initial_entropy=1.0).length(0.96) == 301
+
+
+def test_halves_round_to_even_like_python_and_numpy():
+    # 30 - 0.5 * 27 = 16.5 -> 16 and 31 - 0.5 * 27 = 17.5 -> 18 (half to even).
+    assert EntropyToLength(3, 30, initial_entropy=2.0).length(1.0) == 16
+    assert EntropyToLength(4, 31, initial_entropy=2.0).length(1.0) == 18  # 17.5 -> 18
+
+
+def test_zero_entropy_gives_alpha():
+    assert EntropyToLength(180, 3200, initial_entropy=1.0).length(0.0) == 3200
+
+
+def test_entropy_above_initial_is_clipped_at_k_min():
+    schedule = EntropyToLength(180, 3200, initial_entropy=1.0)
+    assert schedule.length(1.5) == 1  # eq. 5 gives -1330
+    assert EntropyToLength(180, 3200, initial_entropy=1.0, k_min=50).length(1.5) == 50
+
+
+def test_k_max_clips_long_trajectories():
+    assert EntropyToLength(180, 3200, initial_entropy=1.0, k_max=400).length(0.5) == 400
+
+
+def test_entropy_floor_measures_the_ratio_above_it():
+    # floor -2: H_0 = -1 -> 1 above the floor; H_c = -1.5 -> 0.5 above: ratio 0.5.
+    schedule = EntropyToLength(100, 300, entropy_floor=-2.0, initial_entropy=-1.0)
+    assert schedule.length(-1.5) == 200
+    assert schedule.length(-2.0) == 300
+
+
+def test_custom_monotone_mapping_is_used():
+    def halving(ratio: float, k0: int, alpha: float) -> float:
+        return alpha - (alpha - k0) * min(ratio, 1.0) ** 0.5
+
+    schedule = EntropyToLength(100, 500, mapping=halving, initial_entropy=1.0)
+    assert schedule.length(0.25) == 300
+
+
+def test_pull_protocol_measures_at_every_episode_start():
+    env = ConfidenceControlledExploration(
+        gym.make("ScheduledEpisode-v0"), k0=10, alpha=110)
+    log_stds = iter([0.0, -0.5, -1.0])
+    probed_batches = []
+
+    def probe(observations: np.ndarray) -> np.ndarray:
+        probed_batches.append(observations.copy())
+        log_std = next(log_stds)
+        return np.full(len(observations), diagonal_gaussian_entropy(np.full(2, log_std)))
+
+    env.set_entropy_probe(probe, states=np.zeros((4, 2), dtype=np.float32))
+    h = [diagonal_gaussian_entropy(np.full(2, s)) for s in (0.0, -0.5, -1.0)]
+    assert env.reset(seed=0)[1]["trajectory_length"] == 10
+    assert env.reset()[1]["trajectory_length"] == paper_length(h[1], h[0], 10, 110)
+    _, info = env.reset()
+    assert info["trajectory_length"] == paper_length(h[2], h[0], 10, 110)
+    assert info["policy_entropy"] == pytest.approx(h[2])
+    assert [b.shape for b in probed_batches] == [(4, 2)] * 3
+
+
+def test_reservoir_probe_sees_the_observations_passed_on():
+    env = ConfidenceControlledExploration(gym.make("ScheduledEpisode-v0"), k0=5, alpha=50)
+    seen = []
+    env.set_entropy_probe(lambda obs: seen.append(obs.copy()) or np.ones(len(obs)))
+    env.reset(seed=0)
+    for _ in range(7):
+        env.step(env.action_space.sample())
+    env.reset()
+    assert seen[0].tolist() == [[0.0, 0.0]]  # the first reset observation
+    assert sorted(seen[1][:, 0].tolist()) == [0, 0, 1, 2, 3, 4, 5, 6, 7]
+
+
+def test_grid_probe_spans_the_observation_box():
+    base = gym.make("MountainCarContinuous-v0")
+    env = ConfidenceControlledExploration(base, k0=5, alpha=50)
+    batches = []
+    env.set_entropy_probe(lambda obs: batches.append(obs) or np.ones(len(obs)), states="grid")
+    env.reset(seed=0)
+    grid = batches[0]
+    assert grid.shape == (25, 2)
+    np.testing.assert_allclose(grid.min(axis=0), base.observation_space.low)
+    np.testing.assert_allclose(grid.max(axis=0), base.observation_space.high)
+
+
+def test_fixed_length_ignores_entropy_for_the_length_but_records_it():
+    env = FixedTrajectoryLength(gym.make("ScheduledEpisode-v0"), k=3)
+    env.reset(seed=0)
+    assert env.report_entropy(0.1) == 3
+    assert "policy_entropy" not in env.step(env.action_space.sample())[4]
+    _, info = env.reset()
+    assert info == {"trajectory_length": 3, "policy_entropy": 0.1}
+    flags = [env.step(env.action_space.sample())[4]["trajectory_boundary"] for _ in range(7)]
+    assert flags == [False, False, True, False, False, True, False]
+
+
+def test_budget_saved_follows_the_paper():
+    # 3 episodes of T=50: goal after 10, 20 and 50 (truncated) steps.
+    env = FixedTrajectoryLength(
+        TimeLimit(ScheduledEpisodeEnv([10, 20, None]), max_episode_steps=50),
+        k=7, max_episode_steps=50)
+    for _ in range(3):
+        env.reset()
+        while not any(env.step(env.action_space.sample())[2:4]):
+            pass
+    assert env.samples_used == 80
+    assert env.budget_saved == pytest.approx(1 - 80 / 150)
+    assert gym.make("ScheduledEpisode-v0").spec.max_episode_steps == 50
+    assert FixedTrajectoryLength(gym.make("ScheduledEpisode-v0"), k=2).max_episode_steps == 50
+
+
+def test_the_unwrapped_env_and_the_spaces_are_untouched():
+    base = gym.make("Pendulum-v1")
+    env = ConfidenceControlledExploration(base, k0=3, alpha=30)
+    assert env.unwrapped is base.unwrapped
+    assert env.observation_space == base.observation_space
+    assert env.action_space == base.action_space
+
+
+@pytest.mark.parametrize("env_id", ["Pendulum-v1", "MountainCarContinuous-v0", "CartPole-v1",
+                                    "ScheduledEpisode-v0"])
+@pytest.mark.parametrize("reported", [False, True])
+def test_check_env_passes_on_wrapped_envs(env_id, reported):
+    for env in (ConfidenceControlledExploration(gym.make(env_id).unwrapped, k0=2, alpha=20),
+                FixedTrajectoryLength(gym.make(env_id).unwrapped, k=2)):
+        if reported:
+            env.report_entropy(1.0)
+        check_env(env, skip_render_check=True)
+
+
+def test_wrappers_pickle_with_their_state():
+    env = ConfidenceControlledExploration(gym.make("ScheduledEpisode-v0"), k0=3, alpha=30)
+    env.report_entropy(2.0)
+    env.report_entropy(1.0)
+    env.reset(seed=0)
+    env.step(env.action_space.sample())
+    clone = pickle.loads(pickle.dumps(env))
+    assert clone.trajectory_length == env.trajectory_length == 16
+    assert clone.samples_used == 1
+    assert clone.schedule.initial_entropy == 2.0
+    flags = [clone.step(clone.action_space.sample())[4]["trajectory_boundary"]
+             for _ in range(15)]
+    assert flags == [False] * 14 + [True]
+    fixed = pickle.loads(pickle.dumps(FixedTrajectoryLength(gym.make("CartPole-v1"), k=4)))
+    assert fixed.trajectory_length == 4
+
+
+def test_spec_records_constructor_arguments():
+    env = ConfidenceControlledExploration(gym.make("CartPole-v1"), k0=3, alpha=30, k_max=25)
+    assert env.spec.additional_wrappers[-1].kwargs["k_max"] == 25
+    assert FixedTrajectoryLength(gym.make("CartPole-v1"), k=4).spec.additional_wrappers[
+        -1].kwargs["k"] == 4
