@@ -12,7 +12,7 @@ STAMP := $(VENV)/.cce-installed
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --disable-pip-version-check torch==2.13.0
-	$(PY) -m pip install --quiet --disable-pip-version-check -e ".[dev,experiments]"
+	$(PY) -m pip install --quiet --disable-pip-version-check -e ".[dev,experiments,ray]"
 	touch $(STAMP)
 
 run: $(STAMP)

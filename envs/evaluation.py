@@ -1,0 +1,156 @@
+"""Test-time evaluation on held-out terrain: the paper's SR, PL and EC.
+
+The paper tests each policy on 100 trials with goals 10 m away, in environments different
+from training. :func:`evaluation_trials` fixes those trials from a seed: on uneven terrain every
+trial gets its own terrain from :data:`~cce_envs.terrain.TEST_TERRAIN_SEEDS` (never used in
+training), and a start and goal drawn on it. Every method evaluated with the same seed meets
+the same trials, so their results pair up.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from cce_envs.terrain import TEST_TERRAIN_SEEDS, is_test_terrain_seed
+
+__all__ = ["EpisodeResult", "evaluate", "evaluation_trials", "summarize"]
+
+#: The paper's test trials: "the goal 10 meters away".
+TEST_GOAL_DISTANCE = (10.0, 10.0)
+HUSKY_IDS = ("cce/HuskyEven-v0", "cce/HuskyUneven-v0")
+
+Policy = Callable[[np.ndarray], Any]
+
+
+@dataclass
+class EpisodeResult:
+    """One test trial."""
+
+    success: bool
+    flipped: bool
+    out_of_bounds: bool
+    path_length: float
+    elevation_cost: float
+    steps: int
+    terrain_seed: int | None
+    start: list[float]
+    goal: list[float]
+    path: list[list[float]] | None  # (x, y, z) per step, for the first few trials
+
+
+def evaluation_trials(env_id: str, episodes: int, seed: int, terrain_seed: int | None = None
+               ) -> list[dict[str, Any]]:
+    """The reset arguments of each trial: a seed, and on uneven terrain a test terrain
+    (``terrain_seed`` pins one for every trial)."""
+    if env_id not in HUSKY_IDS:
+        raise ValueError(f"evaluation runs on {HUSKY_IDS}, got {env_id!r}")
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    uneven = env_id == "cce/HuskyUneven-v0"
+    if terrain_seed is not None and not uneven:
+        raise ValueError(f"terrain_seed applies to cce/HuskyUneven-v0 only, got {terrain_seed!r} "
+                         f"with {env_id}")
+    if terrain_seed is not None and not is_test_terrain_seed(terrain_seed):
+        raise ValueError(f"terrain_seed {terrain_seed!r} is not a held-out test terrain: use one "
+                         f"of TEST_TERRAIN_SEEDS ({TEST_TERRAIN_SEEDS.start}.."
+                         f"{TEST_TERRAIN_SEEDS.stop - 1})")
+    tasks = []
+    for episode in range(episodes):
+        terrain = terrain_seed if terrain_seed is not None else TEST_TERRAIN_SEEDS[
+            (seed + episode) % len(TEST_TERRAIN_SEEDS)]
+        options = {"terrain_seed": terrain} if uneven else {}
+        tasks.append({"seed": seed * 1000 + episode, "options": options})
+    return tasks
+
+
+def evaluate(
+    make_policy: Callable[[gym.Env], Policy],
+    env_id: str,
+    episodes: int = 100,
+    seed: int = 10_000,
+    record_paths: int = 3,
+    progress: Callable[[int], None] | None = None,
+    terrain_seed: int | None = None,
+) -> list[EpisodeResult]:
+    """Run the test trials of ``(env_id, episodes, seed)`` with the policy.
+
+    Args:
+        make_policy: given the env, returns ``observation -> action`` (a loaded policy
+            ignores the env; a planner reads ``env.unwrapped``).
+        env_id: a Husky id.
+        episodes: number of trials (the paper's 100).
+        seed: selects the trials; the same seed gives the same trials to every method.
+        record_paths: trials whose per-step positions are kept, for path figures.
+        progress: called with the trial index after each trial.
+        terrain_seed: run every trial on this terrain (uneven only).
+    """
+    env = gym.make(env_id, goal_distance=TEST_GOAL_DISTANCE)
+    try:
+        policy = make_policy(env)
+        results = []
+        for index, task in enumerate(evaluation_trials(env_id, episodes, seed, terrain_seed)):
+            observation, info = env.reset(**task)
+            unwrapped = env.unwrapped
+            path = [list(info["position"])] if index < record_paths else None
+            steps, done = 0, False
+            while not done:
+                observation, _, terminated, truncated, info = env.step(policy(observation))
+                steps += 1
+                done = terminated or truncated
+                if path is not None:
+                    path.append(list(info["position"]))
+            navigation = info["navigation"]
+            results.append(EpisodeResult(
+                success=bool(navigation["success"]), flipped=bool(navigation["flipped"]),
+                out_of_bounds=bool(navigation["out_of_bounds"]),
+                path_length=float(navigation["path_length"]),
+                elevation_cost=float(navigation["elevation_cost"]), steps=steps,
+                terrain_seed=unwrapped.terrain_seed, start=list(unwrapped.start),
+                goal=list(unwrapped.goal), path=path))
+            if progress is not None:
+                progress(index)
+        return results
+    finally:
+        env.close()
+
+
+def _mean(values: list[float]) -> float | None:
+    return float(np.mean(values)) if values else None
+
+
+def summarize(results: list[EpisodeResult]) -> dict[str, Any]:
+    """SR, PL (over successful trials, ``None`` if none), EC (over all trials), flip rate."""
+    successes = [r for r in results if r.success]
+    return {
+        "episodes": len(results),
+        "success_rate": len(successes) / len(results),
+        "path_length": _mean([r.path_length for r in successes]),
+        "elevation_cost": _mean([r.elevation_cost for r in results]),
+        "elevation_cost_successful": _mean([r.elevation_cost for r in successes]),
+        "flip_rate": sum(r.flipped for r in results) / len(results),
+        "out_of_bounds_rate": sum(r.out_of_bounds for r in results) / len(results),
+        "mean_steps": float(np.mean([r.steps for r in results])),
+    }
+
+
+def as_json(results: list[EpisodeResult]) -> list[dict[str, Any]]:
+    return [asdict(r) for r in results]
+
+
+def markdown_table(label: str, summary: dict[str, Any]) -> str:
+    def show(value: float | None, scale: float = 1.0, decimals: int = 2) -> str:
+        return "n/a" if value is None or math.isnan(value) else f"{scale * value:.{decimals}f}"
+
+    return "\n".join([
+        "| policy | trials | SR % | PL m (successful) | EC | flip % |",
+        "|---|---|---|---|---|---|",
+        f"| {label} | {summary['episodes']} | {show(summary['success_rate'], 100, 0)} | "
+        f"{show(summary['path_length'])} | {show(summary['elevation_cost'], 1, 3)} | "
+        f"{show(summary['flip_rate'], 100, 0)} |",
+    ])

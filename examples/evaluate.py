@@ -1,0 +1,92 @@
+"""Evaluate a trained policy, or the Ego-graph planner, on held-out Husky test trials.
+
+    python examples/evaluate.py --run-dir runs/<run_name>            # a --save-model run
+    python examples/evaluate.py --planner ego-graph --env-id cce/HuskyUneven-v0 \\
+        --output-dir runs/ego-graph-uneven
+
+Runs ``--episodes`` trials (default 100, the paper's count) with goals 10 m away, on terrain
+seeds never used in training (uneven), with the policy's deterministic mean action. Writes
+``eval.json`` (the summary, every trial, the paths of the first trials) and ``eval.md``
+(a table) to the output folder and prints the table: success rate (SR), path length over
+successful trials (PL), elevation cost (EC) and flip rate.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from tqdm import tqdm
+
+from cce_envs.ego_graph import EgoGraphPlanner
+from cce_envs.evaluation import HUSKY_IDS, as_json, evaluate, markdown_table, summarize
+from cce_wrappers.checkpoint import load_policy
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter,
+                                     epilog=__doc__.split("\n\n", 1)[1])
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument("--run-dir", type=Path, help="a training run holding policy.pt")
+    source.add_argument("--planner", choices=["ego-graph"], help="evaluate a planner instead")
+    parser.add_argument("--env-id", choices=HUSKY_IDS,
+                        help="default: the env the policy was trained on (required with "
+                             "--planner)")
+    parser.add_argument("--episodes", type=int, default=100, help="test trials")
+    parser.add_argument("--seed", type=int, default=10_000,
+                        help="selects the trials; the same seed gives every method the same")
+    parser.add_argument("--terrain-seed", type=int, default=None,
+                        help="run every trial on this terrain (uneven; default: a different "
+                             "held-out terrain per trial)")
+    parser.add_argument("--record-paths", type=int, default=3,
+                        help="trials whose paths are saved, for figures")
+    parser.add_argument("--output-dir", type=Path,
+                        help="where eval.json/eval.md go (default: --run-dir)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    args = parser.parse_args(argv)
+    if args.episodes < 1:
+        parser.error(f"--episodes must be >= 1, got {args.episodes}")
+
+    if args.run_dir is not None:
+        try:
+            policy = load_policy(args.run_dir)
+        except (FileNotFoundError, ValueError) as error:
+            parser.error(f"--run-dir {args.run_dir}: {error} (train with --save-model)")
+        env_id = args.env_id or policy.env_id
+        if env_id not in HUSKY_IDS:
+            parser.error(f"the policy was trained on {env_id!r}; evaluation runs on {HUSKY_IDS}")
+        label = f"{policy.algo} ({args.run_dir.name})"
+        def make_policy(env):  # a trained policy does not need the env
+            return policy
+    else:
+        if args.env_id is None:
+            parser.error("--planner needs --env-id")
+        env_id, label = args.env_id, "Ego-graph planner"
+        def make_policy(env):
+            return EgoGraphPlanner(env.unwrapped)
+    output = args.output_dir or args.run_dir
+    output.mkdir(parents=True, exist_ok=True)
+
+    started = time.time()
+    with tqdm(total=args.episodes, unit="trial", disable=args.no_progress or None,
+              desc=f"evaluating on {env_id}") as bar:
+        results = evaluate(make_policy, env_id, episodes=args.episodes, seed=args.seed,
+                           record_paths=args.record_paths, progress=lambda _: bar.update(),
+                           terrain_seed=args.terrain_seed)
+    summary = summarize(results)
+    table = markdown_table(label, summary)
+    (output / "eval.json").write_text(json.dumps(
+        {"env_id": env_id, "policy": label, "seed": args.seed,
+         "terrain_seed": args.terrain_seed, "metrics": summary,
+         "wall_time_s": time.time() - started, "episodes": as_json(results)}, indent=1))
+    (output / "eval.md").write_text(f"Evaluation on {env_id}, seed {args.seed}\n\n{table}\n")
+    print(table)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

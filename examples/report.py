@@ -1,0 +1,444 @@
+"""Aggregate an experiment grid into tables, figures and ``docs/results.md``.
+
+    python examples/report.py --profile quick [--output docs]
+
+Statistics follow Agarwal et al. (2021) through ``rliable``: per method and terrain, the
+interquartile mean (IQM) over seeds with a 95 % stratified-bootstrap confidence interval, for
+success rate (SR), path length over successful test episodes (PL), elevation cost (EC), flip
+rate and the share of the training sample budget saved. Learning curves show the mean over
+seeds with a 95 % bootstrap band.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+from rliable import library as rly
+from rliable import metrics
+
+ROOT = Path(__file__).resolve().parent.parent
+BOOTSTRAP_REPS = 2000
+METHOD_ORDER = ["ego-graph", "fixed-300-maxent", "fixed-200", "fixed-300",
+                "fixed-100", "fixed-280", "fixed-280-maxent", "cce"]
+METHOD_LABEL = {"ego-graph": "Ego-graph (planner)", "fixed-300-maxent": "fixed 300 + max entropy",
+                "fixed-200": "fixed 200", "fixed-300": "fixed 300", "fixed-100": "fixed 100",
+                "fixed-280": "fixed 280", "fixed-280-maxent": "fixed 280 + max entropy",
+                "cce": "CCE"}
+METHOD_COLOR = {"cce": "tab:orange", "fixed-200": "tab:blue", "fixed-300": "tab:green",
+                "fixed-300-maxent": "tab:purple", "ego-graph": "tab:gray",
+                "fixed-100": "tab:blue", "fixed-280": "tab:green",
+                "fixed-280-maxent": "tab:purple"}
+# The paper's Table I (REINFORCE, 100 simulated trials): SR %, PL m, EC.
+PAPER_TABLE = {
+    ("HuskyEven", "fixed-300-maxent"): (58, 22.47, None),
+    ("HuskyEven", "fixed-200"): (32, 25.58, None),
+    ("HuskyEven", "fixed-300"): (65, 18.75, None),
+    ("HuskyEven", "cce"): (84, 11.62, None),
+    ("HuskyUneven", "ego-graph"): (54, 20.36, 2.189),
+    ("HuskyUneven", "fixed-300-maxent"): (28, 41.32, 3.163),
+    ("HuskyUneven", "fixed-200"): (8, 9.25, 3.116),
+    ("HuskyUneven", "fixed-300"): (31, 32.44, 2.236),
+    ("HuskyUneven", "cce"): (72, 16.28, 1.985),
+}
+
+
+@dataclass
+class RunRecord:
+    """What the report needs of one grid cell."""
+
+    name: str
+    group: str
+    algo: str
+    terrain: str  # short env name, e.g. HuskyUneven
+    method: str
+    seed: int
+    returns: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    trajectory_lengths: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    entropies: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    budget_saved: float = math.nan
+    evaluation: dict | None = None
+
+
+def load_training(record: RunRecord, summary: dict) -> None:
+    """Per-episode curves from the training script's ``summary.json``
+    (format: :mod:`cce_wrappers.checkpoint`)."""
+    episodes = summary["per_episode"]
+    record.returns = np.asarray(episodes["return"], dtype=float)
+    record.trajectory_lengths = np.asarray(episodes["trajectory_length"], dtype=float)
+    record.entropies = np.asarray(
+        [math.nan if h is None else h for h in episodes["policy_entropy"]], dtype=float)
+    record.budget_saved = float(summary["budget_saved"])
+
+
+def load_runs(runs_dir: Path) -> list[RunRecord]:
+    records = []
+    for folder in sorted(runs_dir.iterdir()):
+        if not (folder / "done").exists():
+            continue
+        run = json.loads((folder / "run.json").read_text())
+        record = RunRecord(name=run["name"], group=run["group"], algo=run["algo"],
+                           terrain=run["env_id"].split("/")[-1].removesuffix("-v0"),
+                           method=run["method"], seed=run["seed"])
+        if (folder / "summary.json").exists():
+            load_training(record, json.loads((folder / "summary.json").read_text()))
+        if (folder / "eval.json").exists():
+            record.evaluation = json.loads((folder / "eval.json").read_text())
+        records.append(record)
+    return records
+
+
+# -- statistics -------------------------------------------------------------------------
+def iqm_with_ci(values: list[float], seed: int = 0) -> tuple[float, float, float, int]:
+    """IQM over runs and its 95 % stratified-bootstrap CI (one task); NaNs dropped."""
+    scores = np.asarray([v for v in values if not math.isnan(v)], dtype=float)
+    if scores.size == 0:
+        return math.nan, math.nan, math.nan, 0
+    if scores.size == 1:
+        return float(scores[0]), float(scores[0]), float(scores[0]), 1
+    point, interval = rly.get_interval_estimates(
+        {"x": scores[:, None]}, lambda x: np.array([metrics.aggregate_iqm(x)]),
+        reps=BOOTSTRAP_REPS, random_state=np.random.RandomState(seed))
+    return float(point["x"][0]), float(interval["x"][0, 0]), float(interval["x"][1, 0]), \
+        int(scores.size)
+
+
+def mean_curve_with_band(curves: list[np.ndarray], seed: int = 0
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean over runs per episode, and a 95 % bootstrap band (runs resampled)."""
+    length = min(len(c) for c in curves)
+    matrix = np.stack([c[:length] for c in curves])  # (runs, episodes)
+    if len(curves) == 1:
+        return matrix[0], matrix[0], matrix[0]
+    point, interval = rly.get_interval_estimates(
+        {"x": matrix[:, None, :]}, lambda x: np.mean(x, axis=0)[0],
+        reps=BOOTSTRAP_REPS, random_state=np.random.RandomState(seed))
+    return point["x"], interval["x"][0], interval["x"][1]
+
+
+METRICS = [  # (key in eval.json's metrics, header, scale, decimals)
+    ("success_rate", "SR %", 100.0, 0),
+    ("path_length", "PL m", 1.0, 2),
+    ("elevation_cost", "EC", 1.0, 3),
+    ("flip_rate", "flip %", 100.0, 0),
+]
+
+
+def fmt(point: float, low: float, high: float, decimals: int, n: int) -> str:
+    if math.isnan(point):
+        return "n/a"
+    text = f"{point:.{decimals}f} [{low:.{decimals}f}, {high:.{decimals}f}]"
+    return text if n >= 2 else f"{point:.{decimals}f} (n={n})"
+
+
+def ordered(methods: set[str]) -> list[str]:
+    return sorted(methods, key=lambda m: METHOD_ORDER.index(m) if m in METHOD_ORDER else 99)
+
+
+def navigation_table(records: list[RunRecord]) -> tuple[str, dict]:
+    """Markdown table of test metrics and budget saved; returns the estimates too."""
+    cells: dict[tuple[str, str, str], list[RunRecord]] = defaultdict(list)
+    for record in records:
+        if record.group == "husky":
+            cells[(record.algo if record.algo != "ego-graph" else "", record.terrain,
+                   record.method)].append(record)
+    estimates: dict[tuple[str, str, str], dict[str, tuple]] = {}
+    lines = ["| algorithm | terrain | method | seeds | SR % | PL m | EC | flip % | "
+             "budget saved % | paper SR / PL / EC |", "|" + "---|" * 10]
+    algos = sorted({key[0] for key in cells if key[0]})
+    for terrain in sorted({key[1] for key in cells}):
+        for algo in algos:
+            methods = {key[2] for key in cells if key[1] == terrain and key[0] in (algo, "")}
+            for method in ordered(methods):
+                runs = cells.get((algo, terrain, method)) or cells.get(("", terrain, method))
+                if not runs:
+                    continue
+                row = {}
+                for key, _, scale, _ in METRICS:
+                    row[key] = iqm_with_ci([scale * r.evaluation["metrics"][key]
+                                            for r in runs if r.evaluation is not None])
+                row["budget_saved"] = iqm_with_ci([100.0 * r.budget_saved for r in runs])
+                estimates[(algo, terrain, method)] = row
+                paper = PAPER_TABLE.get((terrain, method)) if algo == "reinforce" else None
+                paper_text = " / ".join("-" if v is None else str(v) for v in paper) \
+                    if paper else ""
+                metric_text = " | ".join(fmt(*row[key], decimals, row[key][3])
+                                         for key, _, _, decimals in METRICS)
+                budget = fmt(*row["budget_saved"], 1, row["budget_saved"][3]) \
+                    if method != "ego-graph" else "-"
+                lines.append(f"| {algo if method != 'ego-graph' else '-'} | {terrain} | "
+                             f"{METHOD_LABEL.get(method, method)} | {len(runs)} | "
+                             f"{metric_text} | {budget} | {paper_text} |")
+    return "\n".join(lines), estimates
+
+
+def verdict(cce: tuple, baseline: tuple, higher_is_better: bool) -> str:
+    """Compare two (IQM, low, high, n) estimates by their 95 % CIs."""
+    if math.isnan(cce[0]) or math.isnan(baseline[0]):
+        return "not measurable (no value for one side)"
+    better = cce[1] > baseline[2] if higher_is_better else cce[2] < baseline[1]
+    worse = cce[2] < baseline[1] if higher_is_better else cce[1] > baseline[2]
+    if better:
+        return "holds (the 95 % CIs do not overlap)"
+    if worse:
+        return "contradicted (CCE is worse; the 95 % CIs do not overlap)"
+    leaning = (cce[0] > baseline[0]) == higher_is_better
+    return ("not resolved: the CIs overlap; the IQM points "
+            f"{'favour' if leaning else 'go against'} CCE")
+
+
+def claim_verdicts(estimates: dict) -> list[str]:
+    lines = []
+    claims = [("success_rate", True, "higher success rate"),
+              ("path_length", False, "shorter paths"),
+              ("elevation_cost", False, "lower elevation cost"),
+              ("budget_saved", True, "more of the sample budget saved")]
+    for (algo, terrain, method), row in sorted(estimates.items()):
+        if method != "cce":
+            continue
+        for key, higher, claim in claims:
+            if key == "elevation_cost" and "Uneven" not in terrain:
+                continue
+            baselines = {m: r[key] for (a, t, m), r in estimates.items()
+                         if t == terrain and a in (algo, "") and m != "cce"
+                         and not math.isnan(r[key][0])
+                         and not (key == "budget_saved" and m == "ego-graph")}
+            if not baselines:
+                continue
+            best = (max if higher else min)(baselines, key=lambda m: baselines[m][0])
+            lines.append(f"- **{algo}, {terrain}: {claim}** vs the best baseline "
+                         f"({METHOD_LABEL.get(best, best)}): "
+                         f"{verdict(row[key], baselines[best], higher)}.")
+    return lines
+
+
+# -- figures ----------------------------------------------------------------------------
+def plot_learning_curves(records: list[RunRecord], group: str, path: Path,
+                         value: str = "returns", ylabel: str = "episodic return") -> bool:
+    panels = sorted({(r.algo, r.terrain) for r in records if r.group == group
+                     and getattr(r, value).size})
+    if not panels:
+        return False
+    figure, axes = plt.subplots(1, len(panels), figsize=(5 * len(panels), 3.6), squeeze=False)
+    for axis, (algo, terrain) in zip(axes[0], panels, strict=True):
+        runs = [r for r in records if (r.algo, r.terrain) == (algo, terrain)
+                and getattr(r, value).size]
+        for method in ordered({r.method for r in runs}):
+            curves = [getattr(r, value) for r in runs if r.method == method]
+            if value == "entropies" and all(np.isnan(c).all() for c in curves):
+                continue
+            mean, low, high = mean_curve_with_band(curves)
+            episodes = np.arange(1, len(mean) + 1)
+            color = METHOD_COLOR.get(method)
+            axis.plot(episodes, mean, color=color,
+                      label=f"{METHOD_LABEL.get(method, method)} (n={len(curves)})")
+            axis.fill_between(episodes, low, high, color=color, alpha=0.2)
+        axis.set_title(f"{algo} - {terrain}")
+        axis.set_xlabel("episode")
+        axis.set_ylabel(ylabel)
+        axis.grid(alpha=0.3)
+        axis.legend(fontsize=7)
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+    return True
+
+
+def plot_budget_saved(estimates: dict, path: Path) -> bool:
+    rows = [(key, row["budget_saved"]) for key, row in sorted(estimates.items())
+            if key[2] != "ego-graph" and not math.isnan(row["budget_saved"][0])]
+    if not rows:
+        return False
+    groups = sorted({(a, t) for (a, t, _), _ in rows})
+    figure, axes = plt.subplots(1, len(groups), figsize=(4.5 * len(groups), 3.4), squeeze=False)
+    for axis, (algo, terrain) in zip(axes[0], groups, strict=True):
+        cells = [(m, est) for (a, t, m), est in rows if (a, t) == (algo, terrain)]
+        cells.sort(key=lambda c: METHOD_ORDER.index(c[0]) if c[0] in METHOD_ORDER else 99)
+        x = np.arange(len(cells))
+        points = np.array([est[0] for _, est in cells])
+        errors = np.array([[est[0] - est[1] for _, est in cells],
+                           [est[2] - est[0] for _, est in cells]])
+        axis.bar(x, points, yerr=errors, capsize=4,
+                 color=[METHOD_COLOR.get(m, "tab:gray") for m, _ in cells])
+        axis.set_xticks(x, [METHOD_LABEL.get(m, m) for m, _ in cells], rotation=20,
+                        ha="right", fontsize=8)
+        axis.set_ylabel("% of sample budget saved (IQM, 95 % CI)")
+        axis.set_title(f"{algo} - {terrain}")
+        axis.grid(alpha=0.3, axis="y")
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+    return True
+
+
+def plot_test_paths(records: list[RunRecord], terrain: str, path: Path) -> bool:
+    """Top-down paths of one test episode (same terrain, start and goal) for each method."""
+    from cce_envs.plotting import plot_paths_over_terrain
+
+    candidates = [r for r in records if r.terrain == terrain and r.evaluation
+                  and r.evaluation.get("episodes") and r.evaluation["episodes"][0].get("path")]
+    if not candidates:
+        return False
+    seed = min(r.seed for r in candidates)
+    chosen = {}
+    for record in sorted(candidates, key=lambda r: (r.algo != "reinforce", r.algo)):
+        if record.seed == seed and record.method not in chosen:
+            chosen[record.method] = record
+    episode = chosen[next(iter(chosen))].evaluation["episodes"][0]
+    paths = {METHOD_LABEL.get(m, m): np.asarray(chosen[m].evaluation["episodes"][0]["path"])
+             for m in ordered(set(chosen))}
+    colors = {METHOD_LABEL.get(m, m): METHOD_COLOR.get(m, "black") for m in chosen}
+    figure = plot_paths_over_terrain(
+        terrain_seed=episode.get("terrain_seed"), uneven="Uneven" in terrain, paths=paths,
+        colors=colors, start=episode["start"], goal=episode["goal"],
+        title=f"{terrain}: test episode 0 of seed {seed}")
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+    return True
+
+
+# -- the page ---------------------------------------------------------------------------
+DEVIATIONS = """\
+- **Simulator.** PyBullet with the Clearpath Husky URDF from `pybullet_data` on procedural
+  heightfields, not the authors' Unity world; absolute numbers are not comparable, the
+  comparison between methods is what is replicated.
+- **Entropy sign.** The paper's eq. 4 writes the Gaussian entropy with a leading minus; we
+  use the differential entropy `0.5 log((2 pi e)^N det Sigma)` (positive for a wide policy),
+  so that K grows as the policy becomes confident, as the paper intends.
+- **Heading observation.** The paper's `zeta_goal` is unsigned in [0, pi]; a memoryless
+  policy cannot tell left from right with it, so we use the signed heading error in
+  [-pi, pi].
+- **Max-entropy coefficient.** Not given in the paper; we use 0.01.
+- **PointMaze episodes.** Not given in the paper; the profile's episode counts are stated
+  in the PointMaze section.
+"""
+
+
+def write_page(profile: str, records: list[RunRecord], output: Path, figures: Path,
+               grid_log: Path, extra_deviations: str = "") -> Path:
+    table, estimates = navigation_table(records)
+    written = {}
+    written["learning_curves"] = plot_learning_curves(records, "husky",
+                                                      figures / "learning_curves.png")
+    written["budget_saved"] = plot_budget_saved(estimates, figures / "budget_saved.png")
+    written["trajectory_length"] = plot_learning_curves(
+        [r for r in records if r.method == "cce"], "husky", figures / "trajectory_length.png",
+        value="trajectory_lengths", ylabel="K_c (trajectory length)")
+    written["entropy"] = plot_learning_curves(
+        [r for r in records if r.method == "cce"], "husky", figures / "policy_entropy.png",
+        value="entropies", ylabel="policy entropy H_c")
+    terrains = sorted({r.terrain for r in records if r.group == "husky"})
+    for terrain in terrains:
+        written[f"paths_{terrain}"] = plot_test_paths(records, terrain,
+                                                      figures / f"paths_{terrain}.png")
+    written["pointmaze"] = plot_learning_curves(records, "pointmaze",
+                                                figures / "pointmaze_learning_curves.png")
+    invocations = json.loads(grid_log.read_text())["invocations"] if grid_log.exists() else []
+    wall = sum(i["wall_seconds"] for i in invocations)
+    seeds = sorted({r.seed for r in records})
+    machines = ", ".join(sorted({f"{i['workers']} workers on {i['cpus']} cores"
+                                 for i in invocations}))
+    relative = Path("figures") if figures.parent == output else figures
+
+    def figure_line(key: str, filename: str, caption: str) -> str:
+        return f"![{caption}]({relative / filename})\n\n*{caption}*\n" if written.get(key) \
+            else f"*({caption}: no data in this profile.)*\n"
+
+    pointmaze = [r for r in records if r.group == "pointmaze"]
+    pointmaze_lines = []
+    for terrain in sorted({r.terrain for r in pointmaze}):
+        for method in ordered({r.method for r in pointmaze if r.terrain == terrain}):
+            runs = [r for r in pointmaze if r.terrain == terrain and r.method == method]
+            final = iqm_with_ci([float(np.mean(r.returns[-10:])) for r in runs])
+            budget = iqm_with_ci([100.0 * r.budget_saved for r in runs])
+            pointmaze_lines.append(
+                f"| {terrain} | {METHOD_LABEL.get(method, method)} | {len(runs)} | "
+                f"{len(runs[0].returns)} | {fmt(*final, 3, final[3])} | "
+                f"{fmt(*budget, 1, budget[3])} |")
+    page = [
+        f"# Results: the `{profile}` profile",
+        "",
+        "Generated by `python examples/report.py --profile " + profile + "` from the runs of "
+        "`python examples/reproduce.py --profile " + profile + "`; do not edit by hand.",
+        "",
+        f"- Runs: {len(records)}; seeds {seeds[0]}-{seeds[-1]} (training seed s, test "
+        "episodes drawn with seed 10000 + s, the same for every method)." if seeds else "",
+        f"- Grid wall time: {wall / 60:.1f} min over {len(invocations)} invocation(s) "
+        f"({machines})." if invocations else "- Grid wall time: not logged.",
+        "- Statistics: IQM over seeds [95 % stratified-bootstrap CI] (rliable, "
+        f"{BOOTSTRAP_REPS} replications). PL is over successful test episodes only.",
+        "",
+        "## Navigation on held-out terrain (paper Table I)",
+        "",
+        table,
+        "",
+        "## Verdict per claim",
+        "",
+        *claim_verdicts(estimates),
+        "",
+        "## Training",
+        "",
+        figure_line("learning_curves", "learning_curves.png",
+                    "Learning curves: episodic return, mean over seeds, 95 % bootstrap band"),
+        figure_line("budget_saved", "budget_saved.png",
+                    "Share of the training sample budget saved (IQM, 95 % CI)"),
+        figure_line("trajectory_length", "trajectory_length.png",
+                    "CCE trajectory length K_c over training"),
+        figure_line("entropy", "policy_entropy.png", "CCE policy entropy H_c over training"),
+        "## Test paths",
+        "",
+        *[figure_line(f"paths_{t}", f"paths_{t}.png",
+                      f"{t}: one test episode per method over the height map")
+          for t in terrains],
+        "## PointMaze (paper Fig. 5)",
+        "",
+    ]
+    if pointmaze_lines:
+        page += ["| maze | method | seeds | episodes | mean return of the last 10 episodes | "
+                 "budget saved % |", "|---|---|---|---|---|---|", *pointmaze_lines, ""]
+    page += [figure_line("pointmaze", "pointmaze_learning_curves.png",
+                         "PointMaze learning curves (REINFORCE)"),
+             "## Deviations from the paper", "", DEVIATIONS + extra_deviations]
+    output.mkdir(parents=True, exist_ok=True)
+    page_path = output / "results.md"
+    page_path.write_text("\n".join(page) + "\n")
+    (output / "results.json").write_text(json.dumps(
+        {" / ".join(key): {k: list(v) for k, v in row.items()} for key, row in estimates.items()},
+        indent=2))
+    return page_path
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--profile", default="quick")
+    parser.add_argument("--results", type=Path, default=ROOT / "results",
+                        help="where reproduce.py wrote its runs")
+    parser.add_argument("--output", type=Path, default=ROOT / "docs",
+                        help="folder for results.md (figures go to its figures/)")
+    args = parser.parse_args(argv)
+    runs_dir = args.results / args.profile / "runs"
+    if not runs_dir.is_dir():
+        parser.error(f"no runs at {runs_dir}: run examples/reproduce.py --profile "
+                     f"{args.profile} first")
+    records = load_runs(runs_dir)
+    if not records:
+        parser.error(f"no finished run under {runs_dir}")
+    figures = args.output / "figures"
+    figures.mkdir(parents=True, exist_ok=True)
+    page = write_page(args.profile, records, args.output, figures,
+                      grid_log=args.results / args.profile / "grid.json")
+    print(f"wrote {page} and figures in {figures} from {len(records)} runs")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,292 @@
+"""The paper's experiment grid: algorithms x terrains x trajectory methods x seeds.
+
+    python examples/reproduce.py --profile quick            # REINFORCE, both terrains, 5 seeds
+    python examples/reproduce.py --profile full             # REINFORCE/PPO/SAC, 10 seeds
+    python examples/reproduce.py --profile quick --backend ray [--ray-address auto]
+    python examples/report.py --profile quick               # tables, figures, docs/results.md
+
+Every run trains with one of the single-file scripts in ``algos/`` at the paper's budget
+(150 episodes x 400 steps on the Husky) and is then evaluated on held-out terrain by
+``examples/evaluate.py`` (100 test episodes, the paper's count). The Ego-graph planner is
+evaluated on the same test episodes without training. PointMaze Medium/Large runs train
+REINFORCE with the paper's PointMaze settings (learning curves only, as in the paper).
+
+Runs go to ``results/<profile>/runs/<run name>/`` (the training script's summary, scalars,
+args and policy; ``eval.json``; ``log.txt`` with everything the run printed). A finished run
+(its ``done`` file exists) is skipped when the grid is started again; a crashed run is
+reported at the end (``error.txt`` holds its log tail) and does not stop the others.
+
+Backends: ``local`` (default) runs one process per core with concurrent.futures; ``ray``
+sends each run to a Ray cluster as a one-CPU task (``ray.init()`` starts a local cluster
+unless ``--ray-address`` names one; every node needs this repository and its ``.venv`` at
+the same path, e.g. on a shared file system).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterable
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from tqdm import tqdm
+
+ROOT = Path(__file__).resolve().parent.parent
+RESULTS = ROOT / "results"
+
+# The paper's baselines and CCE (Table II of its appendix). Max-entropy coefficient: the
+# paper gives none; 0.01 is the usual choice for a Gaussian policy's entropy bonus.
+MAX_ENTROPY_COEF = 0.01
+HUSKY_METHODS: dict[str, list[str]] = {
+    "fixed-200": ["--trajectory", "fixed", "--fixed-length", "200"],
+    "fixed-300": ["--trajectory", "fixed", "--fixed-length", "300"],
+    "fixed-300-maxent": ["--trajectory", "fixed", "--fixed-length", "300",
+                         "--ent-coef", str(MAX_ENTROPY_COEF)],
+    "cce": ["--trajectory", "cce", "--alpha", "3200"],
+}
+HUSKY_K0 = {"cce/HuskyEven-v0": "180", "cce/HuskyUneven-v0": "200"}
+HUSKY_LEARNING_RATE = {"reinforce": "1e-4", "ppo": "5e-4", "sac": "3e-4"}
+POINTMAZE_METHODS: dict[str, list[str]] = {
+    "fixed-100": ["--trajectory", "fixed", "--fixed-length", "100"],
+    "fixed-280": ["--trajectory", "fixed", "--fixed-length", "280"],
+    "fixed-280-maxent": ["--trajectory", "fixed", "--fixed-length", "280",
+                         "--ent-coef", str(MAX_ENTROPY_COEF)],
+    "cce": ["--trajectory", "cce", "--k0", "100"],
+}
+POINTMAZE_ALPHA = {"cce/PointMazeMedium-v0": "50000", "cce/PointMazeLarge-v0": "100000"}
+# The paper does not state PointMaze's episode count; these fit the quick profile's time.
+POINTMAZE_EPISODES = {"cce/PointMazeMedium-v0": 100, "cce/PointMazeLarge-v0": 30}
+# PointMaze: lr 0.01 and a 256-256 Gaussian policy (paper appendix).
+POINTMAZE_FLAGS = ["--learning-rate", "0.01", "--hidden-sizes", "256", "256"]
+
+
+@dataclass(frozen=True)
+class Run:
+    """One cell of the grid: the commands that produce its folder."""
+
+    name: str
+    group: str  # "husky" or "pointmaze" (what report.py draws for it)
+    algo: str
+    env_id: str
+    method: str
+    seed: int
+    folder: Path
+    commands: list[list[str]] = field(hash=False)
+
+
+@dataclass(frozen=True)
+class Profile:
+    algos: tuple[str, ...]
+    husky_envs: tuple[str, ...]
+    seeds: int
+    test_episodes: int
+    husky_episodes: int = 150
+    pointmaze_envs: tuple[str, ...] = ()
+    pointmaze_seeds: int = 5
+    pointmaze_episodes: dict[str, int] | None = None
+    ego_graph: bool = True
+
+
+PROFILES: dict[str, Profile] = {
+    # Two runs end to end in seconds: the grid runner's own test.
+    "micro": Profile(algos=("reinforce",), husky_envs=("cce/HuskyEven-v0",), seeds=1,
+                     test_episodes=2, husky_episodes=2, ego_graph=False),
+    "quick": Profile(algos=("reinforce",),
+                     husky_envs=("cce/HuskyEven-v0", "cce/HuskyUneven-v0"), seeds=5,
+                     test_episodes=100,
+                     pointmaze_envs=("cce/PointMazeMedium-v0", "cce/PointMazeLarge-v0"),
+                     pointmaze_episodes=POINTMAZE_EPISODES),
+    "full": Profile(algos=("reinforce", "ppo", "sac"),
+                    husky_envs=("cce/HuskyEven-v0", "cce/HuskyUneven-v0"), seeds=10,
+                    test_episodes=100,
+                    pointmaze_envs=("cce/PointMazeMedium-v0", "cce/PointMazeLarge-v0"),
+                    pointmaze_episodes=POINTMAZE_EPISODES),
+}
+
+
+def short_env(env_id: str) -> str:
+    return env_id.split("/")[-1].removesuffix("-v0")
+
+
+def evaluation_seed(seed: int) -> int:
+    """Test episodes depend on the run's seed only: every method meets the same ones."""
+    return 10_000 + seed
+
+
+def build_runs(profile_name: str, results: Path = RESULTS) -> list[Run]:
+    profile = PROFILES[profile_name]
+    runs_root = results / profile_name / "runs"
+    python = sys.executable
+    runs = []
+    husky_methods = HUSKY_METHODS if profile_name != "micro" else {
+        key: HUSKY_METHODS[key] for key in ("fixed-300", "cce")}
+    for algo in profile.algos:
+        for env_id in profile.husky_envs:
+            for method, flags in husky_methods.items():
+                for seed in range(profile.seeds):
+                    name = f"{algo}__{short_env(env_id)}__{method}__s{seed}"
+                    folder = runs_root / name
+                    train = [python, str(ROOT / "algos" / f"{algo}.py"), "--env-id", env_id,
+                             "--seed", str(seed), "--total-episodes", str(profile.husky_episodes),
+                             "--learning-rate", HUSKY_LEARNING_RATE[algo], "--save-model",
+                             "--output-dir", str(runs_root), "--run-name", name,
+                             "--no-progress", *flags]
+                    if method == "cce":
+                        train += ["--k0", HUSKY_K0[env_id]]
+                    evaluate = [python, str(ROOT / "examples" / "evaluate.py"),
+                                "--run-dir", str(folder), "--episodes",
+                                str(profile.test_episodes), "--seed", str(evaluation_seed(seed))]
+                    runs.append(Run(name, "husky", algo, env_id, method, seed, folder,
+                                    [train, evaluate]))
+    if profile.ego_graph:
+        for env_id in profile.husky_envs:
+            for seed in range(profile.seeds):
+                name = f"ego-graph__{short_env(env_id)}__ego-graph__s{seed}"
+                evaluate = [python, str(ROOT / "examples" / "evaluate.py"),
+                            "--planner", "ego-graph", "--env-id", env_id,
+                            "--output-dir", str(runs_root / name),
+                            "--episodes", str(profile.test_episodes),
+                            "--seed", str(evaluation_seed(seed))]
+                runs.append(Run(name, "husky", "ego-graph", env_id, "ego-graph", seed,
+                                runs_root / name, [evaluate]))
+    for env_id in profile.pointmaze_envs:
+        episodes = (profile.pointmaze_episodes or {})[env_id]
+        for method, flags in POINTMAZE_METHODS.items():
+            for seed in range(profile.pointmaze_seeds):
+                name = f"reinforce__{short_env(env_id)}__{method}__s{seed}"
+                train = [python, str(ROOT / "algos" / "reinforce.py"), "--env-id", env_id,
+                         "--seed", str(seed), "--total-episodes", str(episodes),
+                         "--output-dir", str(runs_root), "--run-name", name, "--no-progress",
+                         *POINTMAZE_FLAGS, *flags]
+                if method == "cce":
+                    train += ["--alpha", POINTMAZE_ALPHA[env_id]]
+                runs.append(Run(name, "pointmaze", "reinforce", env_id, method, seed,
+                                runs_root / name, [train]))
+    return runs
+
+
+def execute(run: Run) -> dict:
+    """Run a grid cell's commands in turn; never raises (the grid goes on)."""
+    folder = run.folder
+    folder.mkdir(parents=True, exist_ok=True)
+    started = time.time()
+    environment = os.environ | {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+                                "PYTHONUNBUFFERED": "1"}
+    with open(folder / "log.txt", "w") as log:
+        for command in run.commands:
+            log.write("$ " + " ".join(command) + "\n")
+            log.flush()
+            code = subprocess.call(command, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT,
+                                   env=environment)
+            if code != 0:
+                tail = (folder / "log.txt").read_text().splitlines()[-40:]
+                (folder / "error.txt").write_text(f"exit code {code}\n" + "\n".join(tail))
+                return {"name": run.name, "ok": False, "seconds": time.time() - started}
+    (folder / "error.txt").unlink(missing_ok=True)
+    (folder / "run.json").write_text(json.dumps(
+        {key: str(value) if key == "folder" else value for key, value in asdict(run).items()}
+        | {"seconds": time.time() - started}, indent=2))
+    (folder / "done").touch()
+    return {"name": run.name, "ok": True, "seconds": time.time() - started}
+
+
+def run_local(pending: list[Run], workers: int, report: Callable[[dict], None]) -> None:
+    # Threads only wait on the runs' subprocesses: one process per worker does the work.
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        futures = [pool.submit(execute, run) for run in pending]
+        for future in as_completed(futures):
+            report(future.result())
+
+
+def run_ray(pending: list[Run], address: str | None, workers: int,
+            report: Callable[[dict], None]) -> None:
+    import ray  # optional extra: pip install -e ".[ray]"
+
+    if address is None:
+        ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+    else:
+        ray.init(address=address, log_to_driver=False)
+    try:
+        remote_execute = ray.remote(num_cpus=1)(execute)
+        waiting = [remote_execute.remote(run) for run in pending]
+        while waiting:
+            finished, waiting = ray.wait(waiting, num_returns=1)
+            report(ray.get(finished[0]))
+    finally:
+        ray.shutdown()
+
+
+def select(runs: Iterable[Run], only: str | None) -> list[Run]:
+    return [run for run in runs if only is None or only in run.name]
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter,
+                                     epilog=__doc__.split("\n\n", 2)[2])
+    parser.add_argument("--profile", choices=sorted(PROFILES), default="quick")
+    parser.add_argument("--backend", choices=["local", "ray"], default="local")
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                        help="parallel runs (default: one per core)")
+    parser.add_argument("--ray-address", default=None,
+                        help="an existing Ray cluster ('auto'); default: start a local one")
+    parser.add_argument("--only", default=None,
+                        help="run only the cells whose name contains this text")
+    parser.add_argument("--list", action="store_true", help="print the runs and exit")
+    parser.add_argument("--results-dir", type=Path, default=RESULTS,
+                        help="where results/<profile>/ goes (default: the repo's results/)")
+    args = parser.parse_args(argv)
+    if args.workers < 1:
+        parser.error(f"--workers must be >= 1, got {args.workers}")
+
+    runs = select(build_runs(args.profile, args.results_dir), args.only)
+    if args.list:
+        for run in runs:
+            print(run.name)
+        return 0
+    pending = [run for run in runs if not (run.folder / "done").exists()]
+    print(f"profile {args.profile}: {len(runs)} runs, {len(runs) - len(pending)} already "
+          f"done, {len(pending)} to run on {args.workers} workers ({args.backend})")
+    failures: list[str] = []
+    started = time.time()
+    with tqdm(total=len(pending), unit="run", dynamic_ncols=True) as bar:
+        def report(result: dict) -> None:
+            if not result["ok"]:
+                failures.append(result["name"])
+            bar.set_postfix_str(f"last {result['name']} {result['seconds']:.0f}s "
+                                f"failed {len(failures)}")
+            bar.update()
+
+        if args.backend == "local":
+            run_local(pending, args.workers, report)
+        else:
+            run_ray(pending, args.ray_address, args.workers, report)
+    wall = time.time() - started
+    # Every invocation is logged, so a resumed grid's total wall time stays known.
+    log_path = args.results_dir / args.profile / "grid.json"
+    log_path.parent.mkdir(parents=True, exist_ok=True)
+    invocations = json.loads(log_path.read_text())["invocations"] if log_path.exists() else []
+    invocations.append({"runs": len(runs), "ran": len(pending), "failed": failures,
+                        "wall_seconds": wall, "workers": args.workers,
+                        "backend": args.backend, "cpus": os.cpu_count(),
+                        "command": " ".join(["python", "examples/reproduce.py",
+                                                     *(sys.argv[1:] if argv is None else argv)]),
+                        "finished": time.strftime("%Y-%m-%d %H:%M:%S")})
+    log_path.write_text(json.dumps({"profile": args.profile, "invocations": invocations},
+                                   indent=2))
+    print(f"done in {wall / 60:.1f} min: {len(pending) - len(failures)} ran, "
+          f"{len(failures)} failed")
+    for name in failures:
+        print(f"  FAILED {name}: see {args.results_dir / args.profile / 'runs' / name}"
+              "/error.txt")
+    return 1 if failures else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
