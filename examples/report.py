@@ -133,7 +133,9 @@ METRICS = [  # (key in eval.json's metrics, header, scale, decimals)
 ]
 
 
-def fmt(point: float, low: float, high: float, decimals: int, n: int) -> str:
+def fmt(estimate: tuple[float, float, float, int], decimals: int) -> str:
+    """``IQM [low, high]`` of an :func:`iqm_with_ci` estimate."""
+    point, low, high, n = estimate
     if math.isnan(point):
         return "n/a"
     text = f"{point:.{decimals}f} [{low:.{decimals}f}, {high:.{decimals}f}]"
@@ -171,9 +173,9 @@ def navigation_table(records: list[RunRecord]) -> tuple[str, dict]:
                 paper = PAPER_TABLE.get((terrain, method)) if algo == "reinforce" else None
                 paper_text = " / ".join("-" if v is None else str(v) for v in paper) \
                     if paper else ""
-                metric_text = " | ".join(fmt(*row[key], decimals, row[key][3])
+                metric_text = " | ".join(fmt(row[key], decimals)
                                          for key, _, _, decimals in METRICS)
-                budget = fmt(*row["budget_saved"], 1, row["budget_saved"][3]) \
+                budget = fmt(row["budget_saved"], 1) \
                     if method != "ego-graph" else "-"
                 lines.append(f"| {algo if method != 'ego-graph' else '-'} | {terrain} | "
                              f"{METHOD_LABEL.get(method, method)} | {len(runs)} | "
@@ -281,26 +283,38 @@ def plot_budget_saved(estimates: dict, path: Path) -> bool:
 
 
 def plot_test_paths(records: list[RunRecord], terrain: str, path: Path) -> bool:
-    """Top-down paths of one test episode (same terrain, start and goal) for each method."""
-    from cce_envs.plotting import plot_paths_over_terrain
+    """Top-down paths of one test trial (same terrain, start and goal) for each method."""
+    from cce_envs.plotting import plot_paths
+    from cce_envs.terrain import flat_height_map, uneven_height_map
 
     candidates = [r for r in records if r.terrain == terrain and r.evaluation
                   and r.evaluation.get("episodes") and r.evaluation["episodes"][0].get("path")]
     if not candidates:
         return False
     seed = min(r.seed for r in candidates)
-    chosen = {}
+    chosen: dict[str, RunRecord] = {}
     for record in sorted(candidates, key=lambda r: (r.algo != "reinforce", r.algo)):
         if record.seed == seed and record.method not in chosen:
             chosen[record.method] = record
-    episode = chosen[next(iter(chosen))].evaluation["episodes"][0]
-    paths = {METHOD_LABEL.get(m, m): np.asarray(chosen[m].evaluation["episodes"][0]["path"])
-             for m in ordered(set(chosen))}
-    colors = {METHOD_LABEL.get(m, m): METHOD_COLOR.get(m, "black") for m in chosen}
-    figure = plot_paths_over_terrain(
-        terrain_seed=episode.get("terrain_seed"), uneven="Uneven" in terrain, paths=paths,
-        colors=colors, start=episode["start"], goal=episode["goal"],
-        title=f"{terrain}: test episode 0 of seed {seed}")
+    methods = ordered(set(chosen))
+    trial = chosen[methods[0]].evaluation["episodes"][0]
+    terrain_seed = trial.get("terrain_seed")
+    height_map = flat_height_map() if terrain_seed is None else uneven_height_map(terrain_seed)
+    figure = plt.figure(figsize=(6, 6))
+    axis = figure.add_subplot()
+    plot_paths(height_map, [chosen[m].evaluation["episodes"][0]["path"] for m in methods],
+               goals=[trial["goal"]], labels=[METHOD_LABEL.get(m, m) for m in methods], ax=axis)
+    # plot_paths draws three lines per path (path, start marker, end marker) in the default
+    # cycle: give each method its colour of the other figures, then rebuild the legend.
+    lines = axis.get_lines()
+    for index, method in enumerate(methods):
+        for line in lines[3 * index: 3 * index + 3]:
+            line.set_color(METHOD_COLOR.get(method, "black"))
+    axis.legend(loc="best", fontsize="small")
+    axis.set_title(f"{terrain}: test trial 0 of seed {seed}"
+                   + (f" (terrain {terrain_seed})" if terrain_seed is not None else ""))
+    figure.colorbar(axis.images[0], ax=axis, shrink=0.7, label="height (m)")
+    figure.tight_layout()
     figure.savefig(path, dpi=110)
     plt.close(figure)
     return True
@@ -362,8 +376,8 @@ def write_page(profile: str, records: list[RunRecord], output: Path, figures: Pa
             budget = iqm_with_ci([100.0 * r.budget_saved for r in runs])
             pointmaze_lines.append(
                 f"| {terrain} | {METHOD_LABEL.get(method, method)} | {len(runs)} | "
-                f"{len(runs[0].returns)} | {fmt(*final, 3, final[3])} | "
-                f"{fmt(*budget, 1, budget[3])} |")
+                f"{len(runs[0].returns)} | {fmt(final, 3)} | "
+                f"{fmt(budget, 1)} |")
     page = [
         f"# Results: the `{profile}` profile",
         "",

@@ -1,0 +1,90 @@
+"""The experiment grid runner: end to end on the 2-run micro profile, resumable, crash
+tolerant, on the local and the Ray backend."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "examples"))
+
+import reproduce  # noqa: E402
+
+
+def grid(*arguments: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "examples/reproduce.py", *arguments],
+                          capture_output=True, text=True, cwd=ROOT, timeout=600)
+
+
+@pytest.mark.slow
+def test_micro_grid_runs_end_to_end_and_resumes(tmp_path):
+    first = grid("--profile", "micro", "--results-dir", str(tmp_path))
+    assert first.returncode == 0, first.stdout + first.stderr
+    runs = sorted((tmp_path / "micro" / "runs").iterdir())
+    assert [r.name for r in runs] == ["reinforce__HuskyEven__cce__s0",
+                                      "reinforce__HuskyEven__fixed-300__s0"]
+    for run in runs:
+        for name in ("done", "summary.json", "policy.pt", "args.json", "eval.json", "run.json",
+                     "log.txt"):
+            assert (run / name).exists(), f"{run.name} lacks {name}"
+        assert json.loads((run / "eval.json").read_text())["metrics"]["episodes"] == 2
+        assert json.loads((run / "summary.json").read_text())["episodes"] == 2
+    second = grid("--profile", "micro", "--results-dir", str(tmp_path))
+    assert second.returncode == 0
+    assert "2 already done, 0 to run" in second.stdout
+    log = json.loads((tmp_path / "micro" / "grid.json").read_text())
+    assert [i["ran"] for i in log["invocations"]] == [2, 0]
+
+
+@pytest.mark.slow
+def test_ray_backend_runs_the_grid_on_a_local_two_worker_cluster(tmp_path):
+    pytest.importorskip("ray")
+    result = grid("--profile", "micro", "--backend", "ray", "--workers", "2",
+                  "--results-dir", str(tmp_path))
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "2 ran, 0 failed" in result.stdout
+    assert all((run / "done").exists() for run in (tmp_path / "micro" / "runs").iterdir())
+
+
+def test_a_crashed_run_is_reported_and_does_not_stop_the_others(tmp_path):
+    ok = reproduce.Run("ok", "husky", "x", "cce/HuskyEven-v0", "cce", 0, tmp_path / "ok",
+                       [[sys.executable, "-c", "print('fine')"]])
+    crash = reproduce.Run("crash", "husky", "x", "cce/HuskyEven-v0", "cce", 0,
+                          tmp_path / "crash",
+                          [[sys.executable, "-c", "raise SystemExit('boom')"],
+                           [sys.executable, "-c", "open('never', 'w')"]])
+    results = []
+    reproduce.run_local([crash, ok], workers=2, report=results.append)
+    assert sorted((r["name"], r["ok"]) for r in results) == [("crash", False), ("ok", True)]
+    assert "boom" in (tmp_path / "crash" / "error.txt").read_text()
+    assert not (tmp_path / "crash" / "done").exists()
+    assert (tmp_path / "ok" / "done").exists()
+    assert not (ROOT / "never").exists()  # the crashed run's later commands did not run
+
+
+def test_profiles_hold_the_papers_grid():
+    quick = reproduce.build_runs("quick", Path("/tmp/unused"))
+    husky = [r for r in quick if r.group == "husky" and r.algo == "reinforce"]
+    assert len(husky) == 2 * 4 * 5  # terrains x methods x seeds
+    assert {r.method for r in husky} == {"fixed-200", "fixed-300", "fixed-300-maxent", "cce"}
+    cce_uneven = next(r for r in husky if r.method == "cce" and "Uneven" in r.env_id)
+    train = cce_uneven.commands[0]
+    assert train[train.index("--k0") + 1] == "200"
+    assert train[train.index("--total-episodes") + 1] == "150"
+    assert len([r for r in quick if r.group == "pointmaze"]) == 2 * 4 * 5
+    assert len([r for r in quick if r.algo == "ego-graph"]) == 2 * 5
+    full = reproduce.build_runs("full", Path("/tmp/unused"))
+    assert {r.algo for r in full if r.group == "husky"} == {"reinforce", "ppo", "sac",
+                                                            "ego-graph"}
+
+
+def test_bad_arguments_exit_with_a_message():
+    result = grid("--profile", "micro", "--workers", "0")
+    assert result.returncode == 2
+    assert "--workers must be >= 1, got 0" in result.stderr
+    assert grid("--profile", "nope").returncode == 2
