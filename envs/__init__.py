@@ -1,1 +1,44 @@
-"""Environments of the CCE paper, registered on import."""
+"""Environments of the CCE paper, registered with Gymnasium on import.
+
+=========================== ============================================== ===========
+id                          environment                                    time limit
+=========================== ============================================== ===========
+``cce/HuskyEven-v0``        :class:`~cce_envs.husky.HuskyNavigationEnv`,   400
+                            ``terrain="even"``
+``cce/HuskyUneven-v0``      :class:`~cce_envs.husky.HuskyNavigationEnv`,   400
+                            ``terrain="uneven"``
+``cce/PointMazeMedium-v0``  :class:`~cce_envs.pointmaze.PointMazeEnv`,     2000
+                            ``maze="medium"``
+``cce/PointMazeLarge-v0``   :class:`~cce_envs.pointmaze.PointMazeEnv`,     10000
+                            ``maze="large"``
+=========================== ============================================== ===========
+
+The time limits are the paper's T. ``gym.make("cce_envs:cce/HuskyEven-v0")`` imports this
+package first, so no explicit import is needed. Importing it loads neither PyBullet nor
+MuJoCo: the entry points are strings.
+
+Example:
+    >>> import gymnasium as gym
+    >>> import cce_envs
+    >>> gym.spec("cce/HuskyUneven-v0").max_episode_steps
+    400
+"""
+
+from gymnasium.envs.registration import register, registry
+
+from cce_envs.terrain import TEST_TERRAIN_SEEDS, TRAIN_TERRAIN_SEEDS, is_test_terrain_seed
+
+__all__ = ["ENV_IDS", "TEST_TERRAIN_SEEDS", "TRAIN_TERRAIN_SEEDS", "is_test_terrain_seed"]
+
+_ENVS = {
+    "cce/HuskyEven-v0": ("cce_envs.husky:HuskyNavigationEnv", {"terrain": "even"}, 400),
+    "cce/HuskyUneven-v0": ("cce_envs.husky:HuskyNavigationEnv", {"terrain": "uneven"}, 400),
+    "cce/PointMazeMedium-v0": ("cce_envs.pointmaze:PointMazeEnv", {"maze": "medium"}, 2000),
+    "cce/PointMazeLarge-v0": ("cce_envs.pointmaze:PointMazeEnv", {"maze": "large"}, 10_000),
+}
+ENV_IDS = tuple(_ENVS)
+"""The ids registered by this package."""
+
+for _id, (_entry_point, _kwargs, _steps) in _ENVS.items():
+    if _id not in registry:  # re-importing (e.g. importlib.reload) must not warn
+        register(id=_id, entry_point=_entry_point, kwargs=_kwargs, max_episode_steps=_steps)
