@@ -43,22 +43,25 @@ RESULTS = ROOT / "results"
 # The paper's baselines and CCE (Table II of its appendix). Max-entropy coefficient: the
 # paper gives none; 0.01 is the usual choice for a Gaussian policy's entropy bonus.
 MAX_ENTROPY_COEF = 0.01
-HUSKY_METHODS: dict[str, list[str]] = {
-    "fixed-200": ["--trajectory", "fixed", "--fixed-length", "200"],
-    "fixed-300": ["--trajectory", "fixed", "--fixed-length", "300"],
-    "fixed-300-maxent": ["--trajectory", "fixed", "--fixed-length", "300",
-                         "--ent-coef", str(MAX_ENTROPY_COEF)],
-    "cce": ["--trajectory", "cce", "--alpha", "3200"],
-}
+
+
+def trajectory_methods(short: int, long: int) -> dict[str, list[str]]:
+    """The paper's four trajectory schemes: fixed short, fixed long, fixed long + max
+    entropy, and CCE (its k0 and alpha are added per env)."""
+    def fixed(length: int) -> list[str]:
+        return ["--trajectory", "fixed", "--fixed-length", str(length)]
+
+    return {f"fixed-{short}": fixed(short), f"fixed-{long}": fixed(long),
+            f"fixed-{long}-maxent": [*fixed(long), "--ent-coef", str(MAX_ENTROPY_COEF)],
+            "cce": ["--trajectory", "cce"]}
+
+
+HUSKY_METHODS = trajectory_methods(200, 300)
 HUSKY_K0 = {"cce/HuskyEven-v0": "180", "cce/HuskyUneven-v0": "200"}
+HUSKY_ALPHA = "3200"
 HUSKY_LEARNING_RATE = {"reinforce": "1e-4", "ppo": "5e-4", "sac": "3e-4"}
-POINTMAZE_METHODS: dict[str, list[str]] = {
-    "fixed-100": ["--trajectory", "fixed", "--fixed-length", "100"],
-    "fixed-280": ["--trajectory", "fixed", "--fixed-length", "280"],
-    "fixed-280-maxent": ["--trajectory", "fixed", "--fixed-length", "280",
-                         "--ent-coef", str(MAX_ENTROPY_COEF)],
-    "cce": ["--trajectory", "cce", "--k0", "100"],
-}
+POINTMAZE_METHODS = trajectory_methods(100, 280)
+POINTMAZE_K0 = "100"
 POINTMAZE_ALPHA = {"cce/PointMazeMedium-v0": "50000", "cce/PointMazeLarge-v0": "100000"}
 # The paper does not state PointMaze's episode count; these fit the quick profile's time.
 POINTMAZE_EPISODES = {"cce/PointMazeMedium-v0": 100, "cce/PointMazeLarge-v0": 30}
@@ -138,7 +141,7 @@ def build_runs(profile_name: str, results: Path = RESULTS) -> list[Run]:
                              "--output-dir", str(runs_root), "--run-name", name,
                              "--no-progress", *flags]
                     if method == "cce":
-                        train += ["--k0", HUSKY_K0[env_id]]
+                        train += ["--k0", HUSKY_K0[env_id], "--alpha", HUSKY_ALPHA]
                     evaluate = [python, str(ROOT / "examples" / "evaluate.py"),
                                 "--run-dir", str(folder), "--episodes",
                                 str(profile.test_episodes), "--seed", str(evaluation_seed(seed))]
@@ -165,7 +168,7 @@ def build_runs(profile_name: str, results: Path = RESULTS) -> list[Run]:
                          "--output-dir", str(runs_root), "--run-name", name, "--no-progress",
                          *POINTMAZE_FLAGS, *flags]
                 if method == "cce":
-                    train += ["--alpha", POINTMAZE_ALPHA[env_id]]
+                    train += ["--k0", POINTMAZE_K0, "--alpha", POINTMAZE_ALPHA[env_id]]
                 runs.append(Run(name, "pointmaze", "reinforce", env_id, method, seed,
                                 runs_root / name, [train]))
     return runs

@@ -1,0 +1,104 @@
+"""Training speed (samples per second) of algos/reinforce.py, ppo.py and sac.py.
+
+Every algorithm runs in fixed-trajectory mode, in-process, on one env and one torch thread:
+
+- ``cce/HuskyEven-v0`` with the paper's settings (the scripts' defaults, K = 300);
+- ``Pendulum-v1`` with CleanRL's settings: PPO exactly as ``ppo_continuous_action.py``
+  (64-64 tanh, 2048-step rollouts, 32 minibatches, 10 epochs, lr 3e-4 annealed, observation
+  and reward normalisation; T = 2048 so that one rollout is 2048 steps of one episode, since
+  our rollouts never span episodes), SAC as ``sac_continuous_action.py`` (256-256 ReLU,
+  batch 256, one gradient step per sample, q-lr 1e-3, replay of the whole run), REINFORCE
+  with PPO's 64-64 tanh network and one update per 200-step episode.
+
+SPS is the scripts' own figure: samples over the wall-clock time of the training loop (as
+CleanRL's ``charts/SPS``; interpreter start-up and imports excluded). DESIGN.md measured
+CleanRL's ppo_continuous_action on Pendulum-v1 here at about 1150 SPS.
+
+Usage: ``python benchmarks/train_sps.py [--algos ppo sac] [--envs pendulum] [--json out.json]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import importlib.util
+import io
+import json
+import platform
+import sys
+import tempfile
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+
+PENDULUM_PPO = {  # CleanRL ppo_continuous_action.py defaults, one env
+    "hidden_sizes": (64, 64), "activation": "tanh", "learning_rate": 3e-4, "anneal_lr": True,
+    "fixed_length": 2048, "max_episode_steps": 2048, "num_minibatches": 32,
+    "update_epochs": 10, "normalize_obs": True, "normalize_reward": True, "total_episodes": 5,
+}
+PENDULUM_SAC = {  # CleanRL sac_continuous_action.py defaults (but no 5000-step warm-up)
+    "hidden_sizes": (256, 256), "activation": "relu", "learning_rate": 3e-4, "q_lr": 1e-3,
+    "batch_size": 256, "utd_ratio": 1.0, "buffer_trajectories": 0, "fixed_length": 200,
+    "max_episode_steps": 200, "total_episodes": 10,
+}
+PENDULUM_REINFORCE = {"hidden_sizes": (64, 64), "activation": "tanh", "fixed_length": 200,
+                      "max_episode_steps": 200, "total_episodes": 50}
+CASES: dict[str, dict[str, dict[str, Any]]] = {
+    "husky": {
+        "reinforce": {"env_id": "cce/HuskyEven-v0", "total_episodes": 10},
+        "ppo": {"env_id": "cce/HuskyEven-v0", "total_episodes": 10},
+        "sac": {"env_id": "cce/HuskyEven-v0", "total_episodes": 3},
+    },
+    "pendulum": {
+        "reinforce": {"env_id": "Pendulum-v1", **PENDULUM_REINFORCE},
+        "ppo": {"env_id": "Pendulum-v1", **PENDULUM_PPO},
+        "sac": {"env_id": "Pendulum-v1", **PENDULUM_SAC},
+    },
+}
+
+
+def load_algo(name: str) -> ModuleType:
+    spec = importlib.util.spec_from_file_location(f"algos_{name}", ROOT / "algos" / f"{name}.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def measure(name: str, settings: dict[str, Any], output_dir: str) -> dict[str, Any]:
+    module = load_algo(name)
+    args = module.Args(**{"trajectory": "fixed", "fixed_length": 300, "progress": False,
+                          "output_dir": output_dir, "run_name": f"{name}", **settings})
+    with contextlib.redirect_stdout(io.StringIO()):
+        summary = module.main(args)
+    return {"algo": name, "env_id": summary["env_id"], "samples": summary["samples_used"],
+            "seconds": round(summary["wall_time_s"], 2), "sps": round(summary["sps"])}
+
+
+def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--algos", nargs="+", default=["reinforce", "ppo", "sac"],
+                        choices=["reinforce", "ppo", "sac"])
+    parser.add_argument("--envs", nargs="+", default=list(CASES), choices=list(CASES))
+    parser.add_argument("--json", type=Path, help="also write the results to this file")
+    options = parser.parse_args(argv)
+    results = []
+    print(f"{'algo':<10} {'env':<18} {'samples':>8} {'seconds':>8} {'SPS':>7}")
+    with tempfile.TemporaryDirectory() as output_dir:
+        for env in options.envs:
+            for name in options.algos:
+                result = measure(name, CASES[env][name], output_dir)
+                results.append(result)
+                print(f"{name:<10} {result['env_id']:<18} {result['samples']:>8} "
+                      f"{result['seconds']:>8.2f} {result['sps']:>7}", flush=True)
+    if options.json:
+        options.json.write_text(json.dumps({"python": platform.python_version(),
+                                            "results": results}, indent=1) + "\n")
+    return results
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,402 @@
+"""What a training run of ``algos/`` leaves behind, and how to read it back.
+
+Every run of ``algos/reinforce.py``, ``algos/ppo.py`` or ``algos/sac.py`` writes a run
+directory ``<output_dir>/<run_name>/`` holding:
+
+- TensorBoard event files;
+- ``summary.json`` (always), the format below;
+- with ``--save-model``: ``policy.pt`` and ``args.json``.
+
+This module is the one place both formats are defined: the scripts write through
+:func:`save_policy` and :func:`write_summary`; an evaluation harness or the experiment grid
+reads through :func:`load_policy` and :func:`load_summary`, without the training scripts'
+classes or globals. It imports only the standard library and numpy at module level: torch
+is imported inside the functions that need it, so ``cce_wrappers`` still imports with
+gymnasium and numpy alone.
+
+``policy.pt`` (format ``cce-rl/policy-v1``)
+    A ``torch.save``'d dict of tensors, strings, numbers and lists only, so it loads with
+    ``torch.load(path, weights_only=True)`` (no pickled code runs, and no class of the
+    training script is needed). It describes the deterministic actor, an MLP::
+
+        x = obs                                  # shape (..., *observation_shape)
+        x = clip((x - obs_mean) / sqrt(obs_var + obs_epsilon), -obs_clip, obs_clip)
+                                                 # only if obs_normalization is set
+        u = W_n(act(... act(W_1 x + b_1) ...)) + b_n    # float32 Linear layers
+        y = clip(u, -1, 1)  if squash == "clip"  # REINFORCE, PPO: the Gaussian's mean
+            tanh(u)         if squash == "tanh"  # SAC: the squashed mean
+        action = action_low + (y + 1) / 2 * (action_high - action_low)
+
+    Keys: ``format``, ``algo``, ``env_id``, ``observation_shape`` (list of int),
+    ``action_low``/``action_high`` (lists of float: the env's bounded ``Box``),
+    ``activation`` (``"relu"`` or ``"tanh"``), ``squash``, ``weights``/``biases`` (lists
+    of tensors, ``weights[i]`` of shape ``(out, in)`` as in ``torch.nn.Linear``),
+    ``obs_normalization`` (``None`` or a dict ``mean``, ``var``, ``epsilon``, ``clip``),
+    ``agent_state_dict`` (every network the script trained, for inspection or resuming; the
+    actor above is what evaluation needs) and ``args`` (the script's arguments, also in
+    ``args.json``).
+
+    Why not TorchScript: ``torch.jit`` is deprecated in the installed torch (2.13) and a
+    TorchScript/pickle file needs ``weights_only=False`` to load; a plain MLP description is
+    safe to load, stable across torch versions, and enough for every actor in ``algos/``.
+
+``summary.json`` (format ``cce-rl/summary-v1``)
+    ``format``; ``algo``; ``env_id``; ``trajectory`` (``"cce"`` or ``"fixed"``); ``seed``;
+    ``run_name``; ``episodes`` (E run); ``samples_used``; ``budget`` (E * T);
+    ``budget_saved`` (``1 - samples_used / budget``); ``updates`` (policy updates performed);
+    ``trajectories`` (boundary flags the wrapper raised: equals ``updates``);
+    ``initial_entropy`` (H_0, the first entropy reported) and ``entropy_floor`` (the floor
+    the CCE mapping measures from; eq. 5 is ``K_c = round(alpha - (H_c - floor) /
+    (H_0 - floor) * (alpha - k0))``, clipped to >= 1);
+    ``last_n``; ``mean_return_last`` (mean episodic return of the last ``last_n`` episodes);
+    ``success_rate_last`` (their success rate, ``null`` when the env reports no success);
+    ``sps`` (samples per second, wall clock); ``wall_time_s``; ``args`` (dict);
+    ``per_episode``: a dict of equal-length lists, one entry per episode, in order:
+    ``return`` (float), ``length`` (int), ``success`` (bool or ``null``),
+    ``trajectory_length`` (K_c in force), ``policy_entropy`` (the entropy that chose K_c,
+    ``null`` before the first report), ``samples_used`` (cumulative, after the episode).
+    Learning curves are drawn from ``per_episode`` without parsing TensorBoard.
+
+Episode success (:func:`episode_success`) is read from the info of an episode's last step:
+``info["navigation"]["success"]`` (the Husky envs), else ``info["is_success"]``, else
+``info["success"]`` (PointMaze); ``None`` when none is present.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "EPISODE_KEYS",
+    "POLICY_FORMAT",
+    "SUMMARY_FORMAT",
+    "Policy",
+    "build_summary",
+    "episode_success",
+    "load_policy",
+    "load_summary",
+    "save_policy",
+    "summary_line",
+    "write_summary",
+]
+
+POLICY_FORMAT = "cce-rl/policy-v1"
+SUMMARY_FORMAT = "cce-rl/summary-v1"
+#: The per-episode lists of ``summary.json``, in this order.
+EPISODE_KEYS = (
+    "return", "length", "success", "trajectory_length", "policy_entropy", "samples_used"
+)
+_ACTIVATIONS = ("relu", "tanh")
+_SQUASHES = ("clip", "tanh")
+
+
+# -- episode success --------------------------------------------------------------------------
+def episode_success(info: Mapping[str, Any]) -> bool | None:
+    """Whether the episode that ended with this step's ``info`` reached its goal.
+
+    Reads ``info["navigation"]["success"]`` (Husky), then ``info["is_success"]``, then
+    ``info["success"]`` (PointMaze-style); returns ``None`` when the env reports none.
+
+    Example:
+        >>> episode_success({"navigation": {"success": True, "flipped": False}})
+        True
+        >>> episode_success({"is_success": np.bool_(False)}), episode_success({})
+        (False, None)
+    """
+    navigation = info.get("navigation")
+    if isinstance(navigation, Mapping) and "success" in navigation:
+        return bool(navigation["success"])
+    for key in ("is_success", "success"):
+        if key in info:
+            return bool(info[key])
+    return None
+
+
+# -- policy checkpoints -----------------------------------------------------------------------
+def _linear_layers(actor: Any, activation: str) -> tuple[list[Any], list[Any]]:
+    """The Linear layers of an ``nn.Sequential`` MLP; checks one activation between them."""
+    import torch
+
+    activation_type = {"relu": torch.nn.ReLU, "tanh": torch.nn.Tanh}[activation]
+    modules = list(actor.children()) if isinstance(actor, torch.nn.Sequential) else None
+    if not modules:
+        raise TypeError(f"actor must be a non-empty torch.nn.Sequential MLP, got {actor!r}")
+    weights, biases = [], []
+    expect_linear = True
+    for module in modules:
+        if expect_linear and isinstance(module, torch.nn.Linear) and module.bias is not None:
+            weights.append(module.weight.detach().cpu().clone())
+            biases.append(module.bias.detach().cpu().clone())
+        elif not expect_linear and isinstance(module, activation_type):
+            pass
+        else:
+            raise TypeError(
+                f"actor must alternate Linear (with bias) and {activation_type.__name__} "
+                f"layers, starting and ending with Linear; found {module!r}"
+            )
+        expect_linear = not expect_linear
+    if expect_linear:
+        raise TypeError("actor must end with a Linear layer (the mean head)")
+    return weights, biases
+
+
+def save_policy(
+    path: str | os.PathLike[str],
+    actor: Any,
+    *,
+    algo: str,
+    env_id: str,
+    observation_shape: Sequence[int],
+    action_low: Any,
+    action_high: Any,
+    activation: str,
+    squash: str,
+    args: Mapping[str, Any],
+    obs_normalization: Mapping[str, Any] | None = None,
+    agent_state_dict: Mapping[str, Any] | None = None,
+) -> Path:
+    """Write ``policy.pt`` (and ``args.json`` beside it) in the format of this module.
+
+    Args:
+        path: the file to write, or a run directory (then ``<dir>/policy.pt``).
+        actor: ``torch.nn.Sequential`` of ``Linear`` layers with one ``activation`` module
+            between consecutive ones; maps (normalised) observations to the pre-squash
+            action ``u`` in ``[-1, 1]`` units.
+        algo, env_id: recorded for the evaluation harness.
+        observation_shape: the env's observation shape.
+        action_low, action_high: the bounds of the env's ``Box`` action space (finite).
+        activation: ``"relu"`` or ``"tanh"``.
+        squash: ``"clip"`` (Gaussian mean clipped) or ``"tanh"`` (SAC's squash).
+        args: the script's arguments (JSON-serialisable); also written to ``args.json``.
+        obs_normalization: ``{"mean", "var", "epsilon", "clip"}`` when the actor was
+            trained on normalised observations (e.g. ``NormalizeObservation``).
+        agent_state_dict: the full training state (tensors), stored for inspection.
+
+    Returns:
+        The path of ``policy.pt``.
+    """
+    import torch
+
+    if activation not in _ACTIVATIONS:
+        raise ValueError(f"activation must be one of {_ACTIVATIONS}, got {activation!r}")
+    if squash not in _SQUASHES:
+        raise ValueError(f"squash must be one of {_SQUASHES}, got {squash!r}")
+    low = np.asarray(action_low, dtype=np.float64).reshape(-1)
+    high = np.asarray(action_high, dtype=np.float64).reshape(-1)
+    if low.shape != high.shape or not (np.all(np.isfinite(low)) and np.all(np.isfinite(high))):
+        raise ValueError(f"action bounds must be finite and of one shape, got {low} and {high}")
+    weights, biases = _linear_layers(actor, activation)
+    if weights[-1].shape[0] != low.size:
+        raise ValueError(f"the actor outputs {weights[-1].shape[0]} values but the action "
+                         f"space has {low.size} dimensions")
+    normalization = None
+    if obs_normalization is not None:
+        normalization = {
+            "mean": torch.as_tensor(np.asarray(obs_normalization["mean"]), dtype=torch.float64),
+            "var": torch.as_tensor(np.asarray(obs_normalization["var"]), dtype=torch.float64),
+            "epsilon": float(obs_normalization["epsilon"]),
+            "clip": float(obs_normalization["clip"]),
+        }
+    args_json = json.loads(json.dumps(dict(args), default=str))
+    payload = {
+        "format": POLICY_FORMAT,
+        "algo": str(algo),
+        "env_id": str(env_id),
+        "observation_shape": [int(n) for n in observation_shape],
+        "action_low": low.tolist(),
+        "action_high": high.tolist(),
+        "activation": activation,
+        "squash": squash,
+        "weights": weights,
+        "biases": biases,
+        "obs_normalization": normalization,
+        "agent_state_dict": {k: v.detach().cpu().clone()
+                             for k, v in (agent_state_dict or {}).items()},
+        "args": args_json,
+    }
+    path = Path(path)
+    if path.is_dir():
+        path = path / "policy.pt"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    torch.save(payload, path)
+    (path.parent / "args.json").write_text(json.dumps(args_json, indent=2, sort_keys=True) + "\n")
+    return path
+
+
+class Policy:
+    """A deterministic policy loaded by :func:`load_policy`: ``policy(obs) -> action``.
+
+    Accepts one observation (shape ``observation_shape``) or a batch (``(B, *shape)``) and
+    returns float32 actions inside the action box, shape ``(N,)`` or ``(B, N)``. Attributes:
+    ``algo``, ``env_id``, ``args`` (dict), ``action_low``, ``action_high``, ``meta`` (the
+    whole payload but the tensors).
+    """
+
+    def __init__(self, payload: Mapping[str, Any]) -> None:
+        import torch
+
+        if payload.get("format") != POLICY_FORMAT:
+            raise ValueError(f"not a {POLICY_FORMAT} checkpoint: format={payload.get('format')!r}")
+        self.algo: str = payload["algo"]
+        self.env_id: str = payload["env_id"]
+        self.args: dict[str, Any] = dict(payload["args"])
+        self.observation_shape = tuple(payload["observation_shape"])
+        self.action_low = np.asarray(payload["action_low"], dtype=np.float32)
+        self.action_high = np.asarray(payload["action_high"], dtype=np.float32)
+        self.meta = {k: v for k, v in payload.items()
+                     if k not in ("weights", "biases", "agent_state_dict", "obs_normalization")}
+        layers: list[torch.nn.Module] = []
+        activation = {"relu": torch.nn.ReLU, "tanh": torch.nn.Tanh}[payload["activation"]]
+        for i, (weight, bias) in enumerate(zip(payload["weights"], payload["biases"],
+                                               strict=True)):
+            if i:
+                layers.append(activation())
+            linear = torch.nn.Linear(weight.shape[1], weight.shape[0])
+            with torch.no_grad():
+                linear.weight.copy_(weight)
+                linear.bias.copy_(bias)
+            layers.append(linear)
+        self._net = torch.nn.Sequential(*layers).eval()
+        self._squash = payload["squash"]
+        self._normalization = payload["obs_normalization"]
+        self._torch = torch
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        torch = self._torch
+        x = np.asarray(obs, dtype=np.float64)
+        single = x.shape == self.observation_shape
+        if not single and x.shape[1:] != self.observation_shape:
+            raise ValueError(f"expected an observation of shape {self.observation_shape} or a "
+                             f"batch of them, got shape {x.shape}")
+        if self._normalization is not None:
+            norm = self._normalization
+            x = (x - norm["mean"].numpy()) / np.sqrt(norm["var"].numpy() + norm["epsilon"])
+            x = np.clip(x, -norm["clip"], norm["clip"])
+        x = x.reshape(-1, int(np.prod(self.observation_shape, dtype=int)))
+        with torch.inference_mode():
+            u = self._net(torch.from_numpy(x.astype(np.float32))).numpy()
+        y = np.tanh(u) if self._squash == "tanh" else np.clip(u, -1.0, 1.0)
+        action = self.action_low + (y + 1.0) / 2.0 * (self.action_high - self.action_low)
+        action = np.clip(action, self.action_low, self.action_high).astype(np.float32)
+        return action[0] if single else action
+
+
+def load_policy(path: str | os.PathLike[str]) -> Policy:
+    """Load ``policy.pt`` (a file or its run directory) as a callable ``obs -> action``.
+
+    Example (``policy`` maps observations to actions inside the env's box)::
+
+        policy = load_policy("runs/my_run")
+        action = policy(obs)            # or policy(batch_of_obs)
+    """
+    import torch
+
+    path = Path(path)
+    if path.is_dir():
+        path = path / "policy.pt"
+    if not path.is_file():
+        raise FileNotFoundError(f"no policy checkpoint at {path}")
+    return Policy(torch.load(path, map_location="cpu", weights_only=True))
+
+
+# -- run summaries ----------------------------------------------------------------------------
+def _mean(values: Sequence[float]) -> float | None:
+    return float(np.mean(values)) if len(values) else None
+
+
+def build_summary(
+    *,
+    algo: str,
+    args: Mapping[str, Any],
+    per_episode: Mapping[str, Sequence[Any]],
+    samples_used: int,
+    budget: int,
+    updates: int,
+    trajectories: int,
+    wall_time_s: float,
+    initial_entropy: float | None,
+    entropy_floor: float | None,
+    last_n: int = 10,
+) -> dict[str, Any]:
+    """Assemble the ``summary.json`` dict (format in the module docstring).
+
+    ``per_episode`` must hold the lists named in :data:`EPISODE_KEYS`, all of one length;
+    ``args`` must contain ``env_id``, ``trajectory``, ``seed`` and ``run_name``.
+    """
+    missing = [key for key in EPISODE_KEYS if key not in per_episode]
+    if missing:
+        raise ValueError(f"per_episode lacks {missing}")
+    episodes = len(per_episode["return"])
+    if any(len(per_episode[key]) != episodes for key in EPISODE_KEYS):
+        raise ValueError("per_episode lists must all have one length (one entry per episode)")
+    last_n = max(1, int(last_n))
+    last_returns = [float(r) for r in per_episode["return"][-last_n:]]
+    last_successes = [s for s in per_episode["success"][-last_n:] if s is not None]
+    args_json = json.loads(json.dumps(dict(args), default=str))
+    return {
+        "format": SUMMARY_FORMAT,
+        "algo": algo,
+        "env_id": args_json["env_id"],
+        "trajectory": args_json["trajectory"],
+        "seed": args_json["seed"],
+        "run_name": args_json["run_name"],
+        "episodes": episodes,
+        "samples_used": int(samples_used),
+        "budget": int(budget),
+        "budget_saved": 1.0 - samples_used / budget if budget else 0.0,
+        "updates": int(updates),
+        "trajectories": int(trajectories),
+        "initial_entropy": None if initial_entropy is None else float(initial_entropy),
+        "entropy_floor": None if entropy_floor is None else float(entropy_floor),
+        "last_n": last_n,
+        "mean_return_last": _mean(last_returns),
+        "success_rate_last": (_mean([float(s) for s in last_successes])
+                              if last_successes else None),
+        "sps": samples_used / wall_time_s if wall_time_s > 0 else None,
+        "wall_time_s": float(wall_time_s),
+        "args": args_json,
+        "per_episode": {key: list(per_episode[key]) for key in EPISODE_KEYS},
+    }
+
+
+def summary_line(summary: Mapping[str, Any]) -> str:
+    """The one-line summary the scripts print at the end."""
+    def fmt(value: float | None, spec: str) -> str:
+        return "n/a" if value is None else format(value, spec)
+
+    n = summary["last_n"]
+    return (
+        f"summary: algo={summary['algo']} env={summary['env_id']} "
+        f"trajectory={summary['trajectory']} seed={summary['seed']} "
+        f"episodes={summary['episodes']} samples={summary['samples_used']}/{summary['budget']} "
+        f"budget_saved={summary['budget_saved']:.3f} "
+        f"mean_return(last {n})={fmt(summary['mean_return_last'], '.3f')} "
+        f"success_rate(last {n})={fmt(summary['success_rate_last'], '.2f')} "
+        f"updates={summary['updates']} sps={fmt(summary['sps'], '.0f')}"
+    )
+
+
+def write_summary(run_dir: str | os.PathLike[str], summary: Mapping[str, Any]) -> Path:
+    """Write ``<run_dir>/summary.json``; returns its path."""
+    path = Path(run_dir) / "summary.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(summary, indent=1, allow_nan=False) + "\n")
+    return path
+
+
+def load_summary(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """Read ``summary.json`` (the file or its run directory); checks the format tag."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / "summary.json"
+    summary = json.loads(path.read_text())
+    if summary.get("format") != SUMMARY_FORMAT:
+        raise ValueError(f"{path} is not a {SUMMARY_FORMAT} file: "
+                         f"format={summary.get('format')!r}")
+    return summary

@@ -1,0 +1,57 @@
+"""A small sparse-reward goal-reaching env for the learning tests of ``algos/``.
+
+A point on a line starts at 0; each episode the goal is drawn at ``-distance`` or
+``+distance`` (a seeded coin flip), so the policy must read its observation to succeed.
+Observation ``[goal - x]`` (float32); action ``a`` in ``[-1, 1]`` moves ``x += step * a``.
+The reward is 1 on the step that enters the goal region ``|goal - x| < radius`` (the episode
+then terminates) and 0 otherwise; the registered time limit is 25 steps. Every step's info
+carries ``is_success`` (True only on the reaching step), so the last step of an episode
+tells whether it succeeded. The initial policy of ``algos/`` (a clipped standard Gaussian)
+succeeds in about 15 % of the episodes; moving at full speed towards the goal takes 6 steps.
+
+Registered as ``SparseGoal-v0`` on import; ``gym.make("tests.sparse_goal_env:SparseGoal-v0")``
+imports it (with the repository root on ``sys.path``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+
+class SparseGoalEnv(gym.Env):
+    """Reach a goal on a line from a sparse reward; see the module docstring."""
+
+    metadata: dict[str, Any] = {"render_modes": []}
+
+    def __init__(self, distance: float = 0.6, radius: float = 0.1, step: float = 0.1) -> None:
+        self.distance, self.radius, self.step_size = float(distance), float(radius), float(step)
+        bound = np.float32(2.0 * distance + 1.0)
+        self.observation_space = spaces.Box(-bound, bound, shape=(1,), dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+        self._x = 0.0
+        self._goal = distance
+
+    def _observation(self) -> np.ndarray:
+        return np.array([self._goal - self._x], dtype=np.float32)
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        self._x = 0.0
+        self._goal = self.distance if self.np_random.random() < 0.5 else -self.distance
+        return self._observation(), {}
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        move = float(np.clip(np.asarray(action, dtype=np.float64).reshape(-1)[0], -1.0, 1.0))
+        self._x = float(np.clip(self._x + self.step_size * move,
+                                -2.0 * self.distance, 2.0 * self.distance))
+        reached = abs(self._goal - self._x) < self.radius
+        return self._observation(), float(reached), bool(reached), False, {"is_success": reached}
+
+
+gym.register(id="SparseGoal-v0", entry_point=SparseGoalEnv, max_episode_steps=25)

@@ -1,0 +1,348 @@
+"""The training scripts in ``algos/``: boundaries honoured, outputs written, learning, errors.
+
+Most runs call each script's ``main(Args(...))`` in-process (no interpreter start-up); a few
+real subprocess calls cover the command line: ``--help``, exit status 0, and bad values.
+The env is the sparse-reward goal-reaching line of ``tests/sparse_goal_env.py``.
+"""
+
+from __future__ import annotations
+
+import ast
+import dataclasses
+import importlib.util
+import itertools
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+from functools import cache
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from cce_wrappers.checkpoint import (
+    EPISODE_KEYS,
+    POLICY_FORMAT,
+    SUMMARY_FORMAT,
+    episode_success,
+    load_policy,
+    load_summary,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+ALGOS = ("reinforce", "ppo", "sac")
+ENV_ID = "tests.sparse_goal_env:SparseGoal-v0"
+# Tiny networks and budgets: every run below performs several updates in about a second.
+TINY: dict[str, Any] = {
+    "env_id": ENV_ID, "max_episode_steps": 25, "total_episodes": 4, "hidden_sizes": (16, 16),
+    "k0": 5, "alpha": 50.0, "fixed_length": 10, "progress": False,
+}
+TINY_EXTRA: dict[str, dict[str, Any]] = {"reinforce": {}, "ppo": {}, "sac": {"batch_size": 16}}
+MODES: dict[str, dict[str, Any]] = {
+    "cce": {"trajectory": "cce"},
+    "fixed": {"trajectory": "fixed"},
+    "fixed+ent": {"trajectory": "fixed", "ent_coef": 0.01},
+}
+
+
+@cache
+def algo(name: str) -> ModuleType:
+    """Import ``algos/<name>.py`` as a module (the scripts are not a package)."""
+    spec = importlib.util.spec_from_file_location(f"algos_{name}", ROOT / "algos" / f"{name}.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses resolve annotations through sys.modules
+    spec.loader.exec_module(module)
+    return module
+
+
+def run(name: str, tmp_path: Path, run_name: str = "run", **overrides: Any) -> dict[str, Any]:
+    module = algo(name)
+    kwargs = {**TINY, **TINY_EXTRA[name], "output_dir": str(tmp_path), "run_name": run_name,
+              **overrides}
+    return module.main(module.Args(**kwargs))
+
+
+def expected_boundaries(summary: dict[str, Any]) -> int:
+    """Boundary flags implied by the episodes: ceil(length / K) per episode."""
+    episodes = summary["per_episode"]
+    return sum(math.ceil(length / k) for length, k in
+               zip(episodes["length"], episodes["trajectory_length"], strict=True))
+
+
+def subprocess_env() -> dict[str, str]:
+    return {**os.environ, "PYTHONPATH": str(ROOT)}
+
+
+# -- smoke: every algorithm x {cce, fixed, fixed + max entropy} ------------------------------
+@pytest.mark.parametrize("mode", list(MODES))
+@pytest.mark.parametrize("name", ALGOS)
+def test_tiny_budget_updates_at_every_boundary(name: str, mode: str, tmp_path: Path) -> None:
+    summary = run(name, tmp_path, **MODES[mode])
+    run_dir = tmp_path / "run"
+    assert list(run_dir.glob("events.out.tfevents.*")), "no TensorBoard events written"
+    assert load_summary(run_dir) == json.loads(json.dumps(summary))
+    assert summary["updates"] >= 2
+    # One update per boundary flag: the wrapper's count and the count the episodes imply.
+    assert summary["updates"] == summary["trajectories"] == expected_boundaries(summary)
+    assert summary["samples_used"] == sum(summary["per_episode"]["length"])
+    if mode != "cce":
+        assert set(summary["per_episode"]["trajectory_length"]) == {TINY["fixed_length"]}
+
+
+@pytest.mark.parametrize("name", ALGOS)
+def test_tensorboard_keys(name: str, tmp_path: Path) -> None:
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    run(name, tmp_path)
+    events = EventAccumulator(str(tmp_path / "run"))
+    events.Reload()
+    scalars = set(events.Tags()["scalars"])
+    expected = {"charts/episodic_return", "charts/episodic_length", "charts/SPS",
+                "cce/trajectory_length", "cce/policy_entropy", "cce/samples_used",
+                "cce/budget_saved", "cce/updates", "losses/entropy"}
+    assert expected <= scalars
+    assert any(tag.startswith("losses/") and tag != "losses/entropy" for tag in scalars)
+    assert "hyperparameters/text_summary" in events.Tags()["tensors"]
+
+
+@pytest.mark.parametrize("name", ALGOS)
+def test_cce_length_follows_reported_entropy(name: str, tmp_path: Path) -> None:
+    """K_c of every episode is eq. 5 of the entropy in force (H_0: the first one)."""
+    lr = {"reinforce": 0.05, "ppo": 0.02, "sac": 0.01}[name]
+    summary = run(name, tmp_path, total_episodes=6, learning_rate=lr, alpha=200.0, ent_coef=0.1)
+    episodes = summary["per_episode"]
+    h0, floor = summary["initial_entropy"], summary["entropy_floor"]
+    if name == "sac":  # H_0 is measured at the first boundary: in force from episode 1 on
+        assert episodes["policy_entropy"][0] is None and episodes["trajectory_length"][0] == 5
+        episodes = {key: values[1:] for key, values in episodes.items()}
+    else:  # the initial policy's entropy, reported before the first reset
+        assert episodes["policy_entropy"][0] == h0 and floor == 0.0
+    entropies = episodes["policy_entropy"]
+    assert len(set(entropies)) > 1, "the entropy should change with these learning rates"
+    for h, k in zip(entropies, episodes["trajectory_length"], strict=True):
+        ratio = (h - floor) / (h0 - floor)
+        assert k == max(1, round(200.0 - ratio * (200.0 - TINY["k0"])))
+
+
+# -- PPO bootstrapping and SAC's replay capacity ----------------------------------------------
+def test_ppo_gae_bootstraps_unless_terminated() -> None:
+    gae = algo("ppo").gae
+    rewards, values = np.array([0.0, 1.0]), np.array([0.5, 0.5])
+    cut = gae(rewards, values, next_value=2.0, gamma=0.9, lam=1.0)
+    assert cut[1] == pytest.approx(1.0 + 0.9 * 2.0 - 0.5)
+    assert cut[0] == pytest.approx(0.0 + 0.9 * 0.5 - 0.5 + 0.9 * cut[1])
+    terminated = gae(rewards, values, next_value=0.0, gamma=0.9, lam=1.0)
+    assert terminated[1] == pytest.approx(1.0 - 0.5)
+
+
+def test_ppo_bootstraps_at_cuts_and_truncations(tmp_path: Path, monkeypatch) -> None:
+    module = algo("ppo")
+    next_values: list[float] = []
+    original = module.gae
+
+    def recording_gae(rewards, values, next_value, gamma, lam):  # type: ignore[no-untyped-def]
+        next_values.append(next_value)
+        return original(rewards, values, next_value, gamma, lam)
+
+    monkeypatch.setattr(module, "gae", recording_gae)
+    summary = run("ppo", tmp_path, trajectory="fixed", fixed_length=7, total_episodes=12)
+    # SparseGoal terminates on success only: exactly those trajectories end unbootstrapped.
+    successes = sum(bool(s) for s in summary["per_episode"]["success"])
+    assert len(next_values) == summary["updates"]
+    assert sum(v == 0.0 for v in next_values) == successes
+    assert len(next_values) > successes  # cuts at K = 7 and truncations at T = 25 bootstrap
+
+
+def test_sac_replay_capacity_follows_trajectory_length(tmp_path: Path) -> None:
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    run("sac", tmp_path, trajectory="fixed", fixed_length=6, buffer_trajectories=2,
+        total_episodes=3)
+    events = EventAccumulator(str(tmp_path / "run"))
+    events.Reload()
+    sizes = [int(event.value) for event in events.Scalars("cce/replay_size")]
+    assert max(sizes) == 12 and sizes[0] == 6  # two trajectories of K = 6 at most
+
+
+# -- checkpoints and the summary format ------------------------------------------------------
+@pytest.mark.parametrize("name", ALGOS)
+def test_saved_policy_loads_without_the_script(name: str, tmp_path: Path) -> None:
+    extra = {"normalize_obs": True} if name == "ppo" else {}
+    run(name, tmp_path, save_model=True, **extra)
+    run_dir = tmp_path / "run"
+    args = json.loads((run_dir / "args.json").read_text())
+    assert args["env_id"] == ENV_ID and args["run_name"] == "run"
+    policy = load_policy(run_dir)
+    assert policy.meta["format"] == POLICY_FORMAT and policy.algo == name
+    assert policy.args == args
+    env = gym.make(ENV_ID)
+    obs, _ = env.reset(seed=0)
+    action = policy(obs)
+    assert action.shape == env.action_space.shape and action.dtype == np.float32
+    assert env.action_space.contains(action)
+    batch = np.stack([obs, -obs, 10 * obs])
+    actions = policy(batch)
+    assert actions.shape == (3, 1) and np.array_equal(actions[0], action)
+    assert np.all(np.abs(actions) <= 1.0)
+    assert np.array_equal(policy(batch), actions)  # deterministic
+    with pytest.raises(ValueError, match="shape"):
+        policy(np.zeros(3))
+
+
+def test_summary_format(tmp_path: Path) -> None:
+    summary = run("reinforce", tmp_path, total_episodes=5, max_episode_steps=None)
+    assert summary["args"]["max_episode_steps"] == 25  # T defaults to the registered limit
+    assert summary["format"] == SUMMARY_FORMAT
+    assert set(summary["per_episode"]) == set(EPISODE_KEYS)
+    assert all(len(values) == 5 for values in summary["per_episode"].values())
+    assert summary["budget"] == 5 * 25
+    assert summary["budget_saved"] == pytest.approx(1 - summary["samples_used"] / 125)
+    samples = summary["per_episode"]["samples_used"]
+    assert samples == list(np.cumsum(summary["per_episode"]["length"]))
+    successes = summary["per_episode"]["success"][-summary["last_n"]:]
+    assert summary["success_rate_last"] == pytest.approx(np.mean(successes))
+    assert summary["args"]["seed"] == summary["seed"] == 1
+
+
+def test_episode_success_reads_every_convention() -> None:
+    assert episode_success({"navigation": {"success": np.bool_(True)}}) is True
+    assert episode_success({"is_success": False}) is False
+    assert episode_success({"success": 1.0}) is True
+    assert episode_success({"episode": {}}) is None
+
+
+# -- determinism -----------------------------------------------------------------------------
+@pytest.mark.parametrize("name", ALGOS)
+def test_same_seed_same_returns(name: str, tmp_path: Path) -> None:
+    settings = {"total_episodes": 12, "learning_rate": 0.01}
+    first = run(name, tmp_path, run_name="a", **settings)["per_episode"]
+    second = run(name, tmp_path, run_name="b", **settings)["per_episode"]
+    other = run(name, tmp_path, run_name="c", seed=2, **settings)["per_episode"]
+    assert any(first["success"]), "no episode reached the goal: the check would be weak"
+    assert first["return"] == second["return"] and first["length"] == second["length"]
+    assert first["policy_entropy"] == second["policy_entropy"]
+    assert (first["length"], first["policy_entropy"]) != (other["length"],
+                                                         other["policy_entropy"])
+
+
+# -- errors ----------------------------------------------------------------------------------
+BAD_VALUES = {
+    "unknown env": ({"env_id": "NoSuchEnv-v0"}, r"unknown --env-id 'NoSuchEnv-v0'"),
+    "k0 > alpha": ({"k0": 60, "alpha": 50.0}, r"--k0 \(60\) must be <= --alpha \(50.0\)"),
+    "negative lr": ({"learning_rate": -1e-3}, r"--learning-rate must be > 0, got -0.001"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_VALUES))
+@pytest.mark.parametrize("name", ALGOS)
+def test_bad_values_raise_before_training(name: str, case: str, tmp_path: Path) -> None:
+    overrides, message = BAD_VALUES[case]
+    with pytest.raises(algo(name).ArgsError, match=message):
+        run(name, tmp_path, **overrides)
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize(
+    ("name", "flags", "message"),
+    [
+        ("reinforce", ["--env-id", "NoSuchEnv-v0"], "unknown --env-id 'NoSuchEnv-v0'"),
+        ("ppo", ["--k0", "400", "--alpha", "300"], "--k0 (400) must be <= --alpha (300.0)"),
+        ("sac", ["--learning-rate", "-0.1"], "--learning-rate must be > 0, got -0.1"),
+    ],
+)
+def test_cli_bad_values_exit_non_zero(name: str, flags: list[str], message: str,
+                                      tmp_path: Path) -> None:
+    result = subprocess.run(
+        [sys.executable, str(ROOT / "algos" / f"{name}.py"), *flags, "--output-dir",
+         str(tmp_path)], capture_output=True, text=True, env=subprocess_env(), timeout=120,
+    )
+    assert result.returncode == 2
+    assert f"{name}.py: error: {message}" in result.stderr
+    assert "Traceback" not in result.stderr
+    assert not any(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("name", ALGOS)
+def test_cli_runs_and_prints_summary(name: str, tmp_path: Path) -> None:
+    flags = ["--env-id", ENV_ID, "--max-episode-steps", "25", "--total-episodes", "3",
+             "--k0", "5", "--alpha", "50", "--hidden-sizes", "16", "16", "--output-dir",
+             str(tmp_path), "--run-name", "cli", "--save-model"]
+    result = subprocess.run([sys.executable, str(ROOT / "algos" / f"{name}.py"), *flags],
+                            capture_output=True, text=True, env=subprocess_env(), timeout=120)
+    assert result.returncode == 0, result.stderr
+    last_line = result.stdout.strip().splitlines()[-1]
+    assert last_line.startswith(f"summary: algo={name} ") and "budget_saved=" in last_line
+    assert {"summary.json", "policy.pt", "args.json"} <= {p.name for p in
+                                                          (tmp_path / "cli").iterdir()}
+
+
+def field_docstrings(path: Path) -> dict[str, str]:
+    """The docstring under each field of ``Args`` in a script, read with ``ast``."""
+    tree = ast.parse(path.read_text())
+    (args_class,) = [node for node in tree.body
+                     if isinstance(node, ast.ClassDef) and node.name == "Args"]
+    docs: dict[str, str] = {}
+    for field, doc in itertools.pairwise(args_class.body):
+        if (isinstance(field, ast.AnnAssign) and isinstance(field.target, ast.Name)
+                and isinstance(doc, ast.Expr) and isinstance(doc.value, ast.Constant)):
+            docs[field.target.id] = " ".join(str(doc.value.value).split())
+    return docs
+
+
+@pytest.mark.parametrize("name", ALGOS)
+def test_help_documents_every_flag(name: str) -> None:
+    script = ROOT / "algos" / f"{name}.py"
+    result = subprocess.run([sys.executable, str(script), "--help"], capture_output=True,
+                            text=True, timeout=120, env={**subprocess_env(), "COLUMNS": "200"})
+    assert result.returncode == 0, result.stderr
+    text = " ".join(result.stdout.replace("│", " ").split())
+    docs = field_docstrings(script)
+    for field in dataclasses.fields(algo(name).Args):
+        assert f"--{field.name.replace('_', '-')}" in text
+        assert field.name in docs, f"Args.{field.name} has no docstring"
+        assert " ".join(docs[field.name].split()[:4]) in text, field.name
+    for flag in ("--env-id", "--seed", "--trajectory", "--k0", "--alpha", "--fixed-length",
+                 "--ent-coef", "--total-episodes", "--max-episode-steps", "--learning-rate",
+                 "--hidden-sizes", "--save-model", "--torch-deterministic"):
+        assert flag in text
+
+
+# -- learning on the sparse-reward goal env ---------------------------------------------------
+# Seeded settings found to learn on seeds 1-3 (the test runs seed 1); CCE in every case.
+LEARNING: dict[str, dict[str, Any]] = {
+    "reinforce": {"learning_rate": 3e-3, "total_episodes": 300, "k0": 25, "alpha": 250.0,
+                  "estimator": "reward-to-go"},
+    "ppo": {"learning_rate": 3e-3, "total_episodes": 300, "k0": 25, "alpha": 250.0,
+            "num_minibatches": 1, "update_epochs": 4, "activation": "tanh"},
+    "sac": {"learning_rate": 1e-3, "total_episodes": 200, "k0": 20, "alpha": 200.0,
+            "batch_size": 64},
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ALGOS)
+def test_learns_sparse_goal_reaching(name: str, tmp_path: Path) -> None:
+    start = time.perf_counter()
+    summary = run(name, tmp_path, hidden_sizes=(64, 64), summary_window=50, save_model=True,
+                  **LEARNING[name])
+    elapsed = time.perf_counter() - start
+    assert elapsed < 60, f"{name} took {elapsed:.0f} s"
+    assert summary["success_rate_last"] >= 0.8, summary["success_rate_last"]
+    # The saved deterministic policy succeeds too, on fresh seeded episodes.
+    policy = load_policy(tmp_path / "run")
+    env = gym.make(ENV_ID)
+    successes = 0
+    for seed in range(100):
+        obs, _ = env.reset(seed=1000 + seed)
+        terminated = truncated = False
+        while not (terminated or truncated):
+            obs, _, terminated, truncated, info = env.step(policy(obs))
+        successes += bool(info["is_success"])
+    assert successes >= 80
