@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import warnings
 from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,6 +29,7 @@ from rliable import metrics
 
 ROOT = Path(__file__).resolve().parent.parent
 BOOTSTRAP_REPS = 2000
+
 METHOD_ORDER = ["ego-graph", "fixed-300-maxent", "fixed-200", "fixed-300",
                 "fixed-100", "fixed-280", "fixed-280-maxent", "cce"]
 METHOD_LABEL = {"ego-graph": "Ego-graph (planner)", "fixed-300-maxent": "fixed 300 + max entropy",
@@ -98,6 +100,19 @@ def load_runs(runs_dir: Path) -> list[RunRecord]:
 
 
 # -- statistics -------------------------------------------------------------------------
+def interval_estimates(scores: np.ndarray, aggregate, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """rliable's stratified bootstrap of ``aggregate`` over ``scores`` (runs x tasks x ...):
+    the point estimate and the (2, ...) 95 % interval."""
+    with warnings.catch_warnings():
+        # rliable 1.2 hands arch a RandomState through a deprecated argument; same result.
+        warnings.filterwarnings("ignore", message="random_state is deprecated",
+                                category=FutureWarning)
+        point, interval = rly.get_interval_estimates(
+            {"x": scores}, aggregate, reps=BOOTSTRAP_REPS,
+            random_state=np.random.RandomState(seed))
+    return point["x"], interval["x"]
+
+
 def iqm_with_ci(values: list[float], seed: int = 0) -> tuple[float, float, float, int]:
     """IQM over runs and its 95 % stratified-bootstrap CI (one task); NaNs dropped."""
     scores = np.asarray([v for v in values if not math.isnan(v)], dtype=float)
@@ -105,11 +120,9 @@ def iqm_with_ci(values: list[float], seed: int = 0) -> tuple[float, float, float
         return math.nan, math.nan, math.nan, 0
     if scores.size == 1:
         return float(scores[0]), float(scores[0]), float(scores[0]), 1
-    point, interval = rly.get_interval_estimates(
-        {"x": scores[:, None]}, lambda x: np.array([metrics.aggregate_iqm(x)]),
-        reps=BOOTSTRAP_REPS, random_state=np.random.RandomState(seed))
-    return float(point["x"][0]), float(interval["x"][0, 0]), float(interval["x"][1, 0]), \
-        int(scores.size)
+    point, interval = interval_estimates(
+        scores[:, None], lambda x: np.array([metrics.aggregate_iqm(x)]), seed)
+    return float(point[0]), float(interval[0, 0]), float(interval[1, 0]), int(scores.size)
 
 
 def mean_curve_with_band(curves: list[np.ndarray], seed: int = 0
@@ -119,10 +132,9 @@ def mean_curve_with_band(curves: list[np.ndarray], seed: int = 0
     matrix = np.stack([c[:length] for c in curves])  # (runs, episodes)
     if len(curves) == 1:
         return matrix[0], matrix[0], matrix[0]
-    point, interval = rly.get_interval_estimates(
-        {"x": matrix[:, None, :]}, lambda x: np.mean(x, axis=0)[0],
-        reps=BOOTSTRAP_REPS, random_state=np.random.RandomState(seed))
-    return point["x"], interval["x"][0], interval["x"][1]
+    point, interval = interval_estimates(matrix[:, None, :], lambda x: np.mean(x, axis=0)[0],
+                                         seed)
+    return point, interval[0], interval[1]
 
 
 METRICS = [  # (key in eval.json's metrics, header, scale, decimals)

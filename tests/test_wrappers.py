@@ -291,6 +291,9 @@ def test_the_unwrapped_env_and_the_spaces_are_untouched():
     assert env.action_space == base.action_space
 
 
+# check_env advises checking the unwrapped env (here the wrapper is the point) and comments
+# on the classic envs' own spaces; its failures are assertions, which still fail the test.
+@pytest.mark.filterwarnings("ignore::UserWarning")
 @pytest.mark.parametrize("env_id", ["Pendulum-v1", "MountainCarContinuous-v0", "CartPole-v1",
                                     "ScheduledEpisode-v0"])
 @pytest.mark.parametrize("reported", [False, True])
