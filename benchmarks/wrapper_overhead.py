@@ -3,15 +3,15 @@ RecordEpisodeStatistics, on a do-nothing env, measured interleaved in one run.
 
     python benchmarks/wrapper_overhead.py [--steps 20000] [--rounds 15]
 
-Each round times every stack for ``--steps`` steps in turn; a stack's cost is its median
-over rounds minus the bare env's median (so the do-nothing env's own cost cancels).
+Each round times every stack for ``--steps`` steps in turn; a stack's cost is its fastest
+round minus the bare env's fastest (so the do-nothing env's own cost cancels). The minimum,
+as ``timeit`` advises, because other processes only ever add time on a shared machine.
 Target: our wrappers cost no more than RecordEpisodeStatistics.
 """
 
 from __future__ import annotations
 
 import argparse
-import statistics
 import time
 from collections.abc import Callable
 
@@ -75,14 +75,14 @@ def main() -> None:
     for _ in range(args.rounds):
         for name, env in envs.items():
             samples[name].append(time_steps(env, args.steps, action))
-    median = {name: statistics.median(values) for name, values in samples.items()}
-    bare = median["bare env"]
+    fastest = {name: min(values) for name, values in samples.items()}
+    bare = fastest["bare env"]
     print(f"{'stack':<34}{'us/step':>10}{'overhead us':>14}")
-    for name, seconds in median.items():
+    for name, seconds in fastest.items():
         print(f"{name:<34}{seconds * 1e6:>10.3f}{(seconds - bare) * 1e6:>14.3f}")
-    reference = median["RecordEpisodeStatistics"] - bare
+    reference = fastest["RecordEpisodeStatistics"] - bare
     for name in ("FixedTrajectoryLength", "ConfidenceControlledExploration"):
-        ratio = (median[name] - bare) / reference
+        ratio = (fastest[name] - bare) / reference
         print(f"ratio {name} / RecordEpisodeStatistics overhead: {ratio:.2f} "
               f"({'meets' if ratio <= 1.0 else 'misses'} the <= 1.0 target)")
 
