@@ -67,6 +67,7 @@ class RunRecord:
     returns: np.ndarray = field(default_factory=lambda: np.zeros(0))
     trajectory_lengths: np.ndarray = field(default_factory=lambda: np.zeros(0))
     entropies: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    successes: np.ndarray = field(default_factory=lambda: np.zeros(0))
     budget_saved: float = math.nan
     evaluation: dict | None = None
 
@@ -79,6 +80,8 @@ def load_training(record: RunRecord, summary: dict) -> None:
     record.trajectory_lengths = np.asarray(episodes["trajectory_length"], dtype=float)
     record.entropies = np.asarray(
         [math.nan if h is None else h for h in episodes["policy_entropy"]], dtype=float)
+    record.successes = np.asarray(
+        [math.nan if ok is None else float(ok) for ok in episodes["success"]], dtype=float)
     record.budget_saved = float(summary["budget_saved"])
 
 
@@ -154,8 +157,13 @@ def fmt(estimate: tuple[float, float, float, int], decimals: int) -> str:
     return text if n >= 2 else f"{point:.{decimals}f} (n={n})"
 
 
+def method_rank(method: str) -> int:
+    """Position of a method in tables and legends (unknown methods last)."""
+    return METHOD_ORDER.index(method) if method in METHOD_ORDER else len(METHOD_ORDER)
+
+
 def ordered(methods: set[str]) -> list[str]:
-    return sorted(methods, key=lambda m: METHOD_ORDER.index(m) if m in METHOD_ORDER else 99)
+    return sorted(methods, key=method_rank)
 
 
 def navigation_table(records: list[RunRecord]) -> tuple[str, dict]:
@@ -193,6 +201,29 @@ def navigation_table(records: list[RunRecord]) -> tuple[str, dict]:
                              f"{METHOD_LABEL.get(method, method)} | {len(runs)} | "
                              f"{metric_text} | {budget} | {paper_text} |")
     return "\n".join(lines), estimates
+
+
+def training_table(records: list[RunRecord], group: str) -> str:
+    """Per cell: final return, share of training episodes that succeeded, K_c first -> last."""
+    cells: dict[tuple[str, str, str], list[RunRecord]] = defaultdict(list)
+    for record in records:
+        if record.group == group and record.returns.size:
+            cells[(record.algo, record.terrain, record.method)].append(record)
+    lines = ["| algorithm | env | method | seeds | episodes | return, last 10 episodes | "
+             "training episodes that succeeded % | K_c first -> last (mean) |",
+             "|" + "---|" * 8]
+    for algo, terrain, method in sorted(cells, key=lambda k: (k[1], k[0], method_rank(k[2]))):
+        runs = cells[(algo, terrain, method)]
+        final = iqm_with_ci([float(np.mean(r.returns[-10:])) for r in runs])
+        success = [float(np.nanmean(r.successes)) for r in runs
+                   if r.successes.size and not np.isnan(r.successes).all()]
+        success_text = f"{100 * np.mean(success):.1f}" if success else "n/a"
+        first = np.mean([r.trajectory_lengths[0] for r in runs])
+        last = np.mean([r.trajectory_lengths[-1] for r in runs])
+        lines.append(f"| {algo} | {terrain} | {METHOD_LABEL.get(method, method)} | {len(runs)} | "
+                     f"{len(runs[0].returns)} | {fmt(final, 1)} | {success_text} | "
+                     f"{first:.0f} -> {last:.0f} |")
+    return "\n".join(lines)
 
 
 def verdict(cce: tuple, baseline: tuple, higher_is_better: bool) -> str:
@@ -276,7 +307,7 @@ def plot_budget_saved(estimates: dict, path: Path) -> bool:
     figure, axes = plt.subplots(1, len(groups), figsize=(4.5 * len(groups), 3.4), squeeze=False)
     for axis, (algo, terrain) in zip(axes[0], groups, strict=True):
         cells = [(m, est) for (a, t, m), est in rows if (a, t) == (algo, terrain)]
-        cells.sort(key=lambda c: METHOD_ORDER.index(c[0]) if c[0] in METHOD_ORDER else 99)
+        cells.sort(key=lambda c: method_rank(c[0]))
         x = np.arange(len(cells))
         points = np.array([est[0] for _, est in cells])
         errors = np.array([[est[0] - est[1] for _, est in cells],
@@ -335,17 +366,34 @@ def plot_test_paths(records: list[RunRecord], terrain: str, path: Path) -> bool:
 # -- the page ---------------------------------------------------------------------------
 DEVIATIONS = """\
 - **Simulator.** PyBullet with the Clearpath Husky URDF from `pybullet_data` on procedural
-  heightfields, not the authors' Unity world; absolute numbers are not comparable, the
-  comparison between methods is what is replicated.
+  heightfields (2 m hills plus steep 1.5-2 m rocks, relief capped at 4 m), not the authors'
+  Unity world; absolute numbers are not comparable, the comparison between methods is what
+  is replicated. Ground friction 1.0 (Bullet's 0.5 lets the robot stall on rocks).
+- **Reward as written favours stopping short.** With the paper's reward, success ends the
+  episode while the half-way peak of `r_dist` plus `r_head` pays about 2 per step: scripted
+  policies score about 230 driving to the goal, 415 turning to face it, 790 driving half-way
+  and stopping (3 episodes each). We kept the reward exactly; this is the main reason learned
+  policies rarely reach the goal in our runs.
 - **Entropy sign.** The paper's eq. 4 writes the Gaussian entropy with a leading minus; we
   use the differential entropy `0.5 log((2 pi e)^N det Sigma)` (positive for a wide policy),
   so that K grows as the policy becomes confident, as the paper intends.
 - **Heading observation.** The paper's `zeta_goal` is unsigned in [0, pi]; a memoryless
   policy cannot tell left from right with it, so we use the signed heading error in
   [-pi, pi].
+- **Estimator.** REINFORCE uses the paper's eq. 2 (immediate reward, EMA reward baseline,
+  `1/(K-1)`), chosen over reward-to-go by measurement on the Husky (README).
 - **Max-entropy coefficient.** Not given in the paper; we use 0.01.
-- **PointMaze episodes.** Not given in the paper; the profile's episode counts are stated
-  in the PointMaze section.
+- **SAC buffer.** "Adaptively change the size of the replay buffer" is implemented as a
+  capacity of `--buffer-trajectories` x K_c (resized when K_c changes); SAC is in the `full`
+  profile only.
+- **Test protocol.** 100 trials per run with goals exactly 10 m away; on uneven terrain every
+  trial is on its own held-out terrain (seeds 10000-10999; training draws from 0-9999, one
+  terrain per training run, a new start and goal every episode). Deterministic policy mean.
+- **Metrics.** PL is the 3-D distance driven over successful trials; EC is the Euclidean norm
+  of the chassis' height changes between consecutive 0.1 s control steps (m), averaged over
+  all trials; a flip is a tilt beyond 75 deg.
+- **PointMaze episodes.** Not given in the paper; the profile runs 100 episodes on Medium and
+  30 on Large (T 2000 / 10000).
 """
 
 
@@ -413,6 +461,8 @@ def write_page(profile: str, records: list[RunRecord], output: Path, figures: Pa
         "",
         "## Training",
         "",
+        training_table(records, "husky"),
+        "",
         figure_line("learning_curves", "learning_curves.png",
                     "Learning curves: episodic return, mean over seeds, 95 % bootstrap band"),
         figure_line("budget_saved", "budget_saved.png",
@@ -430,7 +480,8 @@ def write_page(profile: str, records: list[RunRecord], output: Path, figures: Pa
     ]
     if pointmaze_lines:
         page += ["| maze | method | seeds | episodes | mean return of the last 10 episodes | "
-                 "budget saved % |", "|---|---|---|---|---|---|", *pointmaze_lines, ""]
+                 "budget saved % |", "|---|---|---|---|---|---|", *pointmaze_lines, "",
+                 training_table(records, "pointmaze"), ""]
     page += [figure_line("pointmaze", "pointmaze_learning_curves.png",
                          "PointMaze learning curves (REINFORCE)"),
              "## Deviations from the paper", "", DEVIATIONS + extra_deviations]

@@ -87,6 +87,8 @@ def test_page_has_the_table_with_cis_and_the_papers_numbers(synthetic_results):
                    if line.startswith("| reinforce | HuskyEven | CCE"))
     assert "[" in cce_row and "]" in cce_row  # IQM [95 % CI]
     assert "Grid wall time: 2.0 min" in page
+    assert "| reinforce | HuskyEven | CCE | 4 | 12 |" in page  # the training table
+    assert "180 -> 300 |" in page  # CCE's K_c, first and last episode
 
 
 def test_verdicts_follow_the_intervals(synthetic_results):
