@@ -203,6 +203,26 @@ def navigation_table(records: list[RunRecord]) -> tuple[str, dict]:
     return "\n".join(lines), estimates
 
 
+def pointmaze_verdicts(records: list[RunRecord]) -> list[str]:
+    """The paper's PointMaze claims: CCE learns better on Medium, no gain on Large."""
+    lines = []
+    for maze, claim in (("PointMazeMedium", "CCE reaches a higher return (paper: yes)"),
+                        ("PointMazeLarge", "no gain from CCE (paper: comparable)")):
+        runs = [r for r in records if r.group == "pointmaze" and r.terrain == maze]
+        final = {m: iqm_with_ci([float(np.mean(r.returns[-10:])) for r in runs if r.method == m])
+                 for m in {r.method for r in runs}}
+        if "cce" not in final or len(final) < 2:
+            continue
+        best = max((m for m in final if m != "cce"), key=lambda m: final[m][0])
+        result = verdict(final["cce"], final[best], higher_is_better=True)
+        if maze == "PointMazeLarge":
+            result = ("consistent with the paper's non-result" if result.startswith("not")
+                      else f"differs from the paper's non-result: {result}")
+        lines.append(f"- **{maze}: {claim}**, return of the last 10 episodes vs the best "
+                     f"baseline ({METHOD_LABEL.get(best, best)}): {result}.")
+    return lines
+
+
 def training_table(records: list[RunRecord], group: str) -> str:
     """Per cell: final return, share of training episodes that succeeded, K_c first -> last."""
     cells: dict[tuple[str, str, str], list[RunRecord]] = defaultdict(list)
@@ -236,6 +256,8 @@ def verdict(cce: tuple, baseline: tuple, higher_is_better: bool) -> str:
         return "holds (the 95 % CIs do not overlap)"
     if worse:
         return "contradicted (CCE is worse; the 95 % CIs do not overlap)"
+    if cce[0] == baseline[0]:
+        return "not supported: CCE and the baseline have the same IQM"
     leaning = (cce[0] > baseline[0]) == higher_is_better
     return ("not resolved: the CIs overlap; the IQM points "
             f"{'favour' if leaning else 'go against'} CCE")
@@ -458,6 +480,7 @@ def write_page(profile: str, records: list[RunRecord], output: Path, figures: Pa
         "## Verdict per claim",
         "",
         *claim_verdicts(estimates),
+        *pointmaze_verdicts(records),
         "",
         "## Training",
         "",

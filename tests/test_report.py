@@ -97,6 +97,18 @@ def test_verdicts_follow_the_intervals(synthetic_results):
            "holds" in page
     assert "**reinforce, HuskyUneven: lower elevation cost**" in page
     assert "**reinforce, HuskyEven: lower elevation cost**" not in page  # flat: no EC claim
+    assert "**PointMazeMedium: CCE reaches a higher return (paper: yes)**" in page
+
+
+def test_verdict_wording_for_ties_overlaps_and_separations():
+    assert report.verdict((0.0, 0.0, 0.0, 5), (0.0, 0.0, 0.0, 5), True).startswith(
+        "not supported: CCE and the baseline have the same IQM")
+    assert report.verdict((0.6, 0.5, 0.7, 5), (0.4, 0.3, 0.55, 5), True).startswith(
+        "not resolved: the CIs overlap; the IQM points favour CCE")
+    assert report.verdict((10.0, 9.0, 11.0, 5), (14.0, 13.0, 15.0, 5), False).startswith(
+        "holds")
+    assert report.verdict((0.2, 0.1, 0.3, 5), (0.8, 0.7, 0.9, 5), True).startswith(
+        "contradicted")
 
 
 @pytest.mark.parametrize("figure", ["learning_curves.png", "budget_saved.png",
