@@ -94,12 +94,20 @@ class Profile:
     pointmaze_seeds: int = 5
     pointmaze_episodes: dict[str, int] | None = None
     ego_graph: bool = True
+    methods: tuple[str, ...] = tuple(HUSKY_METHODS)  # Husky trajectory methods to run
+    learning_rate: str | None = None  # overrides the paper's per-algorithm learning rate
 
 
 PROFILES: dict[str, Profile] = {
     # Two runs end to end in seconds: the grid runner's own test.
     "micro": Profile(algos=("reinforce",), husky_envs=("cce/HuskyEven-v0",), seeds=1,
-                     test_episodes=2, husky_episodes=2, ego_graph=False),
+                     test_episodes=2, husky_episodes=2, ego_graph=False,
+                     methods=("fixed-300", "cce")),
+    # Does the schedule matter once the entropy moves? At the paper's lr 1e-4 it hardly
+    # does (K_c stays near k0); lr 1e-3 lets it.
+    "diagnostic": Profile(algos=("reinforce",), husky_envs=("cce/HuskyEven-v0",), seeds=5,
+                          test_episodes=100, ego_graph=False, methods=("fixed-300", "cce"),
+                          learning_rate="1e-3"),
     "quick": Profile(algos=("reinforce",),
                      husky_envs=("cce/HuskyEven-v0", "cce/HuskyUneven-v0"), seeds=5,
                      test_episodes=100,
@@ -127,17 +135,17 @@ def build_runs(profile_name: str, results: Path = RESULTS) -> list[Run]:
     runs_root = results / profile_name / "runs"
     python = sys.executable
     runs = []
-    husky_methods = HUSKY_METHODS if profile_name != "micro" else {
-        key: HUSKY_METHODS[key] for key in ("fixed-300", "cce")}
     for algo in profile.algos:
+        learning_rate = profile.learning_rate or HUSKY_LEARNING_RATE[algo]
         for env_id in profile.husky_envs:
-            for method, flags in husky_methods.items():
+            for method in profile.methods:
+                flags = HUSKY_METHODS[method]
                 for seed in range(profile.seeds):
                     name = f"{algo}__{short_env(env_id)}__{method}__s{seed}"
                     folder = runs_root / name
                     train = [python, str(ROOT / "algos" / f"{algo}.py"), "--env-id", env_id,
                              "--seed", str(seed), "--total-episodes", str(profile.husky_episodes),
-                             "--learning-rate", HUSKY_LEARNING_RATE[algo], "--save-model",
+                             "--learning-rate", learning_rate, "--save-model",
                              "--output-dir", str(runs_root), "--run-name", name,
                              "--no-progress", *flags]
                     if method == "cce":

@@ -78,6 +78,10 @@ def test_profiles_hold_the_papers_grid():
     assert train[train.index("--total-episodes") + 1] == "150"
     assert len([r for r in quick if r.group == "pointmaze"]) == 2 * 4 * 5
     assert len([r for r in quick if r.algo == "ego-graph"]) == 2 * 5
+    diagnostic = reproduce.build_runs("diagnostic", Path("/tmp/unused"))
+    assert {r.method for r in diagnostic} == {"fixed-300", "cce"}
+    assert all(r.commands[0][r.commands[0].index("--learning-rate") + 1] == "1e-3"
+               for r in diagnostic)
     full = reproduce.build_runs("full", Path("/tmp/unused"))
     assert {r.algo for r in full if r.group == "husky"} == {"reinforce", "ppo", "sac",
                                                             "ego-graph"}
