@@ -182,14 +182,18 @@ def navigation_table(records: list[RunRecord]) -> tuple[str, dict]:
             methods = {key[2] for key in cells if key[1] == terrain and key[0] in (algo, "")}
             for method in ordered(methods):
                 runs = cells.get((algo, terrain, method)) or cells.get(("", terrain, method))
-                if not runs:
+                # The planner is not trained: one row, whatever the number of algorithms.
+                if not runs or (method == "ego-graph" and ("", terrain, method) in estimates):
                     continue
                 row = {}
                 for key, _, scale, _ in METRICS:
-                    row[key] = iqm_with_ci([scale * r.evaluation["metrics"][key]
-                                            for r in runs if r.evaluation is not None])
+                    # None: undefined for this run (PL when no trial succeeded).
+                    row[key] = iqm_with_ci([
+                        math.nan if r.evaluation["metrics"][key] is None
+                        else scale * r.evaluation["metrics"][key]
+                        for r in runs if r.evaluation is not None])
                 row["budget_saved"] = iqm_with_ci([100.0 * r.budget_saved for r in runs])
-                estimates[(algo, terrain, method)] = row
+                estimates[("" if method == "ego-graph" else algo, terrain, method)] = row
                 paper = PAPER_TABLE.get((terrain, method)) if algo == "reinforce" else None
                 paper_text = " / ".join("-" if v is None else str(v) for v in paper) \
                     if paper else ""
@@ -264,6 +268,7 @@ def verdict(cce: tuple, baseline: tuple, higher_is_better: bool) -> str:
 
 
 def claim_verdicts(estimates: dict) -> list[str]:
+    """CCE against the best trajectory-length baseline per claim, and against Ego-graph."""
     lines = []
     claims = [("success_rate", True, "higher success rate"),
               ("path_length", False, "shorter paths"),
@@ -276,15 +281,17 @@ def claim_verdicts(estimates: dict) -> list[str]:
             if key == "elevation_cost" and "Uneven" not in terrain:
                 continue
             baselines = {m: r[key] for (a, t, m), r in estimates.items()
-                         if t == terrain and a in (algo, "") and m != "cce"
-                         and not math.isnan(r[key][0])
-                         and not (key == "budget_saved" and m == "ego-graph")}
-            if not baselines:
-                continue
-            best = (max if higher else min)(baselines, key=lambda m: baselines[m][0])
-            lines.append(f"- **{algo}, {terrain}: {claim}** vs the best baseline "
-                         f"({METHOD_LABEL.get(best, best)}): "
-                         f"{verdict(row[key], baselines[best], higher)}.")
+                         if t == terrain and a == algo and m != "cce"
+                         and not math.isnan(r[key][0])}
+            if baselines:
+                best = (max if higher else min)(baselines, key=lambda m: baselines[m][0])
+                lines.append(f"- **{algo}, {terrain}: {claim}** vs the best trajectory-length "
+                             f"baseline ({METHOD_LABEL.get(best, best)}): "
+                             f"{verdict(row[key], baselines[best], higher)}.")
+            planner = estimates.get(("", terrain, "ego-graph"))
+            if planner is not None and key != "budget_saved" and "Uneven" in terrain:
+                lines.append(f"- **{algo}, {terrain}: {claim}** vs the Ego-graph planner: "
+                             f"{verdict(row[key], planner[key], higher)}.")
     return lines
 
 

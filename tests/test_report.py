@@ -46,7 +46,10 @@ def write_run(runs: Path, group: str, algo: str, env_id: str, method: str, seed:
                                 np.zeros(30)]).tolist()
         success = SUCCESS[method] + rng.normal(0, 0.02)
         (folder / "eval.json").write_text(json.dumps({
-            "metrics": {"success_rate": success, "path_length": 12.0 + 10 * (1 - success),
+            "metrics": {"success_rate": success,
+                        # A run without a successful trial has no path length.
+                        "path_length": None if method == "fixed-200" and seed == 0
+                        else 12.0 + 10 * (1 - success),
                         "elevation_cost": 0.5 + (1 - success), "flip_rate": 1 - success},
             "episodes": [{"path": path, "start": [0.0, 0.0, 0.0], "goal": [7.0, 7.0],
                           "terrain_seed": TEST_TERRAIN_SEEDS[0] if "Uneven" in env_id
@@ -87,14 +90,20 @@ def test_page_has_the_table_with_cis_and_the_papers_numbers(synthetic_results):
                    if line.startswith("| reinforce | HuskyEven | CCE"))
     assert "[" in cce_row and "]" in cce_row  # IQM [95 % CI]
     assert "Grid wall time: 2.0 min" in page
+    fixed_200 = next(line for line in page.splitlines()
+                     if line.startswith("| reinforce | HuskyEven | fixed 200"))
+    assert "| 4 |" in fixed_200 and "(n=3)" not in fixed_200  # PL from the 3 runs that have it
     assert "| reinforce | HuskyEven | CCE | 4 | 12 |" in page  # the training table
     assert "180 -> 300 |" in page  # CCE's K_c, first and last episode
 
 
 def test_verdicts_follow_the_intervals(synthetic_results):
     page = (synthetic_results / "results.md").read_text()
-    assert "**reinforce, HuskyEven: higher success rate** vs the best baseline (fixed 300): " \
+    assert "**reinforce, HuskyEven: higher success rate** vs the best trajectory-length " \
+           "baseline (fixed 300): holds" in page
+    assert "**reinforce, HuskyUneven: higher success rate** vs the Ego-graph planner: " \
            "holds" in page
+    assert "HuskyEven: higher success rate** vs the Ego-graph" not in page
     assert "**reinforce, HuskyUneven: lower elevation cost**" in page
     assert "**reinforce, HuskyEven: lower elevation cost**" not in page  # flat: no EC claim
     assert "**PointMazeMedium: CCE reaches a higher return (paper: yes)**" in page
