@@ -280,6 +280,11 @@ def claim_verdicts(estimates: dict) -> list[str]:
         for key, higher, claim in claims:
             if key == "elevation_cost" and "Uneven" not in terrain:
                 continue
+            if key == "elevation_cost" and row["success_rate"][0] == 0:
+                # A robot that gets nowhere climbs nothing: no claim can rest on that.
+                lines.append(f"- **{algo}, {terrain}: {claim}**: not meaningful, CCE's policies "
+                             "reached no goal (a low EC here means the robot hardly moved).")
+                continue
             baselines = {m: r[key] for (a, t, m), r in estimates.items()
                          if t == terrain and a == algo and m != "cce"
                          and not math.isnan(r[key][0])}

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -107,6 +108,19 @@ def test_verdicts_follow_the_intervals(synthetic_results):
     assert "**reinforce, HuskyUneven: lower elevation cost**" in page
     assert "**reinforce, HuskyEven: lower elevation cost**" not in page  # flat: no EC claim
     assert "**PointMazeMedium: CCE reaches a higher return (paper: yes)**" in page
+
+
+def test_elevation_claim_needs_a_policy_that_reaches_goals():
+    zero = (0.0, 0.0, 0.0, 5)
+    estimates = {("reinforce", "HuskyUneven", "cce"): {
+        "success_rate": zero, "path_length": (math.nan,) * 3 + (0,),
+        "elevation_cost": (0.1, 0.1, 0.1, 5), "budget_saved": zero},
+        ("reinforce", "HuskyUneven", "fixed-300"): {
+        "success_rate": zero, "path_length": (math.nan,) * 3 + (0,),
+        "elevation_cost": (0.5, 0.4, 0.6, 5), "budget_saved": zero}}
+    lines = report.claim_verdicts(estimates)
+    assert any("lower elevation cost**: not meaningful" in line for line in lines)
+    assert not any("lower elevation cost** vs" in line for line in lines)
 
 
 def test_verdict_wording_for_ties_overlaps_and_separations():
