@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 import warnings
 from collections import defaultdict
 from dataclasses import dataclass, field
@@ -431,6 +432,18 @@ DEVIATIONS = """\
 """
 
 
+def unfinished_runs(profile: str, results: Path, records: list[RunRecord]) -> list[str]:
+    """Runs that ``examples/reproduce.py --profile <profile>`` plans but that did not finish."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import reproduce
+
+    if profile not in reproduce.PROFILES:
+        return []
+    finished = {record.name for record in records}
+    return sorted(run.name for run in reproduce.build_runs(profile, results)
+                  if run.name not in finished)
+
+
 def write_page(profile: str, records: list[RunRecord], output: Path, figures: Path,
                grid_log: Path, extra_deviations: str = "") -> Path:
     table, estimates = navigation_table(records)
@@ -455,6 +468,10 @@ def write_page(profile: str, records: list[RunRecord], output: Path, figures: Pa
     seeds = sorted({r.seed for r in records})
     machines = ", ".join(sorted({f"{i['workers']} workers on {i['cpus']} cores"
                                  for i in invocations}))
+    stopped = sum(1 for i in invocations if not i.get("finished"))
+    if stopped:
+        machines += f"; {stopped} invocation(s) stopped before the end"
+    missing = unfinished_runs(profile, grid_log.parent.parent, records)
     relative = Path("figures") if figures.parent == output else figures
 
     def figure_line(key: str, filename: str, caption: str) -> str:
@@ -482,6 +499,9 @@ def write_page(profile: str, records: list[RunRecord], output: Path, figures: Pa
         "episodes drawn with seed 10000 + s, the same for every method)." if seeds else "",
         f"- Grid wall time: {wall / 60:.1f} min over {len(invocations)} invocation(s) "
         f"({machines})." if invocations else "- Grid wall time: not logged.",
+        (f"- Not finished ({len(missing)} of the profile's runs; rerun the grid to complete "
+         f"them, finished runs are skipped): {', '.join(missing)}." if missing else
+         "- Every run of the profile finished."),
         "- Statistics: IQM over seeds [95 % stratified-bootstrap CI] (rliable, "
         f"{BOOTSTRAP_REPS} replications). PL is over successful test episodes only.",
         "",

@@ -266,10 +266,33 @@ def main(argv: list[str] | None = None) -> int:
           f"done, {len(pending)} to run on {args.workers} workers ({args.backend})")
     failures: list[str] = []
     started = time.time()
+    # Every invocation is logged, and rewritten after every run, so that the wall time of
+    # a grid that is resumed, or stopped by hand, stays known.
+    log_path = args.results_dir / args.profile / "grid.json"
+    log_path.parent.mkdir(parents=True, exist_ok=True)
+    invocations = json.loads(log_path.read_text())["invocations"] if log_path.exists() else []
+    invocation = {"runs": len(runs), "ran": 0, "to_run": len(pending), "failed": failures,
+                  "wall_seconds": 0.0, "workers": args.workers, "backend": args.backend,
+                  "cpus": os.cpu_count(), "finished": None,
+                  "command": " ".join(["python", "examples/reproduce.py",
+                                       *(sys.argv[1:] if argv is None else argv)]),
+                  "started": time.strftime("%Y-%m-%d %H:%M:%S")}
+    invocations.append(invocation)
+
+    def write_log(finished: bool = False) -> None:
+        invocation["wall_seconds"] = time.time() - started
+        if finished:
+            invocation["finished"] = time.strftime("%Y-%m-%d %H:%M:%S")
+        log_path.write_text(json.dumps({"profile": args.profile, "invocations": invocations},
+                                       indent=2))
+
+    write_log()
     with tqdm(total=len(pending), unit="run", dynamic_ncols=True) as bar:
         def report(result: dict) -> None:
             if not result["ok"]:
                 failures.append(result["name"])
+            invocation["ran"] += 1
+            write_log()
             bar.set_postfix_str(f"last {result['name']} {result['seconds']:.0f}s "
                                 f"failed {len(failures)}")
             bar.update()
@@ -278,19 +301,8 @@ def main(argv: list[str] | None = None) -> int:
             run_local(pending, args.workers, report)
         else:
             run_ray(pending, args.ray_address, args.workers, report)
-    wall = time.time() - started
-    # Every invocation is logged, so a resumed grid's total wall time stays known.
-    log_path = args.results_dir / args.profile / "grid.json"
-    log_path.parent.mkdir(parents=True, exist_ok=True)
-    invocations = json.loads(log_path.read_text())["invocations"] if log_path.exists() else []
-    invocations.append({"runs": len(runs), "ran": len(pending), "failed": failures,
-                        "wall_seconds": wall, "workers": args.workers,
-                        "backend": args.backend, "cpus": os.cpu_count(),
-                        "command": " ".join(["python", "examples/reproduce.py",
-                                                     *(sys.argv[1:] if argv is None else argv)]),
-                        "finished": time.strftime("%Y-%m-%d %H:%M:%S")})
-    log_path.write_text(json.dumps({"profile": args.profile, "invocations": invocations},
-                                   indent=2))
+    write_log(finished=True)
+    wall = invocation["wall_seconds"]
     print(f"done in {wall / 60:.1f} min: {len(pending) - len(failures)} ran, "
           f"{len(failures)} failed")
     for name in failures:

@@ -155,3 +155,11 @@ def test_missing_results_is_a_clear_error(tmp_path, capsys):
     with pytest.raises(SystemExit):
         report.main(["--profile", "nothing", "--results", str(tmp_path)])
     assert "run examples/reproduce.py --profile nothing first" in capsys.readouterr().err
+
+
+def test_runs_the_profile_plans_but_that_did_not_finish_are_listed(tmp_path):
+    finished = [report.RunRecord(name="reinforce__HuskyEven__cce__s0", group="husky",
+                                 algo="reinforce", terrain="HuskyEven", method="cce", seed=0)]
+    assert report.unfinished_runs("micro", tmp_path, finished) == [
+        "reinforce__HuskyEven__fixed-300__s0"]
+    assert report.unfinished_runs("synthetic", tmp_path, finished) == []  # no such profile

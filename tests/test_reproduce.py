@@ -39,6 +39,7 @@ def test_micro_grid_runs_end_to_end_and_resumes(tmp_path):
     assert "2 already done, 0 to run" in second.stdout
     log = json.loads((tmp_path / "micro" / "grid.json").read_text())
     assert [i["ran"] for i in log["invocations"]] == [2, 0]
+    assert all(i["finished"] is not None and i["wall_seconds"] > 0 for i in log["invocations"])
 
 
 @pytest.mark.slow
