@@ -139,7 +139,6 @@ class EgoGraphPlanner:
 
     def __call__(self, observation: Any = None) -> np.ndarray:
         """The first action of the cheapest arc from the robot's current pose."""
-        (x, y, _), (qx, qy, qz, qw) = self.env.robot_pose()
-        yaw = math.atan2(2.0 * (qx * qy + qw * qz), 1.0 - 2.0 * (qy * qy + qz * qz))
-        best = int(np.argmin(self.arc_costs(x, y, yaw)))
+        (x, y, _), quat = self.env.robot_pose()
+        best = int(np.argmin(self.arc_costs(x, y, self.env.heading(quat))))
         return self.arcs[best].astype(np.float32)

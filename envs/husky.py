@@ -228,7 +228,8 @@ class HuskyNavigationEnv(gym.Env[np.ndarray, np.ndarray]):
     **Attributes** for evaluation harnesses and planners (on ``env.unwrapped``):
     :attr:`height_map` (a :class:`~cce_envs.terrain.HeightMap`: ``heights``, ``extent``,
     ``height_at(x, y)``), :attr:`terrain_seed`, :attr:`goal`, :attr:`start`,
-    :meth:`robot_pose`, :attr:`bullet_client` and :attr:`robot_id`.
+    :meth:`robot_pose` (and :meth:`heading` of its quaternion), :attr:`bullet_client` and
+    :attr:`robot_id`.
 
     Args:
         terrain: ``"even"`` (flat ground) or ``"uneven"`` (seeded procedural terrain).
@@ -388,7 +389,7 @@ class HuskyNavigationEnv(gym.Env[np.ndarray, np.ndarray]):
         (x, y, z), quat = self._get_pose(self.robot_id)
         self._initial_distance = max(math.hypot(self.goal[0] - x, self.goal[1] - y), 1e-6)
         self._last_position = (x, y, z)
-        self._last_heading = self._heading(quat)
+        self._last_heading = self.heading(quat)
         self._measured = (0.0, 0.0)
         self._correction = [0.0, 0.0]
         self._path_length = 0.0
@@ -429,7 +430,7 @@ class HuskyNavigationEnv(gym.Env[np.ndarray, np.ndarray]):
         self._path_length += math.sqrt(dx * dx + dy * dy + dz * dz)
         self._elevation_sq += dz * dz
         qx, qy, qz, qw = quat
-        heading = self._heading(quat)
+        heading = self.heading(quat)
         # Measured body velocities over the step: displacement along the chassis' x axis,
         # and change of heading.
         v_meas = (
@@ -458,7 +459,7 @@ class HuskyNavigationEnv(gym.Env[np.ndarray, np.ndarray]):
         view = client.computeViewMatrixFromYawPitchRoll(
             cameraTargetPosition=(x, y, z),
             distance=7.0,
-            yaw=math.degrees(self._heading(quat)) - 90.0,
+            yaw=math.degrees(self.heading(quat)) - 90.0,
             pitch=-35.0,
             roll=0.0,
             upAxisIndex=2,
@@ -499,7 +500,8 @@ class HuskyNavigationEnv(gym.Env[np.ndarray, np.ndarray]):
         return min(v_max, max(-v_max, v)), min(w_max, max(-w_max, w))
 
     @staticmethod
-    def _heading(quat: tuple[float, float, float, float]) -> float:
+    def heading(quat: tuple[float, float, float, float]) -> float:
+        """Yaw (radians, counter-clockwise from +x) of a chassis orientation ``(x, y, z, w)``."""
         qx, qy, qz, qw = quat
         return math.atan2(2.0 * (qx * qy + qw * qz), 1.0 - 2.0 * (qy * qy + qz * qz))
 
