@@ -28,6 +28,8 @@ import numpy as np
 from rliable import library as rly
 from rliable import metrics
 
+from cce_wrappers.checkpoint import load_summary
+
 ROOT = Path(__file__).resolve().parent.parent
 BOOTSTRAP_REPS = 2000
 
@@ -96,7 +98,7 @@ def load_runs(runs_dir: Path) -> list[RunRecord]:
                            terrain=run["env_id"].split("/")[-1].removesuffix("-v0"),
                            method=run["method"], seed=run["seed"])
         if (folder / "summary.json").exists():
-            load_training(record, json.loads((folder / "summary.json").read_text()))
+            load_training(record, load_summary(folder))
         if (folder / "eval.json").exists():
             record.evaluation = json.loads((folder / "eval.json").read_text())
         records.append(record)

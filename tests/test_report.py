@@ -16,6 +16,7 @@ sys.path.insert(0, str(ROOT / "examples"))
 import report  # noqa: E402
 
 from cce_envs.terrain import TEST_TERRAIN_SEEDS  # noqa: E402
+from cce_wrappers.checkpoint import SUMMARY_FORMAT  # noqa: E402
 
 HUSKY_METHODS = ["fixed-200", "fixed-300", "fixed-300-maxent", "cce"]
 SUCCESS = {"fixed-200": 0.2, "fixed-300": 0.3, "fixed-300-maxent": 0.25, "cce": 0.9,
@@ -35,6 +36,7 @@ def write_run(runs: Path, group: str, algo: str, env_id: str, method: str, seed:
                    else np.full(episodes, 300 if "300" in method else 200)).round()
         entropy = np.linspace(2.8, 2.6, episodes) if method == "cce" else [None] * episodes
         (folder / "summary.json").write_text(json.dumps({
+            "format": SUMMARY_FORMAT,
             "budget_saved": 0.3 if method == "cce" else 0.05 + 0.01 * seed,
             "per_episode": {
                 "return": (np.cumsum(rng.normal(1.0, 0.5, episodes))).tolist(),
