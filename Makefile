@@ -1,4 +1,5 @@
-# `make run` trains CCE REINFORCE on the Husky; `make test` lints and runs the tests.
+# `make run` trains CCE REINFORCE on the Husky with the script's defaults (arrival reward);
+# `make test` lints and runs the tests.
 # Both create or refresh .venv first. torch==2.13.0 is installed before the project because
 # it is the CPU build available on this machine's disk: a bare `torch` requirement with no
 # torch installed pulls a multi-GB CUDA build.

@@ -14,16 +14,48 @@ the return. When a trajectory is cut at K_c, or the episode is truncated at T, t
 transition bootstraps from ``V(s_next)``, the value of the observation the flagged step
 returned (a single, non-vector env hands back the true final observation).
 
-The policy is a Gaussian with a state-independent log-std over actions normalised to
-[-1, 1] (the env receives ``low + (clip(u, -1, 1) + 1) / 2 * (high - low)``). Values and
-log-probabilities of the rollout are computed in one batch at update time (the parameters
-do not change during a rollout, so this equals computing them per step, only faster).
-CleanRL's ppo_continuous_action settings, for like-for-like comparisons::
+The policy, its entropy and the probe states are those of ``algos/reinforce.py`` (see its
+docstring): the network outputs a per-state mean and log-std (``--policy-std parameter``:
+CleanRL's state-independent log-std), the log-std is bounded to [-5, 2] and starts at 0.4,
+where the clipped Gaussian's entropy peaks, so H_c cannot rise above H_0; the entropy that
+drives K_c is the clipped Gaussian's (the env receives ``clip(u, -1, 1)``, rescaled),
+averaged by the wrapper over a reservoir of the states seen, at every episode start.
+
+Work per sample does not depend on K: every epoch splits the trajectory into minibatches of
+``--minibatch-size`` transitions (the last one shorter), so a 40-step tail gets a third of
+the gradient steps of a 120-step trajectory, not as many.
+
+No update on no signal: while every reward the run has seen is one value (a sparse task
+before its first success), the clipped-surrogate term is skipped and only the critic trains:
+every episode end is a boundary, so without this rule PPO takes its full epochs of noise
+steps on each all-zero-reward episode, and the noise collapses the entropy before the goal
+is found. Advantages are divided by a running standard deviation of all informative
+advantages so far (``--norm-adv running``), not centred and scaled per minibatch (CleanRL's
+``minibatch``), which would blow near-zero advantages up to unit scale, and gives a one-step
+trajectory (K_c = 1) no gradient at all. The value loss is not clipped by default: clipping
+it by 0.2 makes sense on normalised returns only (``--clip-vloss`` with
+``--normalize-reward``, as in CleanRL).
+
+Bootstrapping (CleanRL issue #198 is the lesson): GAE treats only ``terminated`` as the end of
+the return. When a trajectory is cut at K_c, or the episode is truncated at T, the last
+transition bootstraps from ``V(s_next)``, the value of the observation the flagged step
+returned (a single, non-vector env hands back the true final observation).
+
+Values and log-probabilities of the rollout are computed in one batch at update time (the
+parameters do not change during a rollout, so this equals computing them per step, only
+faster). CleanRL's ppo_continuous_action settings, for like-for-like comparisons::
 
     --hidden-sizes 64 64 --activation tanh --learning-rate 3e-4 --anneal-lr
-    --trajectory fixed --fixed-length 2048 --num-minibatches 32 --update-epochs 10
-    --normalize-obs --normalize-reward   (and, on Pendulum-v1, --max-episode-steps 2048 so
-                                           that a rollout spans 2048 steps of one episode)
+    --trajectory fixed --fixed-length 2048 --minibatch-size 64 --update-epochs 10
+    --normalize-obs --normalize-reward --clip-vloss --norm-adv minibatch
+    --no-skip-no-signal --policy-std parameter --init-log-std 0
+    (and, on Pendulum-v1, --max-episode-steps 2048 so that a rollout spans 2048 steps of
+    one episode; our rollouts never span episodes)
+
+The paper's Husky settings (``examples/reproduce.py`` passes them)::
+
+    --hidden-sizes 64 128 512 128 64 --activation relu --learning-rate 5e-4
+    --k0 180 --alpha 3200 --entropy-floor 0   (uneven terrain: --k0 200)
 
 Usage: ``python algos/ppo.py --help``; outputs: see ``cce_wrappers/checkpoint.py``.
 """
@@ -53,7 +85,8 @@ from tqdm import tqdm
 from cce_wrappers import (
     ConfidenceControlledExploration,
     FixedTrajectoryLength,
-    diagonal_gaussian_entropy,
+    ReservoirProbeStates,
+    clipped_gaussian_entropy,
 )
 from cce_wrappers.checkpoint import (
     EPISODE_KEYS,
@@ -87,8 +120,10 @@ class Args:
     """the summary's mean return and success rate are over this many last episodes"""
 
     # Environment and sample budget
-    env_id: str = "cce/HuskyEven-v0"
-    """gymnasium id (``module:id`` imports the module first; ``cce/...`` imports cce_envs)"""
+    env_id: str = "cce/HuskyEvenArrival-v0"
+    """gymnasium id (``module:id`` imports the module first; ``cce/...`` imports cce_envs);
+    the default is the Husky on even ground with the arrival reward (the paper's reward,
+    ``cce/HuskyEven-v0``, pays more for parking half-way than for arriving)"""
     total_episodes: int = 150
     """E, the number of training episodes; the sample budget is E * T"""
     max_episode_steps: int | None = None
@@ -96,10 +131,12 @@ class Args:
     the paper's 400, PointMaze Medium 2000, Large 10000)"""
     env_kwargs: str = "{}"
     """JSON object of keyword arguments for gym.make, e.g. '{"goal": "fixed"}'"""
-    normalize_obs: bool = False
+    normalize_obs: bool = True
     """normalise observations with running statistics, clipped to [-10, 10] (CleanRL: on)"""
-    normalize_reward: bool = False
-    """scale rewards by a running return std, clipped to [-10, 10] (CleanRL: on)"""
+    normalize_reward: bool = True
+    """scale rewards by a running std of the discounted return, clipped to [-10, 10], as
+    gymnasium's NormalizeReward (CleanRL: on); done in the loop, so that the no-signal rule
+    sees the raw rewards (a scaled constant reward is not constant)"""
 
     # Trajectory lengths: CCE or a fixed-length baseline
     trajectory: Literal["cce", "fixed"] = "cce"
@@ -108,15 +145,16 @@ class Args:
     """K_0, CCE's initial trajectory length (the paper uses 180 on even, 200 on uneven)"""
     alpha: float = 3200.0
     """CCE's sensitivity alpha >= k0: the trajectory length at the entropy floor"""
-    entropy_floor: float = 0.0
+    entropy_floor: float | None = None
     """CCE measures entropy from this floor, K_c = round(alpha - (H_c - floor) /
-    (H_0 - floor) * (alpha - k0)); H_0 must exceed it (0 is the paper's eq. 5)"""
+    (H_0 - floor) * (alpha - k0)); default: the entropy at the log-std floor,
+    N * (LOG_STD_MIN + log(2 pi e) / 2); 0 is the paper's eq. 5"""
     fixed_length: int = 300
     """K of --trajectory fixed (the paper's baselines: 200 and 300)"""
 
     # Algorithm
-    learning_rate: float = 5e-4
-    """Adam step size (the paper's 5e-4 on the Husky; CleanRL: 3e-4)"""
+    learning_rate: float = 3e-4
+    """Adam step size (CleanRL's; the paper's Husky: 5e-4)"""
     anneal_lr: bool = False
     """decay the learning rate linearly to 0 over the episodes (CleanRL: on)"""
     gamma: float = 0.99
@@ -125,14 +163,18 @@ class Args:
     """lambda of generalised advantage estimation"""
     update_epochs: int = 10
     """epochs over each trajectory"""
-    num_minibatches: int = 4
-    """minibatches per epoch (at most one per transition; CleanRL: 32 of a 2048 rollout)"""
-    norm_adv: bool = True
-    """normalise the advantages over the trajectory"""
+    minibatch_size: int = 64
+    """transitions per minibatch (CleanRL: 2048 / 32 = 64); the work per sample is then the
+    same whatever the trajectory's length"""
+    norm_adv: Literal["running", "minibatch", "none"] = "running"
+    """divide the advantages by the running std of all informative advantages so far;
+    centre and scale them per minibatch (CleanRL); or neither"""
+    skip_no_signal: bool = True
+    """skip the policy step while every reward seen so far is one value (see the docstring)"""
     clip_coef: float = 0.2
     """surrogate clipping coefficient"""
-    clip_vloss: bool = True
-    """clip the value loss like the policy ratio"""
+    clip_vloss: bool = False
+    """clip the value loss like the policy ratio (CleanRL: on, with normalised rewards)"""
     ent_coef: float = 0.0
     """entropy bonus coefficient; > 0 gives the 'fixed + max entropy' baseline"""
     vf_coef: float = 0.5
@@ -141,12 +183,16 @@ class Args:
     """clip the global gradient norm to this value (0: no clipping)"""
     target_kl: float | None = None
     """stop a trajectory's epochs early once the approximate KL exceeds this"""
-    hidden_sizes: tuple[int, ...] = (64, 128, 512, 128, 64)
-    """hidden layer widths of the actor and of the critic (the paper's 64-128-512-128-64)"""
-    activation: Literal["relu", "tanh"] = "relu"
-    """activation between the hidden layers (the paper: ReLU; CleanRL: tanh)"""
-    init_log_std: float = 0.0
-    """initial log standard deviation of the Gaussian policy (normalised action units)"""
+    hidden_sizes: tuple[int, ...] = (64, 64)
+    """hidden layer widths of the actor and of the critic (the paper's: 64 128 512 128 64)"""
+    activation: Literal["relu", "tanh"] = "tanh"
+    """activation between the hidden layers (CleanRL: tanh; the paper: relu)"""
+    policy_std: Literal["state", "parameter"] = "state"
+    """the log-std: an output of the policy network, per state (the paper's), or one
+    state-independent parameter (CleanRL's)"""
+    init_log_std: float = 0.4
+    """initial log-std in every state (normalised action units); 0.4 maximises the entropy
+    of the clipped Gaussian, so that H_0 is the largest entropy the policy can have"""
 
 
 class ArgsError(ValueError):
@@ -174,7 +220,7 @@ def check_args(args: Args) -> None:
         errors.append(f"--k0 ({args.k0}) must be <= --alpha ({args.alpha}): eq. 5 needs "
                       "alpha >= K_0")
     for flag in ("fixed_length", "total_episodes", "threads",
-                 "summary_window", "update_epochs", "num_minibatches"):
+                 "summary_window", "update_epochs", "minibatch_size"):
         if getattr(args, flag) < 1:
             errors.append(f"--{flag.replace('_', '-')} must be >= 1, got {getattr(args, flag)}")
     for flag in ("gamma", "gae_lambda"):
@@ -183,6 +229,9 @@ def check_args(args: Args) -> None:
                           f"{getattr(args, flag)}")
     if min(args.ent_coef, args.vf_coef, args.max_grad_norm, args.clip_coef) < 0:
         errors.append("--ent-coef, --vf-coef, --max-grad-norm and --clip-coef must be >= 0")
+    if not LOG_STD_MIN < args.init_log_std < LOG_STD_MAX:
+        errors.append(f"--init-log-std must lie in ({LOG_STD_MIN}, {LOG_STD_MAX}), got "
+                      f"{args.init_log_std}")
     if not args.hidden_sizes or min(args.hidden_sizes) < 1:
         errors.append(f"--hidden-sizes must be positive widths, got {args.hidden_sizes}")
     try:
@@ -204,6 +253,13 @@ def check_args(args: Args) -> None:
         raise ArgsError("; ".join(errors))
 
 
+def cce_entropy_floor(args: Args, act_dim: int) -> float:
+    """--entropy-floor, by default the entropy at the log-std floor (the least possible)."""
+    if args.entropy_floor is not None:
+        return args.entropy_floor
+    return float(act_dim * (LOG_STD_MIN + 0.5 * np.log(2 * np.pi * np.e)))
+
+
 def make_env(args: Args) -> ConfidenceControlledExploration | FixedTrajectoryLength:
     env = gym.make(env_name(args.env_id), max_episode_steps=args.max_episode_steps,
                    **json.loads(args.env_kwargs))
@@ -216,13 +272,11 @@ def make_env(args: Args) -> ConfidenceControlledExploration | FixedTrajectoryLen
         env = gym.wrappers.NormalizeObservation(env)
         env = gym.wrappers.TransformObservation(env, lambda obs: np.clip(obs, -10, 10),
                                                 env.observation_space)
-    if args.normalize_reward:
-        env = gym.wrappers.NormalizeReward(env, gamma=args.gamma)
-        env = gym.wrappers.TransformReward(env, lambda reward: np.clip(reward, -10, 10))
     # CCE: the outermost wrapper chooses the trajectory lengths and flags the boundaries.
     if args.trajectory == "cce":
         env = ConfidenceControlledExploration(
-            env, k0=args.k0, alpha=args.alpha, entropy_floor=args.entropy_floor,
+            env, k0=args.k0, alpha=args.alpha,
+            entropy_floor=cce_entropy_floor(args, space.shape[0]),
             max_episode_steps=args.max_episode_steps,
         )
     else:
@@ -239,12 +293,13 @@ def layer_init(layer: nn.Linear, std: float = float(np.sqrt(2)), bias: float = 0
     return layer
 
 
-def mlp(sizes: list[int], activation: str, out_std: float) -> nn.Sequential:
-    """Linear layers of the given sizes with ``activation`` between them."""
+def mlp(sizes: list[int], activation: str, out_std: float | None) -> nn.Sequential:
+    """Linear layers of the given sizes with ``activation`` between them; ``out_std=None``
+    ends with the activation instead of a last layer."""
     act = {"relu": nn.ReLU, "tanh": nn.Tanh}[activation]
     layers: list[nn.Module] = []
     for i, (fan_in, fan_out) in enumerate(itertools.pairwise(sizes)):
-        last = i == len(sizes) - 2
+        last = i == len(sizes) - 2 and out_std is not None
         layers.append(layer_init(nn.Linear(fan_in, fan_out), std=out_std if last else np.sqrt(2)))
         if not last:
             layers.append(act())
@@ -252,26 +307,71 @@ def mlp(sizes: list[int], activation: str, out_std: float) -> nn.Sequential:
 
 
 LOG_SQRT_2PI = float(0.5 * np.log(2 * np.pi))
+LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
 
 
 class Agent(nn.Module):
-    """Critic MLP; Gaussian actor: an MLP mean and a state-independent log-std."""
+    """Critic MLP; Gaussian actor over [-1, 1] units: an MLP outputs the mean and
+    (``--policy-std state``) the log-std of each state."""
 
     def __init__(self, obs_dim: int, act_dim: int, args: Args) -> None:
         super().__init__()
         self.critic = mlp([obs_dim, *args.hidden_sizes, 1], args.activation, 1.0)
-        self.actor_mean = mlp([obs_dim, *args.hidden_sizes, act_dim], args.activation, 0.01)
-        self.actor_logstd = nn.Parameter(torch.full((act_dim,), float(args.init_log_std)))
+        self.trunk = mlp([obs_dim, *args.hidden_sizes], args.activation, None)
+        self.actor_mean = layer_init(nn.Linear(args.hidden_sizes[-1], act_dim), std=0.01)
+        # The log-std is LOG_STD_MIN + (LOG_STD_MAX - LOG_STD_MIN) * sigmoid(raw): bounded,
+        # smooth, and --init-log-std at the start (raw = the bias, the weights near 0).
+        fraction = (args.init_log_std - LOG_STD_MIN) / (LOG_STD_MAX - LOG_STD_MIN)
+        raw = float(np.log(fraction / (1 - fraction)))
+        if args.policy_std == "state":
+            self.actor_logstd = layer_init(nn.Linear(args.hidden_sizes[-1], act_dim), std=0.01,
+                                           bias=raw)
+        else:
+            self.actor_logstd_raw = nn.Parameter(torch.full((act_dim,), raw))
 
     def get_value(self, obs: torch.Tensor) -> torch.Tensor:
         return self.critic(obs).squeeze(-1)
 
-    def log_prob(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        mean, log_std = self.actor_mean(obs), self.actor_logstd
-        return (-0.5 * ((actions - mean) / log_std.exp()) ** 2 - log_std - LOG_SQRT_2PI).sum(-1)
+    def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Mean and log-std of the Gaussian at ``obs``."""
+        hidden = self.trunk(obs)
+        mean = self.actor_mean(hidden)
+        raw = self.actor_logstd(hidden) if hasattr(self, "actor_logstd") else \
+            self.actor_logstd_raw.expand_as(mean)
+        return mean, LOG_STD_MIN + (LOG_STD_MAX - LOG_STD_MIN) * torch.sigmoid(raw)
 
-    def entropy(self) -> torch.Tensor:
-        return self.actor_logstd.sum() + 0.5 * self.actor_logstd.numel() * np.log(2 * np.pi * np.e)
+    def log_prob(self, obs: torch.Tensor, actions: torch.Tensor
+                 ) -> tuple[torch.Tensor, torch.Tensor]:
+        """log pi(a|s) of the unclipped actions, and the log-stds."""
+        mean, log_std = self(obs)
+        return (-0.5 * ((actions - mean) / log_std.exp()) ** 2 - log_std
+                - LOG_SQRT_2PI).sum(-1), log_std
+
+    def entropy_at(self, obs: np.ndarray) -> np.ndarray:
+        """Per-state entropy of the *clipped* actions the env receives (the CCE probe)."""
+        with torch.no_grad():
+            mean, log_std = self(torch.as_tensor(obs, dtype=torch.float32))
+        return np.asarray(clipped_gaussian_entropy(mean.numpy(), log_std.numpy()))
+
+    def deterministic(self) -> nn.Sequential:
+        """The mean path as one ``nn.Sequential`` (clipped by the checkpoint)."""
+        return nn.Sequential(*self.trunk, self.actor_mean)
+
+
+class RunningVariance:
+    """Count-weighted running mean and variance (Chan et al.'s parallel update)."""
+
+    def __init__(self) -> None:
+        self.mean, self.var, self.count = 0.0, 0.0, 0
+
+    def update(self, values: np.ndarray) -> None:
+        n = len(values)
+        total = self.count + n
+        delta = float(values.mean()) - self.mean
+        self.var = (self.var * self.count + float(values.var()) * n
+                    + delta ** 2 * self.count * n / total) / total
+        self.mean += delta * n / total
+        self.count = total
 
 
 def gae(rewards: np.ndarray, values: np.ndarray, next_value: float, gamma: float,
@@ -315,19 +415,24 @@ def main(args: Args) -> dict[str, Any]:
     agent = Agent(obs_dim, act_dim, args)
     optimizer = torch.optim.Adam(agent.parameters(), lr=args.learning_rate, eps=1e-5, fused=True)
 
+    # CCE: the wrapper measures the policy's entropy over a reservoir of the states seen, at
+    # every episode start (pull protocol); the first measurement is H_0.
+    env.set_entropy_probe(agent.entropy_at, states=ReservoirProbeStates(seed=args.seed))
+
     writer = SummaryWriter(str(run_dir))
     writer.add_text("hyperparameters", "|param|value|\n|-|-|\n" + "\n".join(
         f"|{key}|{value}|" for key, value in dataclasses.asdict(args).items()))
 
     obs_buf = np.zeros((T + 1, obs_dim), dtype=np.float32)  # + the bootstrap observation
     act_buf = np.zeros((T, act_dim), dtype=np.float32)
-    rew_buf = np.zeros(T, dtype=np.float64)
-    std = np.exp(agent.actor_logstd.detach().numpy())
+    rew_buf = np.zeros(T, dtype=np.float64)  # as learned from (scaled if --normalize-reward)
+    raw_rew_buf = np.zeros(T, dtype=np.float64)
+    return_stats, discounted_return = RunningVariance(), 0.0  # --normalize-reward
     history: dict[str, list[Any]] = {key: [] for key in EPISODE_KEYS}  # summary.json lists
     updates = 0
-    # CCE: the initial policy's entropy is H_0 (the first report); the first episode uses K_0.
-    initial_entropy = float(diagonal_gaussian_entropy(agent.actor_logstd.detach()))
-    env.report_entropy(initial_entropy)
+    advantage_stats = RunningVariance()
+    signal, first_reward = False, None  # has any reward differed from the first one?
+    initial_entropy: float | None = None
 
     start_time = time.time()
     bar = tqdm(range(args.total_episodes), desc="episodes", dynamic_ncols=True,
@@ -338,31 +443,42 @@ def main(args: Args) -> dict[str, Any]:
                 args.learning_rate
         obs, info = env.reset(seed=args.seed if episode == 0 else None)
         k_c, h_c = info["trajectory_length"], info.get("policy_entropy")
+        initial_entropy = h_c if initial_entropy is None else initial_entropy
         n = 0  # transitions since the previous trajectory boundary
         while True:
             obs_buf[n] = obs
             with torch.inference_mode():
-                mean = agent.actor_mean(torch.from_numpy(obs_buf[n])).numpy()
-            act_buf[n] = mean + std * noise.standard_normal(act_dim)
+                mean, log_std = agent(torch.from_numpy(obs_buf[n]))
+            act_buf[n] = mean.numpy() + np.exp(log_std.numpy()) * noise.standard_normal(act_dim)
             env_action = action_low + (np.clip(act_buf[n], -1.0, 1.0) + 1.0) * action_half
             obs, reward, terminated, truncated, info = env.step(env_action)
-            rew_buf[n] = float(reward)
+            raw_rew_buf[n] = rew_buf[n] = float(reward)
+            if args.normalize_reward:
+                discounted_return = discounted_return * args.gamma + float(reward)
+                return_stats.update(np.array([discounted_return]))
+                rew_buf[n] = np.clip(reward / np.sqrt(return_stats.var + 1e-8), -10.0, 10.0)
+                if terminated or truncated:
+                    discounted_return = 0.0
             n += 1
 
             # CCE: one update at every flagged step, on the n transitions since the last.
             if info["trajectory_boundary"]:
                 obs_buf[n] = obs  # s_next: bootstrapped unless the episode terminated
+                rewards = rew_buf[:n]
+                first_reward = float(raw_rew_buf[0]) if first_reward is None else first_reward
+                signal = signal or bool(np.any(raw_rew_buf[:n] != first_reward))
+                policy_weight = 1.0 if signal or not args.skip_no_signal else 0.0
                 b_obs = torch.from_numpy(obs_buf[:n])
                 b_actions = torch.from_numpy(act_buf[:n])
                 with torch.no_grad():
                     values = agent.get_value(torch.from_numpy(obs_buf[:n + 1])).numpy()
-                    b_logprobs = agent.log_prob(b_obs, b_actions)
+                    b_logprobs = agent.log_prob(b_obs, b_actions)[0]
                 next_value = 0.0 if terminated else float(values[n])
-                advantages = gae(rew_buf[:n], values[:n], next_value, args.gamma,
-                                 args.gae_lambda)
+                advantages = gae(rewards, values[:n], next_value, args.gamma, args.gae_lambda)
                 returns = advantages + values[:n]
-                if args.norm_adv:
-                    advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
+                if args.norm_adv == "running" and policy_weight:
+                    advantage_stats.update(advantages)  # informative advantages only
+                    advantages = advantages / (np.sqrt(advantage_stats.var) + 1e-8)
                 b_advantages = torch.from_numpy(advantages).float()
                 b_returns = torch.from_numpy(returns).float()
                 b_values = torch.from_numpy(values[:n]).float()
@@ -371,9 +487,9 @@ def main(args: Args) -> dict[str, Any]:
                 clipfracs = []
                 for _epoch in range(args.update_epochs):
                     shuffle.shuffle(indices)
-                    for mb in np.array_split(indices, min(args.num_minibatches, n)):
-                        mb = torch.from_numpy(mb)
-                        newlogprob = agent.log_prob(b_obs[mb], b_actions[mb])
+                    for first in range(0, n, args.minibatch_size):
+                        mb = torch.from_numpy(indices[first:first + args.minibatch_size])
+                        newlogprob, new_log_std = agent.log_prob(b_obs[mb], b_actions[mb])
                         newvalue = agent.get_value(b_obs[mb])
                         logratio = newlogprob - b_logprobs[mb]
                         ratio = logratio.exp()
@@ -382,6 +498,9 @@ def main(args: Args) -> dict[str, Any]:
                             clipfracs.append(((ratio - 1.0).abs() > args.clip_coef).float()
                                              .mean().item())
                         mb_advantages = b_advantages[mb]
+                        if args.norm_adv == "minibatch" and len(mb) > 1:
+                            mb_advantages = (mb_advantages - mb_advantages.mean()) / (
+                                mb_advantages.std() + 1e-8)
                         pg_loss = torch.max(
                             -mb_advantages * ratio,
                             -mb_advantages * torch.clamp(ratio, 1 - args.clip_coef,
@@ -394,8 +513,10 @@ def main(args: Args) -> dict[str, Any]:
                                                      (v_clipped - b_returns[mb]) ** 2).mean()
                         else:
                             v_loss = 0.5 * ((newvalue - b_returns[mb]) ** 2).mean()
-                        entropy = agent.entropy()
-                        loss = pg_loss - args.ent_coef * entropy + v_loss * args.vf_coef
+                        # Gaussian entropy of the unclipped policy: the max-entropy bonus.
+                        entropy = (new_log_std + 0.5 * np.log(2 * np.pi * np.e)).sum(-1).mean()
+                        loss = policy_weight * pg_loss - args.ent_coef * entropy \
+                            + v_loss * args.vf_coef
                         optimizer.zero_grad()
                         loss.backward()
                         if args.max_grad_norm > 0:
@@ -407,14 +528,11 @@ def main(args: Args) -> dict[str, Any]:
                 explained_var = np.nan if var_y == 0 else 1 - np.var(returns - values[:n]) / var_y
                 updates += 1
                 n = 0
-                std = np.exp(agent.actor_logstd.detach().numpy())
-                new_entropy = float(diagonal_gaussian_entropy(agent.actor_logstd.detach()))
-                env.report_entropy(new_entropy)  # CCE: the next episode's K_c follows it
                 step = env.samples_used
                 writer.add_scalar("charts/learning_rate", optimizer.param_groups[0]["lr"], step)
                 writer.add_scalar("losses/value_loss", v_loss.item(), step)
                 writer.add_scalar("losses/policy_loss", pg_loss.item(), step)
-                writer.add_scalar("losses/entropy", new_entropy, step)
+                writer.add_scalar("losses/signal", policy_weight, step)
                 writer.add_scalar("losses/approx_kl", approx_kl.item(), step)
                 writer.add_scalar("losses/clipfrac", float(np.mean(clipfracs)), step)
                 writer.add_scalar("losses/explained_variance", explained_var, step)
@@ -436,8 +554,11 @@ def main(args: Args) -> dict[str, Any]:
         writer.add_scalar("cce/trajectory_length", k_c, step)
         if h_c is not None:
             writer.add_scalar("cce/policy_entropy", h_c, step)
+            writer.add_scalar("losses/entropy", h_c, step)
         writer.add_scalar("cce/samples_used", step, step)
         writer.add_scalar("cce/budget_saved", env.budget_saved, step)
+        writer.add_scalar("cce/budget_saved_success", env.budget_saved_by_success, step)
+        writer.add_scalar("cce/budget_saved_failure", env.budget_saved_by_failure, step)
         bar.set_postfix(ret=f"{episode_return:.2f}", K=k_c, saved=f"{env.budget_saved:.1%}",
                         refresh=False)
 
@@ -445,7 +566,7 @@ def main(args: Args) -> dict[str, Any]:
         algo="ppo", args=dataclasses.asdict(args), per_episode=history,
         samples_used=env.samples_used, budget=args.total_episodes * T, updates=updates,
         trajectories=env.trajectories_completed, wall_time_s=time.time() - start_time,
-        initial_entropy=initial_entropy, entropy_floor=args.entropy_floor,
+        initial_entropy=initial_entropy, entropy_floor=cce_entropy_floor(args, act_dim),
         last_n=args.summary_window,
     )
     write_summary(run_dir, summary)
@@ -458,7 +579,7 @@ def main(args: Args) -> dict[str, Any]:
             obs_normalization = {"mean": wrapper.obs_rms.mean, "var": wrapper.obs_rms.var,
                                  "epsilon": wrapper.epsilon, "clip": 10.0}
         save_policy(
-            run_dir, agent.actor_mean, algo="ppo", env_id=args.env_id,
+            run_dir, agent.deterministic(), algo="ppo", env_id=args.env_id,
             observation_shape=env.observation_space.shape, action_low=env.action_space.low,
             action_high=env.action_space.high, activation=args.activation, squash="clip",
             args=dataclasses.asdict(args), obs_normalization=obs_normalization,

@@ -8,30 +8,55 @@ the transitions since the previous flag, then reports the policy entropy back to
 (push protocol), which picks the next episode's K_c from it (paper eq. 5). The CCE part of
 the script is the few lines marked ``# CCE:``.
 
-The policy is a Gaussian with a state-independent log-std over actions normalised to
-[-1, 1] (the env receives ``low + (clip(u, -1, 1) + 1) / 2 * (high - low)``); its entropy,
-``sum(log_std) + N/2 log(2 pi e)``, does not depend on the state. Estimators
-(``--estimator``):
+The policy (the paper's, l.175: the network "outputs the estimated mean and covariance" for
+each state) is a diagonal Gaussian whose mean and log-std are both outputs of one MLP, over
+actions normalised to [-1, 1]; the env receives ``low + (clip(u, -1, 1) + 1) / 2 *
+(high - low)``. The log-std is squashed into ``[LOG_STD_MIN, LOG_STD_MAX]`` = [-5, 2] by a
+sigmoid (never NaN, never collapsed below the floor) and starts at ``--init-log-std`` = 0.4
+in every state. ``--policy-std parameter`` gives CleanRL's state-independent log-std instead.
 
-- ``average-reward`` (default): the paper's eq. 2, ``-1/(K-1) sum_k (r_k - b) log
-  pi(a_k|s_k)``, with ``b`` an exponential moving average of the per-step reward
-  (``--baseline-ema``), taken before the current trajectory updates it;
-- ``reward-to-go``: ``-mean_t A_t log pi(a_t|s_t)`` with ``A_t = G_t - V(s_t)``: ``G_t`` the
-  discounted reward-to-go inside the trajectory (no bootstrap: REINFORCE), ``V`` a critic of
-  the actor's architecture fitted to ``G_t`` by the same optimiser (REINFORCE with a
-  baseline); ``A_t`` is then centred and scaled over the trajectory
-  (``--normalize-advantage``).
+Entropy (what drives K_c): the action the env receives is *clipped*, so the entropy reported
+is that of the clipped Gaussian (``cce_wrappers.clipped_gaussian_entropy``: the atoms at the
+bounds plus the density inside), which falls when the policy saturates, where the Gaussian's
+would not. It peaks at log-std 0.4 with mean 0, which is why the policy starts there: the
+initial entropy H_0 is the largest the policy can ever have, so H_c cannot rise above H_0
+and drive K_c to the lower clip (the paper's remedy, l.192: "initialize ... so that H_0 is
+the maximum possible entropy"). The policy's entropy is the mean over *probe states*: a
+uniform sample (reservoir, 256 states) of every observation seen so far, measured by the
+wrapper at every episode start (the pull protocol, ``set_entropy_probe``). Why these states:
+they are where the policy acts, so their entropy is its confidence on its own state
+distribution, and a running sample of the whole run is far less noisy than the last
+trajectory's states (which change with wherever the last episode went). The default entropy
+floor is the entropy at the log-std floor, ``N * (LOG_STD_MIN + log(2 pi e) / 2)``, the least
+this policy can have, so the ratio of eq. 5 runs from 1 (H_0) to 0 (fully confident).
 
-Why this default: on ``cce/HuskyEven-v0`` at the paper's settings (CCE, lr 1e-4, 150
-episodes), seeds 1-5, the mean return of the last 50 episodes was 217.1 +- 22.2 (s.e.) with
-``average-reward`` against 161.1 +- 12.4 with ``reward-to-go``, higher on all 5 seeds (both
-start near 129, the mean of the first 10 episodes). The Husky's per-step heading reward suits
-the immediate-reward estimator, and a value baseline fitted at lr 1e-4 lags. Eq. 2 credits an
-action with its own reward only, so a task whose reward comes only at the goal needs
-``reward-to-go`` (the learning test in ``tests/test_algos.py`` uses it). A trajectory-mean
-baseline instead of ``V`` was tried and dropped: on an earlier version of the Husky env it
-was level with eq. 2, but it gives the early steps of a successful episode negative weight,
-and on the test env it settled on "always drive one way".
+Estimators (``--estimator``):
+
+- ``reward-to-go`` (default): ``-mean_t A_t log pi(a_t|s_t)``, ``A_t = G_t - V(s_t)``, with
+  ``G_t`` the discounted reward-to-go inside the trajectory, bootstrapped from
+  ``V(s_next)`` where the trajectory was cut at K_c or the episode truncated at T (0 only
+  where it terminated), and ``V`` a critic fitted to ``G_t`` by the same optimiser. Needed
+  for goal-only rewards: every action before the goal gets credit for it.
+- ``average-reward``: the paper's eq. 2, ``-1/(K-1) sum_k (r_k - b) log pi(a_k|s_k)``, with
+  ``b`` an exponential moving average of the per-step reward (``--baseline-ema``). It credits
+  an action only with its own immediate reward, so it cannot learn a goal-only reward; on the
+  paper's Husky reward, whose per-step heading term is dense, it did better than
+  reward-to-go with the old state-independent policy (last-50 return 217 +- 22 vs 161 +- 12).
+
+No update on no signal: while every reward the run has seen is the same value (a sparse task
+before its first success), the policy-gradient term is skipped (the critic still fits its
+constant returns): such a trajectory's advantages carry no information about the actions,
+and steps on them are noise that collapses the entropy before the goal is ever found. The
+advantages are divided by a running standard deviation of all advantages so far
+(``--norm-adv running``), never by the trajectory's own: a trajectory of near-zero
+advantages stays near zero instead of being blown up to unit scale, and a one-step
+trajectory (K_c = 1) keeps its gradient.
+
+The paper's Husky settings are one flag set away (``examples/reproduce.py`` passes them)::
+
+    --hidden-sizes 64 128 512 128 64 --activation relu --learning-rate 1e-4
+    --k0 180 --alpha 3200 --entropy-floor 0 --estimator average-reward
+    --no-normalize-obs   (uneven terrain: --k0 200)
 
 Usage: ``python algos/reinforce.py --help``; outputs: see ``cce_wrappers/checkpoint.py``.
 """
@@ -61,7 +86,8 @@ from tqdm import tqdm
 from cce_wrappers import (
     ConfidenceControlledExploration,
     FixedTrajectoryLength,
-    diagonal_gaussian_entropy,
+    ReservoirProbeStates,
+    clipped_gaussian_entropy,
 )
 from cce_wrappers.checkpoint import (
     EPISODE_KEYS,
@@ -95,8 +121,10 @@ class Args:
     """the summary's mean return and success rate are over this many last episodes"""
 
     # Environment and sample budget
-    env_id: str = "cce/HuskyEven-v0"
-    """gymnasium id (``module:id`` imports the module first; ``cce/...`` imports cce_envs)"""
+    env_id: str = "cce/HuskyEvenArrival-v0"
+    """gymnasium id (``module:id`` imports the module first; ``cce/...`` imports cce_envs);
+    the default is the Husky on even ground with the arrival reward (the paper's reward,
+    ``cce/HuskyEven-v0``, pays more for parking half-way than for arriving)"""
     total_episodes: int = 150
     """E, the number of training episodes; the sample budget is E * T"""
     max_episode_steps: int | None = None
@@ -112,35 +140,52 @@ class Args:
     """K_0, CCE's initial trajectory length (the paper uses 180 on even, 200 on uneven)"""
     alpha: float = 3200.0
     """CCE's sensitivity alpha >= k0: the trajectory length at the entropy floor"""
-    entropy_floor: float = 0.0
+    entropy_floor: float | None = None
     """CCE measures entropy from this floor, K_c = round(alpha - (H_c - floor) /
-    (H_0 - floor) * (alpha - k0)); H_0 must exceed it (0 is the paper's eq. 5)"""
+    (H_0 - floor) * (alpha - k0)); default: the entropy at the log-std floor,
+    N * (LOG_STD_MIN + log(2 pi e) / 2); 0 is the paper's eq. 5"""
     fixed_length: int = 300
     """K of --trajectory fixed (the paper's baselines: 200 and 300)"""
 
     # Algorithm
-    estimator: Literal["average-reward", "reward-to-go"] = "average-reward"
-    """policy-gradient estimator: the paper's eq. 2 (immediate reward, EMA reward baseline,
-    1/(K-1); the better one on the Husky at the paper's budget), or the discounted
-    reward-to-go with a learned value baseline (needed for terminal-only rewards)"""
-    learning_rate: float = 1e-4
+    estimator: Literal["reward-to-go", "average-reward"] = "reward-to-go"
+    """policy-gradient estimator: the discounted reward-to-go with a learned value baseline,
+    bootstrapped at cuts and time limits (learns goal-only rewards), or the paper's eq. 2
+    (immediate reward, EMA reward baseline, 1/(K-1))"""
+    learning_rate: float = 1e-3
     """Adam step size (the paper's 1e-4 on the Husky)"""
     gamma: float = 0.99
     """discount of the reward-to-go estimator"""
-    normalize_advantage: bool = True
-    """reward-to-go: divide the advantages by their standard deviation over the trajectory"""
+    norm_adv: Literal["running", "trajectory", "none"] = "running"
+    """reward-to-go: divide the advantages by the running std of all advantages so far, by
+    the trajectory's own std after centring (blows near-zero advantages up to unit scale),
+    or not at all"""
+    skip_no_signal: bool = True
+    """skip the policy step while every reward seen so far is one value (see the docstring)"""
+    value_epochs: int = 10
+    """reward-to-go: epochs of critic regression on each trajectory's returns, after its
+    policy step (one policy step per trajectory, as REINFORCE; a critic fitted by one step
+    per trajectory lags, and its bias becomes the policy's)"""
+    minibatch_size: int = 64
+    """reward-to-go: transitions per minibatch of the critic regression"""
     baseline_ema: float = 0.1
     """average-reward: rate of the exponential moving average reward baseline"""
     ent_coef: float = 0.0
     """entropy bonus coefficient; > 0 gives the 'fixed + max entropy' baseline"""
-    max_grad_norm: float = 0.0
+    max_grad_norm: float = 0.5
     """clip the global gradient norm to this value (0: no clipping)"""
-    hidden_sizes: tuple[int, ...] = (64, 128, 512, 128, 64)
-    """hidden layer widths of the policy network (the paper's 64-128-512-128-64)"""
-    activation: Literal["relu", "tanh"] = "relu"
-    """activation between the hidden layers (the paper: ReLU)"""
-    init_log_std: float = 0.0
-    """initial log standard deviation of the Gaussian policy (normalised action units)"""
+    normalize_obs: bool = True
+    """normalise observations with running statistics, clipped to [-10, 10]"""
+    hidden_sizes: tuple[int, ...] = (64, 64)
+    """hidden layer widths of the policy and the critic (the paper's: 64 128 512 128 64)"""
+    activation: Literal["relu", "tanh"] = "tanh"
+    """activation between the hidden layers (the paper: relu)"""
+    policy_std: Literal["state", "parameter"] = "state"
+    """the log-std: an output of the policy network, per state (the paper's), or one
+    state-independent parameter (CleanRL's)"""
+    init_log_std: float = 0.4
+    """initial log-std in every state (normalised action units); 0.4 maximises the entropy
+    of the clipped Gaussian, so that H_0 is the largest entropy the policy can have"""
 
 
 class ArgsError(ValueError):
@@ -168,15 +213,20 @@ def check_args(args: Args) -> None:
         errors.append(f"--k0 ({args.k0}) must be <= --alpha ({args.alpha}): eq. 5 needs "
                       "alpha >= K_0")
     for flag in ("fixed_length", "total_episodes", "threads",
-                 "summary_window"):
+                 "summary_window", "minibatch_size"):
         if getattr(args, flag) < 1:
             errors.append(f"--{flag.replace('_', '-')} must be >= 1, got {getattr(args, flag)}")
+    if args.value_epochs < 0:
+        errors.append(f"--value-epochs must be >= 0, got {args.value_epochs}")
     if not 0.0 <= args.gamma <= 1.0:
         errors.append(f"--gamma must lie in [0, 1], got {args.gamma}")
     if not 0.0 < args.baseline_ema <= 1.0:
         errors.append(f"--baseline-ema must lie in (0, 1], got {args.baseline_ema}")
-    if args.ent_coef < 0 or args.max_grad_norm < 0:
+    if min(args.ent_coef, args.max_grad_norm) < 0:
         errors.append("--ent-coef and --max-grad-norm must be >= 0")
+    if not LOG_STD_MIN < args.init_log_std < LOG_STD_MAX:
+        errors.append(f"--init-log-std must lie in ({LOG_STD_MIN}, {LOG_STD_MAX}), got "
+                      f"{args.init_log_std}")
     if not args.hidden_sizes or min(args.hidden_sizes) < 1:
         errors.append(f"--hidden-sizes must be positive widths, got {args.hidden_sizes}")
     try:
@@ -198,6 +248,13 @@ def check_args(args: Args) -> None:
         raise ArgsError("; ".join(errors))
 
 
+def cce_entropy_floor(args: Args, act_dim: int) -> float:
+    """--entropy-floor, by default the entropy at the log-std floor (the least possible)."""
+    if args.entropy_floor is not None:
+        return args.entropy_floor
+    return float(act_dim * (LOG_STD_MIN + 0.5 * np.log(2 * np.pi * np.e)))
+
+
 def make_env(args: Args) -> ConfidenceControlledExploration | FixedTrajectoryLength:
     env = gym.make(env_name(args.env_id), max_episode_steps=args.max_episode_steps,
                    **json.loads(args.env_kwargs))
@@ -205,11 +262,16 @@ def make_env(args: Args) -> ConfidenceControlledExploration | FixedTrajectoryLen
     if not (isinstance(space, gym.spaces.Box) and space.is_bounded()):
         raise ArgsError(f"--env-id {args.env_id!r} must have a bounded Box action space, "
                         f"got {space}")
-    env = gym.wrappers.RecordEpisodeStatistics(env)
+    env = gym.wrappers.RecordEpisodeStatistics(env)  # raw returns, before any normalisation
+    if args.normalize_obs:
+        env = gym.wrappers.NormalizeObservation(env)
+        env = gym.wrappers.TransformObservation(env, lambda obs: np.clip(obs, -10, 10),
+                                                env.observation_space)
     # CCE: the outermost wrapper chooses the trajectory lengths and flags the boundaries.
     if args.trajectory == "cce":
         env = ConfidenceControlledExploration(
-            env, k0=args.k0, alpha=args.alpha, entropy_floor=args.entropy_floor,
+            env, k0=args.k0, alpha=args.alpha,
+            entropy_floor=cce_entropy_floor(args, space.shape[0]),
             max_episode_steps=args.max_episode_steps,
         )
     else:
@@ -226,12 +288,13 @@ def layer_init(layer: nn.Linear, std: float = float(np.sqrt(2)), bias: float = 0
     return layer
 
 
-def mlp(sizes: list[int], activation: str, out_std: float) -> nn.Sequential:
-    """Linear layers of the given sizes with ``activation`` between them."""
+def mlp(sizes: list[int], activation: str, out_std: float | None) -> nn.Sequential:
+    """Linear layers of the given sizes with ``activation`` between them; ``out_std=None``
+    ends with the activation instead of a last layer."""
     act = {"relu": nn.ReLU, "tanh": nn.Tanh}[activation]
     layers: list[nn.Module] = []
     for i, (fan_in, fan_out) in enumerate(itertools.pairwise(sizes)):
-        last = i == len(sizes) - 2
+        last = i == len(sizes) - 2 and out_std is not None
         layers.append(layer_init(nn.Linear(fan_in, fan_out), std=out_std if last else np.sqrt(2)))
         if not last:
             layers.append(act())
@@ -239,56 +302,138 @@ def mlp(sizes: list[int], activation: str, out_std: float) -> nn.Sequential:
 
 
 LOG_SQRT_2PI = float(0.5 * np.log(2 * np.pi))
+LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
 
 
 class Agent(nn.Module):
-    """Gaussian policy: an MLP mean and a state-independent log-std, in [-1, 1] units;
-    a critic MLP (the baseline) for the reward-to-go estimator."""
+    """Gaussian policy over [-1, 1] units: an MLP outputs the mean and (``--policy-std
+    state``) the log-std of each state; a critic MLP for the reward-to-go estimator."""
 
     def __init__(self, obs_dim: int, act_dim: int, args: Args) -> None:
         super().__init__()
         if args.estimator == "reward-to-go":
             self.critic = mlp([obs_dim, *args.hidden_sizes, 1], args.activation, 1.0)
-        self.actor_mean = mlp([obs_dim, *args.hidden_sizes, act_dim], args.activation, 0.01)
-        self.actor_logstd = nn.Parameter(torch.full((act_dim,), float(args.init_log_std)))
+        self.trunk = mlp([obs_dim, *args.hidden_sizes], args.activation, None)
+        self.actor_mean = layer_init(nn.Linear(args.hidden_sizes[-1], act_dim), std=0.01)
+        # The log-std is LOG_STD_MIN + (LOG_STD_MAX - LOG_STD_MIN) * sigmoid(raw): bounded,
+        # smooth, and --init-log-std at the start (raw = the bias, the weights near 0).
+        fraction = (args.init_log_std - LOG_STD_MIN) / (LOG_STD_MAX - LOG_STD_MIN)
+        raw = float(np.log(fraction / (1 - fraction)))
+        if args.policy_std == "state":
+            self.actor_logstd = layer_init(nn.Linear(args.hidden_sizes[-1], act_dim), std=0.01,
+                                           bias=raw)
+        else:
+            self.actor_logstd_raw = nn.Parameter(torch.full((act_dim,), raw))
 
-    def log_prob(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        mean, log_std = self.actor_mean(obs), self.actor_logstd
-        return (-0.5 * ((actions - mean) / log_std.exp()) ** 2 - log_std - LOG_SQRT_2PI).sum(-1)
+    def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Mean and log-std of the Gaussian at ``obs``."""
+        hidden = self.trunk(obs)
+        mean = self.actor_mean(hidden)
+        raw = self.actor_logstd(hidden) if hasattr(self, "actor_logstd") else \
+            self.actor_logstd_raw.expand_as(mean)
+        return mean, LOG_STD_MIN + (LOG_STD_MAX - LOG_STD_MIN) * torch.sigmoid(raw)
 
-    def entropy(self) -> torch.Tensor:
-        return self.actor_logstd.sum() + 0.5 * self.actor_logstd.numel() * np.log(2 * np.pi * np.e)
+    def log_prob(self, obs: torch.Tensor, actions: torch.Tensor
+                 ) -> tuple[torch.Tensor, torch.Tensor]:
+        """log pi(a|s) of the unclipped actions, and the log-stds."""
+        mean, log_std = self(obs)
+        return (-0.5 * ((actions - mean) / log_std.exp()) ** 2 - log_std
+                - LOG_SQRT_2PI).sum(-1), log_std
+
+    def entropy_at(self, obs: np.ndarray) -> np.ndarray:
+        """Per-state entropy of the *clipped* actions the env receives (the CCE probe)."""
+        with torch.no_grad():
+            mean, log_std = self(torch.as_tensor(obs, dtype=torch.float32))
+        return np.asarray(clipped_gaussian_entropy(mean.numpy(), log_std.numpy()))
+
+    def deterministic(self) -> nn.Sequential:
+        """The mean path as one ``nn.Sequential`` (clipped by the checkpoint)."""
+        return nn.Sequential(*self.trunk, self.actor_mean)
+
+
+class RunningVariance:
+    """Count-weighted running mean and variance (Chan et al.'s parallel update)."""
+
+    def __init__(self) -> None:
+        self.mean, self.var, self.count = 0.0, 0.0, 0
+
+    def update(self, values: np.ndarray) -> None:
+        n = len(values)
+        total = self.count + n
+        delta = float(values.mean()) - self.mean
+        self.var = (self.var * self.count + float(values.var()) * n
+                    + delta ** 2 * self.count * n / total) / total
+        self.mean += delta * n / total
+        self.count = total
+
+
+def discounted_returns(rewards: np.ndarray, bootstrap: float, gamma: float) -> np.ndarray:
+    """``G_t = r_t + gamma G_{t+1}`` inside one trajectory, ``G_n = bootstrap``."""
+    returns = np.empty(len(rewards))
+    running = bootstrap
+    for t in range(len(rewards) - 1, -1, -1):
+        running = rewards[t] + gamma * running
+        returns[t] = running
+    return returns
 
 
 def reinforce_loss(
-    agent: Agent, obs: torch.Tensor, actions: torch.Tensor, rewards: np.ndarray, args: Args,
-    reward_baseline: float,
-) -> tuple[torch.Tensor, dict[str, float], float]:
-    """The loss of one trajectory, its parts for logging, and the new EMA reward baseline."""
+    agent: Agent, obs: torch.Tensor, next_obs: torch.Tensor, actions: torch.Tensor,
+    rewards: np.ndarray, terminated: bool, args: Args, state: dict[str, Any],
+) -> tuple[torch.Tensor, dict[str, float], np.ndarray | None]:
+    """The policy loss of one trajectory, its parts for logging, and (reward-to-go) the
+    critic's regression targets. ``state`` carries what the estimator keeps between
+    trajectories (reward baseline, advantage statistics, whether any signal was seen)."""
     n = len(rewards)
-    log_prob = agent.log_prob(obs, actions)
-    stats: dict[str, float] = {}
+    log_prob, log_std = agent.log_prob(obs, actions)
+    # No update on no signal: while all rewards seen so far are one value, advantages are
+    # noise (see the module docstring); the policy term is skipped.
+    if state["first_reward"] is None:
+        state["first_reward"] = float(rewards[0])
+    state["signal"] = state["signal"] or bool(np.any(rewards != state["first_reward"]))
+    policy_weight = 1.0 if state["signal"] or not args.skip_no_signal else 0.0
+    stats: dict[str, float] = {"signal": policy_weight}
+    returns = None
     if args.estimator == "average-reward":  # paper eq. 2 with an EMA reward baseline
-        weights = (rewards - reward_baseline) / max(n - 1, 1)
-        reward_baseline += args.baseline_ema * (rewards.mean() - reward_baseline)
-        loss = -(torch.from_numpy(weights).float() * log_prob).sum()
-        stats["reward_baseline"] = reward_baseline
-    else:  # discounted reward-to-go inside the trajectory, learned value baseline
-        returns = np.empty(n)
-        running = 0.0
-        for t in range(n - 1, -1, -1):
-            running = rewards[t] + args.gamma * running
-            returns[t] = running
-        values = agent.critic(obs).squeeze(-1)
-        advantages = returns - values.detach().numpy()
-        if args.normalize_advantage and n > 1:
+        weights = (rewards - state["reward_baseline"]) / max(n - 1, 1)
+        state["reward_baseline"] += args.baseline_ema * (rewards.mean() - state["reward_baseline"])
+        policy_loss = -(torch.from_numpy(weights).float() * log_prob).sum()
+        stats["reward_baseline"] = state["reward_baseline"]
+    else:  # discounted reward-to-go, bootstrapped at cuts and time limits
+        with torch.no_grad():
+            values = agent.critic(torch.cat([obs, next_obs])).squeeze(-1).numpy()
+        bootstrap = 0.0 if terminated else float(values[n])
+        returns = discounted_returns(rewards, bootstrap, args.gamma)
+        advantages = returns - values[:n]
+        if args.norm_adv == "running":
+            if policy_weight:  # statistics of informative advantages only
+                state["advantages"].update(advantages)
+            advantages = advantages / (np.sqrt(state["advantages"].var) + 1e-8)
+        elif args.norm_adv == "trajectory" and n > 1:
             advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
-        b_returns = torch.from_numpy(returns).float()
-        value_loss = 0.5 * ((values - b_returns) ** 2).mean()
-        loss = -(torch.from_numpy(advantages).float() * log_prob).mean() + value_loss
-        stats["value_loss"] = value_loss.item()
-    stats["policy_loss"] = loss.item() - stats.get("value_loss", 0.0)
-    return loss, stats, reward_baseline
+        policy_loss = -(torch.from_numpy(advantages).float() * log_prob).mean()
+    stats["policy_loss"] = policy_loss.item()
+    # Gaussian entropy of the unclipped policy: the bonus of the max-entropy baseline.
+    entropy = (log_std + 0.5 * np.log(2 * np.pi * np.e)).sum(-1).mean()
+    return policy_weight * policy_loss - args.ent_coef * entropy, stats, returns
+
+
+def fit_critic(critic: nn.Module, optimizer: torch.optim.Optimizer, obs: torch.Tensor,
+               returns: np.ndarray, args: Args, shuffle: np.random.Generator) -> float:
+    """``--value-epochs`` epochs of minibatch regression of V(s) on the returns; last loss."""
+    targets = torch.from_numpy(returns).float()
+    indices, loss = np.arange(len(returns)), torch.zeros(())
+    for _epoch in range(args.value_epochs):
+        shuffle.shuffle(indices)
+        for first in range(0, len(indices), args.minibatch_size):
+            mb = torch.from_numpy(indices[first:first + args.minibatch_size])
+            loss = 0.5 * ((critic(obs[mb]).squeeze(-1) - targets[mb]) ** 2).mean()
+            optimizer.zero_grad()
+            loss.backward()
+            if args.max_grad_norm > 0:
+                nn.utils.clip_grad_norm_(critic.parameters(), args.max_grad_norm)
+            optimizer.step()
+    return loss.item()
 
 
 def main(args: Args) -> dict[str, Any]:
@@ -305,6 +450,7 @@ def main(args: Args) -> dict[str, Any]:
     torch.use_deterministic_algorithms(args.torch_deterministic)
     torch.set_num_threads(args.threads)
     noise = np.random.default_rng(args.seed)
+    shuffle = np.random.default_rng(args.seed + 1)
 
     env = make_env(args)
     obs_dim = int(np.prod(env.observation_space.shape))
@@ -312,21 +458,29 @@ def main(args: Args) -> dict[str, Any]:
     action_low = env.action_space.low.astype(np.float32)
     action_half = ((env.action_space.high - env.action_space.low) / 2).astype(np.float32)
     agent = Agent(obs_dim, act_dim, args)
-    optimizer = torch.optim.Adam(agent.parameters(), lr=args.learning_rate)
+    critic = getattr(agent, "critic", None)
+    actor_parameters = [p for name, p in agent.named_parameters()
+                        if not name.startswith("critic.")]
+    # Two optimisers: critic-only steps must not move the actor through Adam's momentum.
+    optimizer = torch.optim.Adam(actor_parameters, lr=args.learning_rate)
+    critic_optimizer = None if critic is None else \
+        torch.optim.Adam(critic.parameters(), lr=args.learning_rate)
+    # CCE: the wrapper measures the policy's entropy over a reservoir of the states seen, at
+    # every episode start (pull protocol); the first measurement is H_0.
+    env.set_entropy_probe(agent.entropy_at, states=ReservoirProbeStates(seed=args.seed))
 
     writer = SummaryWriter(str(run_dir))
     writer.add_text("hyperparameters", "|param|value|\n|-|-|\n" + "\n".join(
         f"|{key}|{value}|" for key, value in dataclasses.asdict(args).items()))
 
-    obs_buf = np.zeros((T, obs_dim), dtype=np.float32)
+    obs_buf = np.zeros((T + 1, obs_dim), dtype=np.float32)  # + the bootstrap observation
     act_buf = np.zeros((T, act_dim), dtype=np.float32)
     rew_buf = np.zeros(T, dtype=np.float64)
-    std = np.exp(agent.actor_logstd.detach().numpy())
     history: dict[str, list[Any]] = {key: [] for key in EPISODE_KEYS}  # summary.json lists
-    updates, reward_baseline = 0, 0.0
-    # CCE: the initial policy's entropy is H_0 (the first report); the first episode uses K_0.
-    initial_entropy = float(diagonal_gaussian_entropy(agent.actor_logstd.detach()))
-    env.report_entropy(initial_entropy)
+    updates = 0
+    estimator_state: dict[str, Any] = {"reward_baseline": 0.0, "advantages": RunningVariance(),
+                                       "signal": False, "first_reward": None}
+    initial_entropy: float | None = None
 
     start_time = time.time()
     bar = tqdm(range(args.total_episodes), desc="episodes", dynamic_ncols=True,
@@ -334,12 +488,13 @@ def main(args: Args) -> dict[str, Any]:
     for episode in bar:
         obs, info = env.reset(seed=args.seed if episode == 0 else None)
         k_c, h_c = info["trajectory_length"], info.get("policy_entropy")
+        initial_entropy = h_c if initial_entropy is None else initial_entropy
         n = 0  # transitions since the previous trajectory boundary
         while True:
             obs_buf[n] = obs
             with torch.inference_mode():
-                mean = agent.actor_mean(torch.from_numpy(obs_buf[n])).numpy()
-            act_buf[n] = mean + std * noise.standard_normal(act_dim)
+                mean, log_std = agent(torch.from_numpy(obs_buf[n]))
+            act_buf[n] = mean.numpy() + np.exp(log_std.numpy()) * noise.standard_normal(act_dim)
             env_action = action_low + (np.clip(act_buf[n], -1.0, 1.0) + 1.0) * action_half
             obs, reward, terminated, truncated, info = env.step(env_action)
             rew_buf[n] = float(reward)
@@ -347,24 +502,25 @@ def main(args: Args) -> dict[str, Any]:
 
             # CCE: one update at every flagged step, from the n transitions since the last.
             if info["trajectory_boundary"]:
-                loss, stats, reward_baseline = reinforce_loss(
-                    agent, torch.from_numpy(obs_buf[:n]), torch.from_numpy(act_buf[:n]),
-                    rew_buf[:n], args, reward_baseline)
-                loss = loss - args.ent_coef * agent.entropy()
+                obs_buf[n] = obs  # s_next: bootstrapped unless the episode terminated
+                b_obs = torch.from_numpy(obs_buf[:n])
+                loss, stats, returns = reinforce_loss(
+                    agent, b_obs, torch.from_numpy(obs_buf[n:n + 1]),
+                    torch.from_numpy(act_buf[:n]), rew_buf[:n], bool(terminated), args,
+                    estimator_state)
                 optimizer.zero_grad()
                 loss.backward()
                 if args.max_grad_norm > 0:
-                    nn.utils.clip_grad_norm_(agent.parameters(), args.max_grad_norm)
+                    nn.utils.clip_grad_norm_(actor_parameters, args.max_grad_norm)
                 optimizer.step()
+                if critic is not None and critic_optimizer is not None and returns is not None:
+                    stats["value_loss"] = fit_critic(critic, critic_optimizer, b_obs, returns,
+                                                     args, shuffle)
                 updates += 1
                 n = 0
-                std = np.exp(agent.actor_logstd.detach().numpy())
-                new_entropy = float(diagonal_gaussian_entropy(agent.actor_logstd.detach()))
-                env.report_entropy(new_entropy)  # CCE: the next episode's K_c follows it
                 step = env.samples_used
                 for key, value in stats.items():
                     writer.add_scalar(f"losses/{key}", value, step)
-                writer.add_scalar("losses/entropy", new_entropy, step)
                 writer.add_scalar("cce/updates", updates, step)
             if terminated or truncated:
                 break
@@ -383,8 +539,11 @@ def main(args: Args) -> dict[str, Any]:
         writer.add_scalar("cce/trajectory_length", k_c, step)
         if h_c is not None:
             writer.add_scalar("cce/policy_entropy", h_c, step)
+            writer.add_scalar("losses/entropy", h_c, step)
         writer.add_scalar("cce/samples_used", step, step)
         writer.add_scalar("cce/budget_saved", env.budget_saved, step)
+        writer.add_scalar("cce/budget_saved_success", env.budget_saved_by_success, step)
+        writer.add_scalar("cce/budget_saved_failure", env.budget_saved_by_failure, step)
         bar.set_postfix(ret=f"{episode_return:.2f}", K=k_c, saved=f"{env.budget_saved:.1%}",
                         refresh=False)
 
@@ -392,16 +551,24 @@ def main(args: Args) -> dict[str, Any]:
         algo="reinforce", args=dataclasses.asdict(args), per_episode=history,
         samples_used=env.samples_used, budget=args.total_episodes * T, updates=updates,
         trajectories=env.trajectories_completed, wall_time_s=time.time() - start_time,
-        initial_entropy=initial_entropy, entropy_floor=args.entropy_floor,
+        initial_entropy=initial_entropy, entropy_floor=cce_entropy_floor(args, act_dim),
         last_n=args.summary_window,
     )
     write_summary(run_dir, summary)
     if args.save_model:
+        obs_normalization = None
+        if args.normalize_obs:
+            wrapper = env
+            while not isinstance(wrapper, gym.wrappers.NormalizeObservation):
+                wrapper = wrapper.env
+            obs_normalization = {"mean": wrapper.obs_rms.mean, "var": wrapper.obs_rms.var,
+                                 "epsilon": wrapper.epsilon, "clip": 10.0}
         save_policy(
-            run_dir, agent.actor_mean, algo="reinforce", env_id=args.env_id,
+            run_dir, agent.deterministic(), algo="reinforce", env_id=args.env_id,
             observation_shape=env.observation_space.shape, action_low=env.action_space.low,
             action_high=env.action_space.high, activation=args.activation, squash="clip",
-            args=dataclasses.asdict(args), agent_state_dict=agent.state_dict(),
+            args=dataclasses.asdict(args), obs_normalization=obs_normalization,
+            agent_state_dict=agent.state_dict(),
         )
     writer.close()
     env.close()

@@ -7,34 +7,76 @@ and the last step of every episode. The CCE part is the few lines marked ``# CCE
 
 Design (the paper only says SAC "adaptively changes the size of the replay buffer"):
 
-- Replay capacity tied to K_c: the buffer holds the last ``--buffer-trajectories * K_c``
-  transitions, K_c being the length in force. It is a ring buffer whose capacity follows
-  K_c: when K_c grows, fewer old transitions are dropped from then on (nothing dropped
-  comes back); when it shrinks, the oldest ones beyond the new capacity leave at once.
-  ``--buffer-trajectories 0`` keeps everything (capacity = the whole budget E * T).
 - Updates at boundaries: at every flagged step the script takes
-  ``max(1, round(--utd-ratio * n))`` gradient steps, ``n`` being the transitions since the
-  previous flag, so the update-to-data ratio is configurable and updates happen exactly at
-  boundaries (one "update" = one flagged step; ``cce/updates`` counts them). Every flag
-  updates, the first one included (CleanRL's 5000 warm-up steps would mean no update in a
-  small budget); ``--learning-starts`` only makes the first steps' actions uniform.
-- Entropy: SAC's policy is state-dependent and tanh-squashed, so the entropy reported after
-  each update is the tanh-Gaussian estimate (exact Gaussian part + sampled log-Jacobian,
-  ``cce_wrappers.tanh_gaussian_entropy``, fixed seed) averaged over up to
-  ``--probe-states`` observations drawn uniformly (seeded) from all observations seen so far.
-  H_0 is the initial policy's entropy over the first trajectory's states, reported just
-  before the first update. It is measured in the normalised action box [-1, 1]^N.
-- Entropy floor and H_0: the squashed policy's entropy is at most about ``N log 2`` and
-  turns negative as the policy sharpens, so eq. 5 with a floor of 0 is meaningless here;
-  the default floor is the entropy at the log-std clamp, ``N * (LOG_STD_MIN + log(2 pi e)
-  / 2)`` (``--entropy-floor`` overrides it). The log-std starts at ``--init-log-std`` = -0.2
-  in every state, near that maximum (the paper's advice: start at maximum entropy so that
-  H_c cannot rise far above H_0 and drive K_c to the wrapper's lower clip, 1).
+  ``max(1, round(--utd-ratio * n))`` gradient steps, ``n`` being the trainable transitions
+  since the previous flag, so the update-to-data ratio is configurable and updates happen
+  exactly at boundaries (one "update" = one flagged step; ``cce/updates`` counts them).
+  A transition is trainable once ``--learning-starts`` samples have been taken (CleanRL's
+  meaning: uniform actions and no gradient steps before) and the run has seen a signal.
+- No update on no signal: until the run has seen two different rewards, the rewards carry
+  no information (a sparse task before its first success: all 0). SAC's soft targets then
+  hold only the entropy bonus, and auto-tuning would only shrink the temperature, i.e. the
+  policy's entropy, towards the target -N: exploration would collapse before the first
+  success (the issue measured for PPO's normalised advantages). So a boundary before the
+  first informative reward takes zero gradient steps: it is still an update in the
+  protocol's sense (counted, entropy reported), it just leaves the networks as they are.
+  The policy stays the initial, nearly uniform one, its entropy at H_0 and K_c at K_0.
+  Dense-reward tasks differ from the first steps on: nothing changes for them.
+- Exploration noise: the behaviour policy draws its pre-tanh noise from a temporally
+  correlated sequence with power spectrum 1/f^beta over each episode (``--noise-color``,
+  default 1: pink noise, Eberhard et al., "Pink Noise Is All You Need", ICLR 2023); each
+  step's noise is still N(0, 1), so the policy and its updates are SAC's. White noise
+  (standard SAC) is ``--noise-color 0``. Measured on ``cce/PointGoal-v0`` (a goal 1.3 away,
+  step 0.05, T = 200): the initial policy reaches the goal in 0.03 % of episodes with white
+  noise and 8 % with pink noise.
+- Critic target without the entropy bonus (default; ``--entropy-backup`` restores standard
+  SAC): the critics learn the task's return, the temperature enters only the actor's loss
+  (the "SACLite" variant of Yu et al., "Do You Need the Entropy Reward (in Practice)?",
+  2022). With a sparse reward the soft targets are dominated by the entropy bonus (about
+  alpha * H / (1 - gamma) = 20 against a reward of 1), whose scale auto-tuning keeps moving;
+  the critic then resolves the goal late, and by then the temperature has decayed and the
+  policy has collapsed onto a wrong direction. Measured on ``cce/PointGoal-v0``, seed 1,
+  64-64 networks: standard SAC 4 successes in the first 98 episodes, none after episode 30;
+  without the entropy backup 270 of 300, every one of the last 50.
+- Replay capacity tied to K_c (``--buffer-trajectories m > 0``): the buffer holds the last
+  ``m * K_c`` transitions, K_c being the length in force. It is a window whose length
+  follows K_c: when K_c grows, fewer old transitions are dropped from then on (nothing dropped
+  comes back); when it shrinks, the oldest ones beyond the new capacity leave at once.
+  The default ``0`` keeps everything (capacity = the whole budget E * T, as CleanRL's 1e6
+  buffer does): with K_0 = 20, a tied buffer of 10 K_c holds one 200-step episode, and the
+  first successes leave it before the critic has learnt from them. CCE then acts on SAC
+  through the update schedule only (when the gradient steps happen, hence how stale the
+  acting policy is, and the sample budget a confident policy leaves unused).
+- Entropy: SAC's policy is state-dependent and tanh-squashed, so the entropy reported is
+  the tanh-Gaussian estimate (exact Gaussian part + sampled log-Jacobian,
+  ``cce_wrappers.tanh_gaussian_entropy``, fixed seed) averaged over up to ``--probe-states``
+  observations drawn uniformly (seeded) from all observations seen so far, measured in the
+  normalised action box [-1, 1]^N. H_0 is the initial policy's entropy over the first
+  trajectory's states, reported just before the first update. K_c is set at episode starts
+  (Algorithm 1), so the entropy is measured at the last boundary of each episode only.
+- Entropy floor: the squashed policy's entropy is at most about ``N log 2`` and turns
+  negative as the policy sharpens, so eq. 5 with a floor of 0 is meaningless here; the
+  default floor is the entropy at the log-std clamp, ``N * (LOG_STD_MIN + log(2 pi e) / 2)``
+  (``--entropy-floor`` overrides it). The tanh Jacobian adds ``E log(1 - tanh(u)^2) <= 0``,
+  unbounded below as the mean saturates, so a saturated policy's estimate falls below any
+  such floor and eq. 5 would give K_c above alpha (measured: K_c 7891 and a buffer of 78,910
+  with alpha 3200). The reported entropy is therefore ``max(estimate, floor)``: a policy as
+  sharp as the clamp or sharper gets K_c = alpha at most, and the buffer m * alpha at most.
+  The log-std starts at ``--init-log-std`` = -0.2 in every state, near the maximum (the
+  paper's advice: start at maximum entropy so that H_c cannot rise far above H_0).
 - ``--ent-coef`` (the "+ max entropy" baseline) is a temperature floor: the temperature used
   in the soft targets and the actor loss is ``alpha + ent_coef``, so exploration stays up even
   when auto-tuning drives alpha towards 0.
+- Speed (the same maths as the plain loop): the twin critics are one batched ensemble (every
+  layer one ``baddbmm`` over both members), the critics' weights take no gradient in the
+  actor loss, fused Adam, one ``_foreach_lerp_`` for the target update, one gather per
+  minibatch from a single replay array, the temperature stays a tensor (no host round trip
+  per step), and losses are read out once per episode.
 
 Usage: ``python algos/sac.py --help``; outputs: see ``cce_wrappers/checkpoint.py``.
+The paper's Husky settings (standard SAC on the paper's network): ``--hidden-sizes 64 128
+512 128 64 --q-lr 3e-4 --buffer-trajectories 10 --noise-color 0 --entropy-backup`` (env,
+E = 150, T = 400, K_0 = 180, alpha = 3200 and lr 3e-4 are the defaults).
 """
 
 from __future__ import annotations
@@ -118,8 +160,8 @@ class Args:
     alpha: float = 3200.0
     """CCE's sensitivity alpha >= k0: the trajectory length at the entropy floor"""
     entropy_floor: float | None = None
-    """CCE measures entropy from this floor; default: the entropy at the log-std clamp,
-    N * (LOG_STD_MIN + log(2 pi e) / 2) (SAC's entropy starts below 0)"""
+    """CCE measures entropy from this floor (estimates below it are reported as it); default:
+    the entropy at the log-std clamp, N * (LOG_STD_MIN + log(2 pi e) / 2)"""
     fixed_length: int = 300
     """K of --trajectory fixed (the paper's baselines: 200 and 300)"""
     probe_states: int = 256
@@ -128,14 +170,16 @@ class Args:
     # Algorithm
     learning_rate: float = 3e-4
     """Adam step size of the actor (the paper's 3e-4 on the Husky)"""
-    q_lr: float | None = None
-    """Adam step size of the critics and the temperature; default: --learning-rate"""
-    buffer_trajectories: int = 10
+    q_lr: float | None = 1e-3
+    """Adam step size of the critics and the temperature (CleanRL's 1e-3); None:
+    --learning-rate"""
+    buffer_trajectories: int = 0
     """replay capacity in trajectories: it holds the last buffer_trajectories * K_c
-    transitions (0: everything, i.e. the whole budget E * T)"""
+    transitions (0, the default: everything, i.e. the whole budget E * T)"""
     utd_ratio: float = 1.0
-    """update-to-data ratio: gradient steps per new transition, taken at each boundary"""
-    batch_size: int = 256
+    """update-to-data ratio: gradient steps per new trainable transition, taken at each
+    boundary"""
+    batch_size: int = 128
     """minibatch size of a gradient step"""
     gamma: float = 0.99
     """discount factor"""
@@ -151,13 +195,21 @@ class Args:
     """the temperature when --no-autotune"""
     ent_coef: float = 0.0
     """temperature floor added to alpha; > 0 gives the 'fixed + max entropy' baseline"""
+    entropy_backup: bool = False
+    """add the entropy bonus to the critics' bootstrap target (standard SAC); off (the
+    default): the critics learn the task's return only, the entropy enters the actor loss"""
     learning_starts: int = 0
-    """uniformly random actions for the first this many samples (updates still happen)"""
+    """the first this many samples take uniformly random actions and no gradient steps
+    (CleanRL's meaning)"""
+    noise_color: float = 1.0
+    """exponent beta of the exploration noise's spectrum 1/f^beta over an episode: 1 pink
+    (the default), 0 white (standard SAC), 2 red; each step's noise is N(0, 1)"""
     init_log_std: float = -0.2
     """initial log-std of the pre-tanh Gaussian; -0.2 is about where the squashed policy's
     entropy peaks (nearly uniform on the box), so H_c can hardly rise above H_0"""
-    hidden_sizes: tuple[int, ...] = (64, 128, 512, 128, 64)
-    """hidden layer widths of the actor and of each critic (the paper's 64-128-512-128-64)"""
+    hidden_sizes: tuple[int, ...] = (128, 128)
+    """hidden layer widths of the actor and of each critic (CleanRL's: 256 256; the paper's:
+    64 128 512 128 64, about 9x the compute per gradient step of the default)"""
     activation: Literal["relu", "tanh"] = "relu"
     """activation between the hidden layers (the paper: ReLU)"""
 
@@ -205,6 +257,8 @@ def check_args(args: Args) -> None:
                       f"{args.init_log_std}")
     if args.ent_coef < 0 or args.sac_alpha < 0:
         errors.append("--ent-coef and --sac-alpha must be >= 0")
+    if not 0.0 <= args.noise_color <= 2.0:
+        errors.append(f"--noise-color must lie in [0, 2], got {args.noise_color}")
     if not args.hidden_sizes or min(args.hidden_sizes) < 1:
         errors.append(f"--hidden-sizes must be positive widths, got {args.hidden_sizes}")
     try:
@@ -256,32 +310,73 @@ def make_env(args: Args) -> ConfidenceControlledExploration | FixedTrajectoryLen
     return env
 
 
+def colored_noise(rng: np.random.Generator, beta: float, shape: tuple[int, ...],
+                  steps: int) -> np.ndarray:
+    """Gaussian sequences of length ``steps`` along the last axis, power spectrum 1/f^beta,
+    each entry N(0, 1) (beta = 0: white noise; the zero frequency gets the lowest one's)."""
+    if beta == 0 or steps < 2:
+        return rng.standard_normal((*shape, steps))
+    freqs = np.fft.rfftfreq(steps)
+    freqs[0] = freqs[1]
+    scale = freqs ** (-beta / 2)
+    # White noise in frequency space: a real coefficient at the zero (and the Nyquist)
+    # frequency, a complex one of the same power elsewhere; then shaped by 1/f^(beta/2).
+    mid = np.ones(len(freqs), dtype=bool)
+    mid[0] = False
+    if steps % 2 == 0:
+        mid[-1] = False
+    coeffs = rng.standard_normal((*shape, len(freqs))) + 1j * mid * rng.standard_normal(
+        (*shape, len(freqs)))
+    coeffs *= scale * np.where(mid, np.sqrt(0.5), 1.0)
+    sequence = np.fft.irfft(coeffs, n=steps)
+    return sequence * steps / np.sqrt((np.where(mid, 2.0, 1.0) * scale**2).sum())
+
+
 def layer_init(layer: nn.Linear, std: float = float(np.sqrt(2)), bias: float = 0.0) -> nn.Linear:
     nn.init.orthogonal_(layer.weight, std)
     nn.init.constant_(layer.bias, bias)
     return layer
 
 
-def mlp(sizes: list[int], activation: str, out_std: float | None) -> nn.Sequential:
-    """Linear layers of the given sizes with ``activation`` between them; ``out_std=None``
-    ends with the activation instead of a last layer."""
-    act = {"relu": nn.ReLU, "tanh": nn.Tanh}[activation]
-    layers: list[nn.Module] = []
-    for i, (fan_in, fan_out) in enumerate(itertools.pairwise(sizes)):
-        last = i == len(sizes) - 2 and out_std is not None
-        layers.append(layer_init(nn.Linear(fan_in, fan_out), std=out_std if last else np.sqrt(2)))
-        if not last:
-            layers.append(act())
-    return nn.Sequential(*layers)
+class QEnsemble(nn.Module):
+    """The twin soft Q-networks as one ensemble: layer i of both is one weight tensor
+    ``(2, in, out)``, so each layer is one batched GEMM; ``forward`` returns ``(2, batch)``.
+    Each member is initialised like ``layer_init`` (orthogonal, last layer std 1)."""
 
-
-class SoftQNetwork(nn.Module):
-    def __init__(self, obs_dim: int, act_dim: int, args: Args) -> None:
+    def __init__(self, obs_dim: int, act_dim: int, args: Args, members: int = 2) -> None:
         super().__init__()
-        self.net = mlp([obs_dim + act_dim, *args.hidden_sizes, 1], args.activation, 1.0)
+        sizes = [obs_dim + act_dim, *args.hidden_sizes, 1]
+        self.act = {"relu": torch.relu, "tanh": torch.tanh}[args.activation]
+        self.weights, self.biases = nn.ParameterList(), nn.ParameterList()
+        for i, (fan_in, fan_out) in enumerate(itertools.pairwise(sizes)):
+            std = 1.0 if i == len(sizes) - 2 else float(np.sqrt(2))
+            weight = torch.stack([layer_init(nn.Linear(fan_in, fan_out), std).weight.T
+                                  for _ in range(members)]).detach().contiguous()
+            self.weights.append(nn.Parameter(weight))
+            self.biases.append(nn.Parameter(torch.zeros(members, 1, fan_out)))
+        self.layers = list(zip(self.weights, self.biases, strict=True))  # the same tensors
 
     def forward(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        return self.net(torch.cat([obs, actions], -1)).squeeze(-1)
+        (weight, bias), *layers = self.layers
+        x = torch.matmul(torch.cat([obs, actions], -1), weight) + bias
+        for weight, bias in layers:
+            x = torch.baddbmm(bias, self.act(x), weight)
+        return x.squeeze(-1)
+
+    def member_state_dict(self, member: int) -> dict[str, torch.Tensor]:
+        """Member ``member`` as the state dict of an ``nn.Sequential`` of Linear layers."""
+        return {f"net.{2 * i}.{name}": tensor for i, (weight, bias) in enumerate(self.layers)
+                for name, tensor in (("weight", weight[member].T.detach()),
+                                     ("bias", bias[member, 0].detach()))}
+
+
+def mlp(sizes: list[int], activation: str) -> nn.Sequential:
+    """Linear layers of the given sizes, each followed by ``activation``."""
+    act = {"relu": nn.ReLU, "tanh": nn.Tanh}[activation]
+    layers: list[nn.Module] = []
+    for fan_in, fan_out in itertools.pairwise(sizes):
+        layers += [layer_init(nn.Linear(fan_in, fan_out)), act()]
+    return nn.Sequential(*layers)
 
 
 class Actor(nn.Module):
@@ -289,7 +384,7 @@ class Actor(nn.Module):
 
     def __init__(self, obs_dim: int, act_dim: int, args: Args) -> None:
         super().__init__()
-        self.trunk = mlp([obs_dim, *args.hidden_sizes], args.activation, None)
+        self.trunk = mlp([obs_dim, *args.hidden_sizes], args.activation)
         self.fc_mean = layer_init(nn.Linear(args.hidden_sizes[-1], act_dim), std=0.01)
         # Bias so that the clamped log-std starts at --init-log-std in every state.
         start = 2 * (args.init_log_std - LOG_STD_MIN) / (LOG_STD_MAX - LOG_STD_MIN) - 1
@@ -305,18 +400,31 @@ class Actor(nn.Module):
     def sample(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Reparameterised action in [-1, 1]^N and its log-probability."""
         mean, log_std = self(obs)
-        std = log_std.exp()
-        pre_tanh = mean + std * torch.randn_like(mean)
-        action = torch.tanh(pre_tanh)
-        log_prob = (-0.5 * ((pre_tanh - mean) / std) ** 2 - log_std
-                    - 0.5 * np.log(2 * np.pi)).sum(-1)
-        # log(1 - tanh(u)^2) = 2 * (log 2 - u - softplus(-2u)), stable for large |u|.
-        log_prob -= (2 * (np.log(2) - pre_tanh - F.softplus(-2 * pre_tanh))).sum(-1)
-        return action, log_prob
+        noise = torch.randn_like(mean)
+        pre_tanh = mean + log_std.exp() * noise
+        # log N(u; mean, std) - log(1 - tanh(u)^2), the latter as 2 (log 2 - u - softplus(-2u))
+        log_prob = (-0.5 * noise**2 - log_std - 0.5 * np.log(2 * np.pi)
+                    - 2 * (np.log(2) - pre_tanh - F.softplus(-2 * pre_tanh))).sum(-1)
+        return torch.tanh(pre_tanh), log_prob
 
     def deterministic(self) -> nn.Sequential:
         """The mean path as one ``nn.Sequential`` (tanh applied by the checkpoint)."""
         return nn.Sequential(*self.trunk, self.fc_mean)
+
+
+def policy_entropy(actor: Actor, observations: np.ndarray, floor: float) -> float:
+    """The entropy CCE reads: the tanh-Gaussian estimate averaged over ``observations``, at
+    least ``floor`` (the tanh Jacobian takes a saturated policy's estimate below any floor)."""
+    with torch.no_grad():
+        mean, log_std = actor(torch.from_numpy(observations))
+    estimate = float(np.mean(tanh_gaussian_entropy(mean.numpy(), log_std.numpy(), seed=0)))
+    return max(estimate, floor)
+
+
+def probe_observations(store: np.ndarray, stored: int, obs_col: slice, rng: np.random.Generator,
+                    size: int) -> np.ndarray:
+    """Up to ``size`` observations drawn uniformly from the first ``stored`` rows."""
+    return np.ascontiguousarray(store[rng.integers(0, stored, size=min(size, stored)), obs_col])
 
 
 def main(args: Args) -> dict[str, Any]:
@@ -342,44 +450,44 @@ def main(args: Args) -> dict[str, Any]:
     act_dim = int(np.prod(env.action_space.shape))
     action_low = env.action_space.low.astype(np.float32)
     action_half = ((env.action_space.high - env.action_space.low) / 2).astype(np.float32)
+    entropy_floor = cce_entropy_floor(args, act_dim)
 
     actor = Actor(obs_dim, act_dim, args)
-    qf1, qf2 = SoftQNetwork(obs_dim, act_dim, args), SoftQNetwork(obs_dim, act_dim, args)
-    qf1_target, qf2_target = SoftQNetwork(obs_dim, act_dim, args), \
-        SoftQNetwork(obs_dim, act_dim, args)
-    qf1_target.load_state_dict(qf1.state_dict())
-    qf2_target.load_state_dict(qf2.state_dict())
-    q_optimizer = torch.optim.Adam(list(qf1.parameters()) + list(qf2.parameters()), lr=q_lr,
-                                   fused=True)
+    qf = QEnsemble(obs_dim, act_dim, args)
+    qf_target = QEnsemble(obs_dim, act_dim, args)
+    qf_target.load_state_dict(qf.state_dict())
+    qf_target.requires_grad_(False)
+    q_optimizer = torch.optim.Adam(qf.parameters(), lr=q_lr, fused=True)
     actor_optimizer = torch.optim.Adam(actor.parameters(), lr=args.learning_rate, fused=True)
     target_entropy = -float(act_dim)
     log_alpha = torch.tensor(float(np.log(max(args.sac_alpha, 1e-8))), requires_grad=True)
-    alpha_optimizer = torch.optim.Adam([log_alpha], lr=q_lr)
-    sac_alpha = args.sac_alpha
+    alpha_optimizer = torch.optim.Adam([log_alpha], lr=q_lr, fused=True)
+    # The temperature of the soft targets and the actor loss, a tensor (no host round trip).
+    temperature = log_alpha.detach().exp() + args.ent_coef
+    q_params, q_target_params = list(qf.parameters()), list(qf_target.parameters())
 
     writer = SummaryWriter(str(run_dir))
     writer.add_text("hyperparameters", "|param|value|\n|-|-|\n" + "\n".join(
         f"|{key}|{value}|" for key, value in dataclasses.asdict(args).items()))
 
-    # Append-only storage of every transition of the budget; the replay buffer is the window
-    # [replay_start, stored) of it, whose length follows K_c (see the module docstring).
+    # Append-only storage of every transition of the budget, one row per transition
+    # [obs, action, reward, terminated, next_obs] (one gather per minibatch); the replay
+    # buffer is the window [replay_start, stored) of it, whose length may follow K_c.
     budget = args.total_episodes * args.max_episode_steps
-    obs_store = np.zeros((budget, obs_dim), dtype=np.float32)
-    next_obs_store = np.zeros((budget, obs_dim), dtype=np.float32)
-    act_store = np.zeros((budget, act_dim), dtype=np.float32)
-    rew_store = np.zeros(budget, dtype=np.float32)
-    term_store = np.zeros(budget, dtype=np.float32)
-    stored, replay_start = 0, 0
-
-    def policy_entropy() -> float:
-        probe = obs_store[prober.integers(0, stored, size=min(args.probe_states, stored))]
-        with torch.no_grad():
-            mean, log_std = actor(torch.from_numpy(probe))
-        return float(np.mean(tanh_gaussian_entropy(mean.numpy(), log_std.numpy(), seed=0)))
+    columns = np.cumsum([0, obs_dim, act_dim, 1, 1, obs_dim])
+    store = np.zeros((budget, columns[-1]), dtype=np.float32)
+    store_t = torch.from_numpy(store)
+    obs_col, act_col, rew_col, term_col, next_col = (slice(a, b) for a, b in
+                                                     itertools.pairwise(columns))
+    stored, replay_start, replay_size = 0, 0, 0
 
     history: dict[str, list[Any]] = {key: [] for key in EPISODE_KEYS}  # summary.json lists
-    updates, gradient_steps = 0, 0
+    updates, gradient_steps, pending = 0, 0, 0
+    signal = False  # seen two different rewards (see "No update on no signal")
     initial_entropy: float | None = None
+    h_next = float("nan")
+    losses: dict[str, torch.Tensor | None] = {}  # the latest, read out once per episode
+    seconds = dict.fromkeys(("acting", "env", "updates"), 0.0)  # wall clock spent in each
     start_time = time.time()
     bar = tqdm(range(args.total_episodes), desc="episodes", dynamic_ncols=True,
                disable=not (args.progress and sys.stderr.isatty()))
@@ -388,60 +496,70 @@ def main(args: Args) -> dict[str, Any]:
         k_c, h_c = info["trajectory_length"], info.get("policy_entropy")
         # CCE: the replay capacity follows the trajectory length in force.
         capacity = budget if args.buffer_trajectories == 0 else args.buffer_trajectories * k_c
-        n = 0  # transitions since the previous trajectory boundary
+        episode_noise = colored_noise(noise, args.noise_color, (act_dim,), T)
+        t = 0
         while True:
-            obs_store[stored] = obs
+            clock = time.perf_counter()
+            row = store[stored]
+            row[obs_col] = obs
             if stored < args.learning_starts:
                 action = noise.uniform(-1.0, 1.0, act_dim).astype(np.float32)
             else:
                 with torch.inference_mode():
-                    mean, log_std = actor(torch.from_numpy(obs_store[stored]))
-                action = np.tanh(mean.numpy() + np.exp(log_std.numpy())
-                                 * noise.standard_normal(act_dim))
-            act_store[stored] = action
+                    mean, log_std = actor(store_t[stored, obs_col])
+                action = np.tanh(mean.numpy() + np.exp(log_std.numpy()) * episode_noise[:, t])
+            row[act_col] = action
+            seconds["acting"] += (now := time.perf_counter()) - clock
+            clock = now
             obs, reward, terminated, truncated, info = env.step(
-                action_low + (act_store[stored] + 1.0) * action_half)
-            next_obs_store[stored] = obs
-            rew_store[stored] = float(reward)
-            term_store[stored] = float(terminated)  # truncation and cuts still bootstrap
+                action_low + (row[act_col] + 1.0) * action_half)
+            seconds["env"] += time.perf_counter() - clock
+            row[next_col] = obs
+            row[rew_col] = float(reward)
+            row[term_col] = float(terminated)  # truncation and cuts still bootstrap
+            if not signal and row[rew_col] != store[0, rew_col]:
+                signal = True
             stored += 1
-            n += 1
+            t += 1
+            pending += signal and stored > args.learning_starts
 
             # CCE: one update (utd_ratio * n gradient steps) at every flagged step.
             if info["trajectory_boundary"]:
+                clock = time.perf_counter()
                 if updates == 0:
-                    initial_entropy = policy_entropy()
+                    initial_entropy = policy_entropy(actor, probe_observations(
+                        store, stored, obs_col, prober, args.probe_states), entropy_floor)
                     env.report_entropy(initial_entropy)  # CCE: H_0, the initial policy's
                 replay_start = max(replay_start, stored - capacity)
-                for _ in range(max(1, round(args.utd_ratio * n))):
+                steps = max(1, round(args.utd_ratio * pending)) if pending else 0
+                pending = 0
+                indices = torch.from_numpy(sampler.integers(
+                    replay_start, stored, size=(steps, args.batch_size)))
+                for step_indices in indices:
                     gradient_steps += 1
-                    idx = torch.from_numpy(sampler.integers(replay_start, stored,
-                                                            size=args.batch_size))
-                    b_obs, b_next_obs = torch.from_numpy(obs_store)[idx], \
-                        torch.from_numpy(next_obs_store)[idx]
-                    b_act = torch.from_numpy(act_store)[idx]
-                    b_rew, b_term = torch.from_numpy(rew_store)[idx], \
-                        torch.from_numpy(term_store)[idx]
-                    temperature = sac_alpha + args.ent_coef
+                    batch = store_t[step_indices]
+                    b_obs, b_act, b_next_obs = batch[:, obs_col], batch[:, act_col], \
+                        batch[:, next_col]
+                    b_rew, b_term = batch[:, rew_col.start], batch[:, term_col.start]
                     with torch.no_grad():
                         next_act, next_log_prob = actor.sample(b_next_obs)
-                        min_q_next = torch.min(qf1_target(b_next_obs, next_act),
-                                               qf2_target(b_next_obs, next_act))
-                        min_q_next = min_q_next - temperature * next_log_prob
+                        min_q_next = qf_target(b_next_obs, next_act).min(0).values
+                        if args.entropy_backup:
+                            min_q_next = min_q_next - temperature * next_log_prob
                         q_target = b_rew + (1 - b_term) * args.gamma * min_q_next
-                    qf1_values, qf2_values = qf1(b_obs, b_act), qf2(b_obs, b_act)
-                    qf1_loss = F.mse_loss(qf1_values, q_target)
-                    qf2_loss = F.mse_loss(qf2_values, q_target)
-                    qf_loss = qf1_loss + qf2_loss
+                    q_values = qf(b_obs, b_act)
+                    qf_losses = ((q_values - q_target) ** 2).mean(-1)  # (qf1, qf2) MSE
+                    qf_loss = qf_losses.sum()
                     q_optimizer.zero_grad()
                     qf_loss.backward()
                     q_optimizer.step()
 
                     if gradient_steps % args.policy_frequency == 0:
+                        qf.requires_grad_(False)  # the actor loss needs no critic gradients
                         for _ in range(args.policy_frequency):
                             pi, log_pi = actor.sample(b_obs)
-                            min_q_pi = torch.min(qf1(b_obs, pi), qf2(b_obs, pi))
-                            actor_loss = ((sac_alpha + args.ent_coef) * log_pi - min_q_pi).mean()
+                            min_q_pi = qf(b_obs, pi).min(0).values
+                            actor_loss = (temperature * log_pi - min_q_pi).mean()
                             actor_optimizer.zero_grad()
                             actor_loss.backward()
                             actor_optimizer.step()
@@ -451,29 +569,23 @@ def main(args: Args) -> dict[str, Any]:
                                 alpha_optimizer.zero_grad()
                                 alpha_loss.backward()
                                 alpha_optimizer.step()
-                                sac_alpha = log_alpha.exp().item()
+                                temperature = log_alpha.detach().exp() + args.ent_coef
+                        qf.requires_grad_(True)
+                        losses["actor_loss"] = actor_loss.detach()
+                        losses["alpha_loss"] = alpha_loss.detach() if args.autotune else None
 
                     if gradient_steps % args.target_network_frequency == 0:
-                        with torch.no_grad():
-                            for net, target in ((qf1, qf1_target), (qf2, qf2_target)):
-                                for param, target_param in zip(net.parameters(),
-                                                               target.parameters(), strict=True):
-                                    target_param.lerp_(param, args.tau)
+                        torch._foreach_lerp_(q_target_params, q_params, args.tau)
+                    losses.update(qf_values=q_values.detach(), qf_losses=qf_losses.detach())
+                seconds["updates"] += time.perf_counter() - clock
                 updates += 1
-                n = 0
-                new_entropy = policy_entropy()
-                env.report_entropy(new_entropy)  # CCE: the next episode's K_c follows it
-                step = env.samples_used
-                writer.add_scalar("losses/qf1_values", qf1_values.mean().item(), step)
-                writer.add_scalar("losses/qf1_loss", qf1_loss.item(), step)
-                writer.add_scalar("losses/qf2_loss", qf2_loss.item(), step)
-                writer.add_scalar("losses/qf_loss", qf_loss.item() / 2.0, step)
-                if gradient_steps >= args.policy_frequency:
-                    writer.add_scalar("losses/actor_loss", actor_loss.item(), step)
-                writer.add_scalar("losses/alpha", sac_alpha, step)
-                writer.add_scalar("losses/entropy", new_entropy, step)
-                writer.add_scalar("cce/replay_size", stored - replay_start, step)
-                writer.add_scalar("cce/updates", updates, step)
+                if stored - replay_start != replay_size:  # logged when it changes
+                    replay_size = stored - replay_start
+                    writer.add_scalar("cce/replay_size", replay_size, env.samples_used)
+                if terminated or truncated:  # CCE: the next episode's K_c follows it
+                    h_next = policy_entropy(actor, probe_observations(
+                        store, stored, obs_col, prober, args.probe_states), entropy_floor)
+                    env.report_entropy(h_next)
             if terminated or truncated:
                 break
 
@@ -493,6 +605,22 @@ def main(args: Args) -> dict[str, Any]:
             writer.add_scalar("cce/policy_entropy", h_c, step)
         writer.add_scalar("cce/samples_used", step, step)
         writer.add_scalar("cce/budget_saved", env.budget_saved, step)
+        writer.add_scalar("losses/entropy", h_next, step)
+        writer.add_scalar("losses/alpha", float(temperature) - args.ent_coef, step)
+        writer.add_scalar("losses/gradient_steps", gradient_steps, step)
+        for name, value in seconds.items():  # cumulative seconds: where the time goes
+            writer.add_scalar(f"charts/seconds_{name}", value, step)
+        writer.add_scalar("cce/updates", updates, step)
+        if "qf_losses" in losses:  # the last gradient step's (CleanRL's keys)
+            qf1_loss, qf2_loss = losses["qf_losses"].tolist()
+            writer.add_scalar("losses/qf1_values", losses["qf_values"][0].mean().item(), step)
+            writer.add_scalar("losses/qf2_values", losses["qf_values"][1].mean().item(), step)
+            writer.add_scalar("losses/qf1_loss", qf1_loss, step)
+            writer.add_scalar("losses/qf2_loss", qf2_loss, step)
+            writer.add_scalar("losses/qf_loss", (qf1_loss + qf2_loss) / 2.0, step)
+        for name in ("actor_loss", "alpha_loss"):
+            if losses.get(name) is not None:
+                writer.add_scalar(f"losses/{name}", losses[name].item(), step)
         bar.set_postfix(ret=f"{episode_return:.2f}", K=k_c, saved=f"{env.budget_saved:.1%}",
                         refresh=False)
 
@@ -500,14 +628,16 @@ def main(args: Args) -> dict[str, Any]:
         algo="sac", args=dataclasses.asdict(args), per_episode=history,
         samples_used=env.samples_used, budget=budget, updates=updates,
         trajectories=env.trajectories_completed, wall_time_s=time.time() - start_time,
-        initial_entropy=initial_entropy, entropy_floor=cce_entropy_floor(args, act_dim),
+        initial_entropy=initial_entropy, entropy_floor=entropy_floor,
         last_n=args.summary_window,
     )
     write_summary(run_dir, summary)
     if args.save_model:
-        state = {f"{name}.{key}": value for name, net in (
-            ("actor", actor), ("qf1", qf1), ("qf2", qf2), ("qf1_target", qf1_target),
-            ("qf2_target", qf2_target)) for key, value in net.state_dict().items()}
+        state = {f"actor.{key}": value for key, value in actor.state_dict().items()}
+        for name, net in (("qf", qf), ("qf_target", qf_target)):
+            for member in (0, 1):
+                state |= {f"{name[:2]}{member + 1}{name[2:]}.{key}": value
+                          for key, value in net.member_state_dict(member).items()}
         state["log_alpha"] = log_alpha.detach()
         save_policy(
             run_dir, actor.deterministic(), algo="sac", env_id=args.env_id,

@@ -7,10 +7,12 @@ without other changes. See README.md for the protocol.
 
 from cce_wrappers.entropy import (
     categorical_entropy,
+    clipped_gaussian_entropy,
     diagonal_gaussian_entropy,
     gaussian_entropy,
     tanh_gaussian_entropy,
 )
+from cce_wrappers.outcomes import episode_success
 from cce_wrappers.probes import (
     FixedProbeStates,
     GridProbeStates,
@@ -38,7 +40,9 @@ __all__ = [
     "ReservoirProbeStates",
     "TrajectoryBoundaryWrapper",
     "categorical_entropy",
+    "clipped_gaussian_entropy",
     "diagonal_gaussian_entropy",
+    "episode_success",
     "gaussian_entropy",
     "linear_mapping",
     "tanh_gaussian_entropy",

@@ -43,7 +43,11 @@ gymnasium and numpy alone.
 ``summary.json`` (format ``cce-rl/summary-v1``)
     ``format``; ``algo``; ``env_id``; ``trajectory`` (``"cce"`` or ``"fixed"``); ``seed``;
     ``run_name``; ``episodes`` (E run); ``samples_used``; ``budget`` (E * T);
-    ``budget_saved`` (``1 - samples_used / budget``); ``updates`` (policy updates performed);
+    ``budget_saved`` (``1 - samples_used / budget``); ``budget_saved_success`` and
+    ``budget_saved_failure`` (the part of ``budget_saved`` that successful episodes saved,
+    ``sum(T - length) / budget`` over them with ``T = budget / episodes``, and the rest:
+    flip-overs, leaving the region, any other early end, and every early end of an env that
+    reports no success; they sum to ``budget_saved``); ``updates`` (policy updates performed);
     ``trajectories`` (boundary flags the wrapper raised: equals ``updates``);
     ``initial_entropy`` (H_0, the first entropy reported) and ``entropy_floor`` (the floor
     the CCE mapping measures from; eq. 5 is ``K_c = round(alpha - (H_c - floor) /
@@ -57,9 +61,10 @@ gymnasium and numpy alone.
     ``null`` before the first report), ``samples_used`` (cumulative, after the episode).
     Learning curves are drawn from ``per_episode`` without parsing TensorBoard.
 
-Episode success (:func:`episode_success`) is read from the info of an episode's last step:
-``info["navigation"]["success"]`` (the Husky envs), else ``info["is_success"]``, else
-``info["success"]`` (PointMaze); ``None`` when none is present.
+Episode success (:func:`~cce_wrappers.outcomes.episode_success`, re-exported here) is read
+from the info of an episode's last step: ``info["navigation"]["success"]`` (the Husky envs),
+else ``info["is_success"]``, else ``info["success"]`` (PointMaze); ``None`` when none is
+present.
 """
 
 from __future__ import annotations
@@ -71,6 +76,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from cce_wrappers.outcomes import episode_success
 
 __all__ = [
     "EPISODE_KEYS",
@@ -94,28 +101,6 @@ EPISODE_KEYS = (
 )
 _ACTIVATIONS = ("relu", "tanh")
 _SQUASHES = ("clip", "tanh")
-
-
-# -- episode success --------------------------------------------------------------------------
-def episode_success(info: Mapping[str, Any]) -> bool | None:
-    """Whether the episode that ended with this step's ``info`` reached its goal.
-
-    Reads ``info["navigation"]["success"]`` (Husky), then ``info["is_success"]``, then
-    ``info["success"]`` (PointMaze-style); returns ``None`` when the env reports none.
-
-    Example:
-        >>> episode_success({"navigation": {"success": True, "flipped": False}})
-        True
-        >>> episode_success({"is_success": np.bool_(False)}), episode_success({})
-        (False, None)
-    """
-    navigation = info.get("navigation")
-    if isinstance(navigation, Mapping) and "success" in navigation:
-        return bool(navigation["success"])
-    for key in ("is_success", "success"):
-        if key in info:
-            return bool(info[key])
-    return None
 
 
 # -- policy checkpoints -----------------------------------------------------------------------
@@ -310,6 +295,17 @@ def _mean(values: Sequence[float]) -> float | None:
     return float(np.mean(values)) if len(values) else None
 
 
+def _budget_saved_by_success(per_episode: Mapping[str, Sequence[Any]], budget: int) -> float:
+    """``sum(T - length) / budget`` over the successful episodes, ``T = budget / episodes``."""
+    episodes = len(per_episode["length"])
+    if not budget or not episodes:
+        return 0.0
+    horizon = budget / episodes
+    return sum(horizon - int(length) for length, success
+               in zip(per_episode["length"], per_episode["success"], strict=True)
+               if success) / budget
+
+
 def build_summary(
     *,
     algo: str,
@@ -338,6 +334,8 @@ def build_summary(
     last_n = max(1, int(last_n))
     last_returns = [float(r) for r in per_episode["return"][-last_n:]]
     last_successes = [s for s in per_episode["success"][-last_n:] if s is not None]
+    budget_saved = 1.0 - samples_used / budget if budget else 0.0
+    saved_success = _budget_saved_by_success(per_episode, budget)
     args_json = json.loads(json.dumps(dict(args), default=str))
     return {
         "format": SUMMARY_FORMAT,
@@ -349,7 +347,9 @@ def build_summary(
         "episodes": episodes,
         "samples_used": int(samples_used),
         "budget": int(budget),
-        "budget_saved": 1.0 - samples_used / budget if budget else 0.0,
+        "budget_saved": budget_saved,
+        "budget_saved_success": saved_success,
+        "budget_saved_failure": budget_saved - saved_success,
         "updates": int(updates),
         "trajectories": int(trajectories),
         "initial_entropy": None if initial_entropy is None else float(initial_entropy),
@@ -376,6 +376,8 @@ def summary_line(summary: Mapping[str, Any]) -> str:
         f"trajectory={summary['trajectory']} seed={summary['seed']} "
         f"episodes={summary['episodes']} samples={summary['samples_used']}/{summary['budget']} "
         f"budget_saved={summary['budget_saved']:.3f} "
+        f"(success {summary['budget_saved_success']:.3f}, "
+        f"failure {summary['budget_saved_failure']:.3f}) "
         f"mean_return(last {n})={fmt(summary['mean_return_last'], '.3f')} "
         f"success_rate(last {n})={fmt(summary['success_rate_last'], '.2f')} "
         f"updates={summary['updates']} sps={fmt(summary['sps'], '.0f')}"

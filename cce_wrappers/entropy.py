@@ -12,6 +12,7 @@ that a wider policy has a larger entropy.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -23,6 +24,7 @@ _LOG_2 = float(np.log(2.0))
 
 __all__ = [
     "categorical_entropy",
+    "clipped_gaussian_entropy",
     "diagonal_gaussian_entropy",
     "gaussian_entropy",
     "tanh_gaussian_entropy",
@@ -125,6 +127,70 @@ def tanh_gaussian_entropy(
     log_jacobian = 2.0 * (_LOG_2 - pre_squash - np.logaddexp(0.0, -2.0 * pre_squash))
     log_jacobian = (log_jacobian + np.log(scale)).sum(axis=-1).mean(axis=0)
     return _per_state(np.asarray(diagonal_gaussian_entropy(log_std)) + log_jacobian)
+
+
+_erf = np.vectorize(math.erf, otypes=[float])
+
+
+def _normal_cdf(z: np.ndarray) -> np.ndarray:
+    return 0.5 * (1.0 + _erf(z / math.sqrt(2.0)))
+
+
+def _xlogx(p: np.ndarray) -> np.ndarray:
+    return np.where(p > 0.0, p * np.log(np.where(p > 0.0, p, 1.0)), 0.0)
+
+
+def clipped_gaussian_entropy(
+    mean: Any, log_std: Any, *, low: Any = -1.0, high: Any = 1.0
+) -> np.ndarray | float:
+    """Entropy of ``a = clip(u, low, high)``, ``u ~ N(mean, diag(std^2))``, in closed form.
+
+    A clipped Gaussian (the actions of CleanRL-style PPO) is a mixed distribution: atoms of
+    mass ``p_low = Phi((low - mean) / std)`` and ``p_high`` at the bounds, and the Gaussian
+    density in between. Its entropy, with respect to Lebesgue measure inside plus counting
+    measure at the bounds, is per dimension
+    ``-p_low log p_low - p_high log p_high - integral_low^high f log f``; the integral has a
+    closed form through the truncated-normal moments. Unlike the Gaussian entropy of ``u``,
+    it falls when the policy saturates: a mean far outside the box gives a nearly
+    deterministic action and an entropy near 0, whatever the std. Without clipping
+    (``low=-inf``, ``high=inf``) it is the Gaussian entropy. On ``[-1, 1]`` at mean 0 it
+    peaks at about 1.385 per dimension, at log-std about 0.4.
+
+    Args:
+        mean, log_std: shape ``(..., N)``, the Gaussian before clipping.
+        low, high: the clip bounds, scalars or shape ``(N,)``; ``low < high``.
+
+    Example:
+        >>> import numpy as np
+        >>> round(clipped_gaussian_entropy(np.zeros(1), np.zeros(1)), 4)
+        1.3109
+        >>> saturated = clipped_gaussian_entropy(np.full(1, 3.0), np.full(1, 0.5))
+        >>> bool(saturated < 0.5 < diagonal_gaussian_entropy(np.full(1, 0.5)))
+        True
+    """
+    mean = _finite("mean", as_numpy(mean)).astype(np.float64)
+    log_std = _finite("log_std", as_numpy(log_std)).astype(np.float64)
+    if mean.shape != log_std.shape:
+        raise ValueError(f"mean {mean.shape} and log_std {log_std.shape} must have one shape")
+    low, high = (np.broadcast_to(as_numpy(bound).astype(np.float64), mean.shape[-1:])
+                 for bound in (low, high))
+    if np.any(np.isnan(low)) or np.any(np.isnan(high)) or np.any(low >= high):
+        raise ValueError(f"need low < high in every dimension, got low={low}, high={high}")
+    std = np.exp(log_std)
+    a, b = (low - mean) / std, (high - mean) / std
+    p_low, p_high = _normal_cdf(a), 1.0 - _normal_cdf(b)
+    p_inside = np.clip(1.0 - p_low - p_high, 0.0, 1.0)
+
+    def z_density(z: np.ndarray) -> np.ndarray:  # z * phi(z), 0 at +-inf
+        return np.where(np.isfinite(z), z * np.exp(-0.5 * np.square(np.where(
+            np.isfinite(z), z, 0.0))) / math.sqrt(2.0 * math.pi), 0.0)
+
+    # -integral f log f = P_in log(std sqrt(2 pi)) + E[z^2; inside] / 2, with
+    # E[z^2; a < z < b] = P_in - (b phi(b) - a phi(a)).
+    second_moment = p_inside - (z_density(b) - z_density(a))
+    continuous = p_inside * (log_std + 0.5 * math.log(2.0 * math.pi)) + 0.5 * second_moment
+    entropies = (continuous - _xlogx(p_low) - _xlogx(p_high)).sum(axis=-1)
+    return _per_state(entropies)
 
 
 def categorical_entropy(logits: Any) -> np.ndarray | float:

@@ -7,6 +7,7 @@ boundary. The wrappers never touch observations, actions or rewards.
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable
 from typing import Any, Literal, SupportsFloat
 
@@ -14,6 +15,7 @@ import gymnasium as gym
 import numpy as np
 
 from cce_wrappers._checks import as_numpy, require_finite, require_length
+from cce_wrappers.outcomes import episode_success
 from cce_wrappers.probes import FixedProbeStates, GridProbeStates, ProbeStates, ReservoirProbeStates
 from cce_wrappers.schedule import EntropyMapping, EntropyToLength, linear_mapping
 
@@ -36,7 +38,17 @@ class TrajectoryBoundaryWrapper(gym.Wrapper):
 
     ``reset`` adds ``"trajectory_length"`` (and ``"policy_entropy"``) too. The wrapper also
     keeps the sample accounting of the paper: :attr:`samples_used`,
-    :attr:`episodes_started`, :attr:`trajectories_completed` and :attr:`budget_saved`.
+    :attr:`episodes_started`, :attr:`trajectories_completed` and :attr:`budget_saved`, split
+    into :attr:`budget_saved_by_success` and :attr:`budget_saved_by_failure`.
+
+    **Wrapper order.** The time limit must be *inside* the wrapper (``gym.make`` puts its
+    ``TimeLimit`` innermost, and ``gym.make(env.spec)`` rebuilds any stack in that order): a
+    ``TimeLimit`` outside truncates where this wrapper cannot see it, and the last trajectory
+    of every truncated episode would go without its boundary. ``reset`` raises when it finds
+    such a ``TimeLimit`` that can fire (shorter than any limit inside). When ``T`` is known but
+    nothing inside ends the episode at ``T``, the ``T``-th step is flagged as a boundary all
+    the same, and a step past ``T`` raises (the budget ``E * T`` would no longer bound the
+    samples).
 
     Args:
         env: the environment to wrap.
@@ -59,11 +71,20 @@ class TrajectoryBoundaryWrapper(gym.Wrapper):
         self.samples_used = 0
         self.episodes_started = 0
         self.trajectories_completed = 0
+        #: Episodes that ended in success (:func:`~cce_wrappers.outcomes.episode_success`).
+        self.episodes_succeeded = 0
+        self._samples_in_successes = 0
+        self._horizon = self.max_episode_steps or sys.maxsize
+        self._episode_offset = 0  # samples_used when the episode started
+        self._deadline = self._horizon  # samples_used at the episode's T-th step
+        # samples_used at the current trajectory's last step: min(start + K, deadline); set
+        # at every trajectory start (reset or boundary), after the hooks that choose K.
+        self._boundary_at = self._deadline
         self._trajectory_length = 1
         self._policy_entropy: float | None = None
-        self._steps_in_trajectory = 0
         # Probe states see every observation passed on (set by the pull protocol).
         self._probe_states: ProbeStates | None = None
+        self._probe: EntropyProbe | None = None
 
     # -- hooks for subclasses -------------------------------------------------------------
     def _start_episode(self, observation: Any) -> None:
@@ -76,12 +97,15 @@ class TrajectoryBoundaryWrapper(gym.Wrapper):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Any, dict[str, Any]]:
+        _refuse_outer_time_limit(self)
         observation, info = self.env.reset(seed=seed, options=options)
         self.episodes_started += 1
-        self._steps_in_trajectory = 0
+        self._episode_offset = self.samples_used
+        self._deadline = self.samples_used + self._horizon
         if self._probe_states is not None:
             self._probe_states.observe(observation)
         self._start_episode(observation)
+        self._boundary_at = min(self.samples_used + self._trajectory_length, self._deadline)
         info["trajectory_length"] = self._trajectory_length
         if self._policy_entropy is not None:
             info["policy_entropy"] = self._policy_entropy
@@ -91,22 +115,43 @@ class TrajectoryBoundaryWrapper(gym.Wrapper):
         observation, reward, terminated, truncated, info = self.env.step(action)
         # The hot path of every learner: kept to a few attribute reads and dict writes
         # (benchmarks/wrapper_overhead.py).
-        self.samples_used += 1
+        samples = self.samples_used + 1
+        self.samples_used = samples
         info["trajectory_length"] = self._trajectory_length
         if self._policy_entropy is not None:
             info["policy_entropy"] = self._policy_entropy
         if self._probe_states is not None:
             self._probe_states.observe(observation)
-        steps = self._steps_in_trajectory + 1
-        if steps >= self._trajectory_length or terminated or truncated:
+        if samples >= self._boundary_at or terminated or truncated:
             info["trajectory_boundary"] = True
             self.trajectories_completed += 1
-            self._steps_in_trajectory = 0
-            self._end_trajectory(bool(terminated or truncated))
+            self._end_trajectory(self._episode_bookkeeping(samples, terminated or truncated,
+                                                           info))
+            self._boundary_at = min(samples + self._trajectory_length, self._deadline)
         else:
             info["trajectory_boundary"] = False
-            self._steps_in_trajectory = steps
         return observation, reward, terminated, truncated, info
+
+    def _episode_bookkeeping(self, samples: int, ended: bool, info: dict[str, Any]) -> bool:
+        """At a boundary step: success accounting and the step limit; True if the episode is
+        over (ended here, or reached ``T`` with nothing inside ending it)."""
+        if ended:
+            if episode_success(info):
+                self.episodes_succeeded += 1
+                self._samples_in_successes += samples - self._episode_offset
+            # Steps taken after the end without a reset count as a new episode's.
+            self._episode_offset, self._deadline = samples, samples + self._horizon
+            return True
+        if samples > self._deadline:
+            raise RuntimeError(
+                f"step {samples - self._episode_offset} of an episode, past the step limit "
+                f"T={self._horizon} of the sample budget: nothing inside this wrapper ends "
+                "episodes at T. Wrap a TimeLimit first, e.g. "
+                f"{type(self).__name__}(gym.wrappers.TimeLimit(env, {self._horizon}), ...), "
+                "or wrap gym.make(env_id), whose TimeLimit is innermost"
+            )
+        # At T an outer limit (or the learner's loop) ends the episode: flag it here.
+        return samples == self._deadline
 
     # -- state ------------------------------------------------------------------------------
     @property
@@ -122,18 +167,152 @@ class TrajectoryBoundaryWrapper(gym.Wrapper):
     @property
     def budget_saved(self) -> float:
         """``1 - samples_used / (episodes_started * T)``; 0.0 before the first episode."""
+        budget = self._budget()
+        return 1.0 - self.samples_used / budget if budget else 0.0
+
+    def _budget(self) -> int:
+        """The sample budget so far, ``episodes_started * T``."""
         if self.max_episode_steps is None:
             raise ValueError(
                 "budget_saved needs the episode step limit T, but the env has no "
                 "spec.max_episode_steps: pass max_episode_steps= to the wrapper"
             )
-        if self.episodes_started == 0:
+        return self.episodes_started * self.max_episode_steps
+
+    @property
+    def budget_saved_by_success(self) -> float:
+        """The part of :attr:`budget_saved` saved by episodes that reached their goal.
+
+        ``sum(T - length) / (episodes_started * T)`` over the episodes whose last step's
+        ``info`` reports success (:func:`~cce_wrappers.outcomes.episode_success`).
+        """
+        budget = self._budget()
+        if not budget:
             return 0.0
-        return 1.0 - self.samples_used / (self.episodes_started * self.max_episode_steps)
+        saved = self.episodes_succeeded * self.max_episode_steps - self._samples_in_successes
+        return saved / budget
+
+    @property
+    def budget_saved_by_failure(self) -> float:
+        """The rest of :attr:`budget_saved`: episodes that ended early without success.
+
+        Flip-overs, leaving the region, any other termination or truncation before ``T``,
+        every early end of an env that reports no success (``episode_success`` is ``None``:
+        the wrapper cannot tell a goal from a crash), and an episode abandoned by a ``reset``
+        mid-way. Read at the last step of an episode the two parts sum to
+        :attr:`budget_saved`; during an episode, its steps not yet taken (which
+        :attr:`budget_saved` counts as unused) are counted here too, so they always do.
+        """
+        return self.budget_saved - self.budget_saved_by_success
 
     def report_entropy(self, entropy: float) -> int:
-        """Push protocol: the learner reports its policy entropy; returns the next length."""
+        """Push protocol: record the policy's entropy ``H_c``; returns the next length.
+
+        For CCE the first report becomes ``H_0`` unless ``initial_entropy`` was given, and the
+        length in force does not change until the next episode start (or trajectory start
+        with ``update_length_at="trajectory"``); a fixed length only records the value.
+        Vector envs: ``envs.unwrapped.call("report_entropy", h)``.
+        """
+        if self._probe is not None:
+            raise RuntimeError(
+                "this wrapper measures entropy itself through the probe given to "
+                "set_entropy_probe(); a pushed value would be overwritten at the next "
+                "measurement. Call set_entropy_probe(None) to go back to reporting."
+            )
+        return self._record_entropy(entropy)
+
+    def set_entropy_probe(
+        self,
+        probe: EntropyProbe | None,
+        states: ProbeStates | np.ndarray | Literal["grid", "reservoir"] = "reservoir",
+    ) -> None:
+        """Pull protocol: the wrapper measures entropy itself at every episode start.
+
+        CCE chooses the next length from the measurement; a fixed length only records it
+        (``info["policy_entropy"]``), so that CCE and its baselines log the same quantity.
+
+        Args:
+            probe: ``fn(observations) -> per-state entropies`` (numpy or CPU torch, shape
+                ``(n,)`` for ``n`` states); averaged over the states. ``None`` removes the
+                probe and returns to the push protocol.
+            states: the probe states: ``"reservoir"`` (default: a uniform, seeded sample of
+                up to 256 observations seen), ``"grid"`` (5 points per axis of a bounded
+                ``Box`` observation space), an array of states, or any
+                :class:`~cce_wrappers.probes.ProbeStates`.
+        """
+        if probe is None:
+            self._probe, self._probe_states = None, None
+            return
+        if not callable(probe):
+            raise TypeError(f"probe must be callable observations -> entropies, got {probe!r}")
+        if isinstance(states, str):
+            if states == "reservoir":
+                states = ReservoirProbeStates()
+            elif states == "grid":
+                states = GridProbeStates(self.observation_space)
+            else:
+                raise ValueError(f"states must be 'reservoir', 'grid', an array or a "
+                                 f"ProbeStates, got {states!r}")
+        elif not isinstance(states, ProbeStates):
+            states = FixedProbeStates(states)
+        self._probe, self._probe_states = probe, states
+
+    def measure_entropy(self) -> float:
+        """Evaluate the probe over its states and return the mean entropy."""
+        if self._probe is None or self._probe_states is None:
+            raise RuntimeError("no entropy probe is set: call set_entropy_probe(fn) first")
+        states = self._probe_states.states()
+        entropies = as_numpy(self._probe(states))
+        if entropies.shape != (len(states),):
+            raise ValueError(
+                f"the entropy probe must return one entropy per state, shape "
+                f"({len(states)},), but returned shape {entropies.shape}"
+            )
+        if not np.all(np.isfinite(entropies)):
+            raise ValueError(f"the entropy probe returned non-finite entropies: {entropies}")
+        return float(entropies.mean())
+
+    def _record_entropy(self, entropy: float) -> int:
+        """Record a reported or measured entropy; returns the next length."""
         raise NotImplementedError
+
+
+def _refuse_outer_time_limit(wrapper: TrajectoryBoundaryWrapper) -> None:
+    """Raise if a ``TimeLimit`` outside ``wrapper`` can truncate episodes it never sees end.
+
+    Gymnasium wrappers keep no reference to the wrappers around them; the only place an
+    outer wrapper is visible is the call stack of ``reset``, which it calls through (``reset``
+    is called once per episode, so the walk costs nothing measurable). The walk stops at the
+    first caller that is not a wrapper around this one (a learner, a vector env).
+    """
+    inner = min((layer._max_episode_steps for layer in _layers(wrapper.env)
+                 if isinstance(layer, gym.wrappers.TimeLimit)), default=sys.maxsize)
+    frame = sys._getframe(1)  # wrapper.reset (and any subclass reset calling it)
+    while frame is not None:
+        owner = frame.f_locals.get("self")
+        if owner is not wrapper:
+            if not isinstance(owner, gym.Wrapper) or not any(
+                    layer is wrapper for layer in _layers(owner.env)):
+                return
+            if isinstance(owner, gym.wrappers.TimeLimit) and owner._max_episode_steps < inner:
+                name, limit = type(wrapper).__name__, owner._max_episode_steps
+                raise RuntimeError(
+                    f"a TimeLimit(max_episode_steps={limit}) wraps this {name}: its "
+                    f"truncations never reach {name}, so the last trajectory of every "
+                    "truncated episode would end without a trajectory_boundary flag. Put the "
+                    f"limit inside: {name}(gym.wrappers.TimeLimit(env, {limit}), ...), e.g. "
+                    f"wrap gym.make(env_id, max_episode_steps={limit}); gym.make(env.spec) "
+                    "rebuilds this stack in that order"
+                )
+        frame = frame.f_back
+
+
+def _layers(env: gym.Env) -> list[gym.Env]:
+    """``env`` and every env it wraps, outermost first."""
+    layers = [env]
+    while isinstance(layers[-1], gym.Wrapper):
+        layers.append(layers[-1].env)
+    return layers
 
 
 class ConfidenceControlledExploration(TrajectoryBoundaryWrapper, gym.utils.RecordConstructorArgs):
@@ -208,82 +387,17 @@ class ConfidenceControlledExploration(TrajectoryBoundaryWrapper, gym.utils.Recor
         self._trajectory_length = self.schedule.k0
         self._next_length = self.schedule.k0
         self._next_entropy: float | None = None
-        self._probe: EntropyProbe | None = None
 
     @property
     def next_trajectory_length(self) -> int:
         """The length the next episode (or trajectory, see ``update_length_at``) will use."""
         return self._next_length
 
-    def report_entropy(self, entropy: float) -> int:
-        """Push protocol: record the policy's entropy ``H_c``; returns the next ``K_c``.
-
-        The first report becomes ``H_0`` unless ``initial_entropy`` was given. The length in
-        force does not change until the next episode start (or trajectory start with
-        ``update_length_at="trajectory"``). Vector envs:
-        ``envs.unwrapped.call("report_entropy", h)``.
-        """
-        if self._probe is not None:
-            raise RuntimeError(
-                "this wrapper measures entropy itself through the probe given to "
-                "set_entropy_probe(); a pushed value would be overwritten at the next "
-                "measurement. Call set_entropy_probe(None) to go back to reporting."
-            )
-        return self._record_entropy(entropy)
-
     def _record_entropy(self, entropy: float) -> int:
         entropy = require_finite("entropy", entropy)
         self._next_length = self.schedule.length(entropy)
         self._next_entropy = entropy
         return self._next_length
-
-    def set_entropy_probe(
-        self,
-        probe: EntropyProbe | None,
-        states: ProbeStates | np.ndarray | Literal["grid", "reservoir"] = "reservoir",
-    ) -> None:
-        """Pull protocol: the wrapper measures entropy itself at every length update.
-
-        Args:
-            probe: ``fn(observations) -> per-state entropies`` (numpy or CPU torch, shape
-                ``(n,)`` for ``n`` states); averaged over the states. ``None`` removes the
-                probe and returns to the push protocol.
-            states: the probe states: ``"reservoir"`` (default: a uniform, seeded sample of
-                up to 256 observations seen), ``"grid"`` (5 points per axis of a bounded
-                ``Box`` observation space), an array of states, or any
-                :class:`~cce_wrappers.probes.ProbeStates`.
-        """
-        if probe is None:
-            self._probe, self._probe_states = None, None
-            return
-        if not callable(probe):
-            raise TypeError(f"probe must be callable observations -> entropies, got {probe!r}")
-        if isinstance(states, str):
-            if states == "reservoir":
-                states = ReservoirProbeStates()
-            elif states == "grid":
-                states = GridProbeStates(self.observation_space)
-            else:
-                raise ValueError(f"states must be 'reservoir', 'grid', an array or a "
-                                 f"ProbeStates, got {states!r}")
-        elif not isinstance(states, ProbeStates):
-            states = FixedProbeStates(states)
-        self._probe, self._probe_states = probe, states
-
-    def measure_entropy(self) -> float:
-        """Evaluate the probe over its states and return the mean entropy."""
-        if self._probe is None or self._probe_states is None:
-            raise RuntimeError("no entropy probe is set: call set_entropy_probe(fn) first")
-        states = self._probe_states.states()
-        entropies = as_numpy(self._probe(states))
-        if entropies.shape != (len(states),):
-            raise ValueError(
-                f"the entropy probe must return one entropy per state, shape "
-                f"({len(states)},), but returned shape {entropies.shape}"
-            )
-        if not np.all(np.isfinite(entropies)):
-            raise ValueError(f"the entropy probe returned non-finite entropies: {entropies}")
-        return float(entropies.mean())
 
     def _apply_next_length(self) -> None:
         if self._probe is not None:
@@ -324,10 +438,12 @@ class FixedTrajectoryLength(TrajectoryBoundaryWrapper, gym.utils.RecordConstruct
         self._trajectory_length = require_length("k", k)
         self._next_entropy: float | None = None
 
-    def report_entropy(self, entropy: float) -> int:
+    def _record_entropy(self, entropy: float) -> int:
         """Record the entropy for logging; the length stays ``k``."""
         self._next_entropy = require_finite("entropy", entropy)
         return self._trajectory_length
 
     def _start_episode(self, observation: Any) -> None:
+        if self._probe is not None:
+            self._record_entropy(self.measure_entropy())
         self._policy_entropy = self._next_entropy

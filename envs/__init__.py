@@ -1,21 +1,32 @@
 """Environments of the CCE paper, registered with Gymnasium on import.
 
-=========================== ============================================== ===========
-id                          environment                                    time limit
-=========================== ============================================== ===========
-``cce/HuskyEven-v0``        :class:`~cce_envs.husky.HuskyNavigationEnv`,   400
-                            ``terrain="even"``
-``cce/HuskyUneven-v0``      :class:`~cce_envs.husky.HuskyNavigationEnv`,   400
-                            ``terrain="uneven"``
-``cce/PointMazeMedium-v0``  :class:`~cce_envs.pointmaze.PointMazeEnv`,     2000
-                            ``maze="medium"``
-``cce/PointMazeLarge-v0``   :class:`~cce_envs.pointmaze.PointMazeEnv`,     10000
-                            ``maze="large"``
-=========================== ============================================== ===========
+=============================== ============================================== ===========
+id                              environment                                    time limit
+=============================== ============================================== ===========
+``cce/HuskyEven-v0``            :class:`~cce_envs.husky.HuskyNavigationEnv`,   400
+                                ``terrain="even"``
+``cce/HuskyUneven-v0``          :class:`~cce_envs.husky.HuskyNavigationEnv`,   400
+                                ``terrain="uneven"``
+``cce/HuskyEvenArrival-v0``     the same, ``terrain="even"``,                  400
+                                ``reward="arrival"`` (arriving pays: not the
+                                paper's reward, see ``HuskyNavigationEnv``)
+``cce/HuskyUnevenArrival-v0``   the same, ``terrain="uneven"``,                400
+                                ``reward="arrival"``
+``cce/PointMazeMedium-v0``      :class:`~cce_envs.pointmaze.PointMazeEnv`,     2000
+                                ``maze="medium"``
+``cce/PointMazeLarge-v0``       :class:`~cce_envs.pointmaze.PointMazeEnv`,     10000
+                                ``maze="large"``
+``cce/PointGoal-v0``            :class:`~cce_envs.sparse_goals.PointGoalEnv`   200
+                                (the learning suite, not the paper's)
+``cce/LineGoal-v0``             :class:`~cce_envs.sparse_goals.LineGoalEnv`    100
+                                (the learning suite)
+``cce/PointMazeUMaze-v0``       :class:`~cce_envs.sparse_goals.PointUMazeEnv`  300
+                                (the learning suite)
+=============================== ============================================== ===========
 
-The time limits are the paper's T. ``gym.make("cce_envs:cce/HuskyEven-v0")`` imports this
-package first, so no explicit import is needed. Importing it loads neither PyBullet nor
-MuJoCo: the entry points are strings.
+The time limits are the paper's T (the learning suite's envs are not the paper's).
+``gym.make("cce_envs:cce/HuskyEven-v0")`` imports this package first, so no explicit import
+is needed. Importing it loads neither PyBullet nor MuJoCo: the entry points are strings.
 
 Example:
     >>> import gymnasium as gym
@@ -33,8 +44,17 @@ __all__ = ["ENV_IDS", "TEST_TERRAIN_SEEDS", "TRAIN_TERRAIN_SEEDS", "is_test_terr
 _ENVS = {
     "cce/HuskyEven-v0": ("cce_envs.husky:HuskyNavigationEnv", {"terrain": "even"}, 400),
     "cce/HuskyUneven-v0": ("cce_envs.husky:HuskyNavigationEnv", {"terrain": "uneven"}, 400),
+    "cce/HuskyEvenArrival-v0": (
+        "cce_envs.husky:HuskyNavigationEnv", {"terrain": "even", "reward": "arrival"}, 400
+    ),
+    "cce/HuskyUnevenArrival-v0": (
+        "cce_envs.husky:HuskyNavigationEnv", {"terrain": "uneven", "reward": "arrival"}, 400
+    ),
     "cce/PointMazeMedium-v0": ("cce_envs.pointmaze:PointMazeEnv", {"maze": "medium"}, 2000),
     "cce/PointMazeLarge-v0": ("cce_envs.pointmaze:PointMazeEnv", {"maze": "large"}, 10_000),
+    "cce/PointGoal-v0": ("cce_envs.sparse_goals:PointGoalEnv", {}, 200),
+    "cce/LineGoal-v0": ("cce_envs.sparse_goals:LineGoalEnv", {}, 100),
+    "cce/PointMazeUMaze-v0": ("cce_envs.sparse_goals:PointUMazeEnv", {}, 300),
 }
 ENV_IDS = tuple(_ENVS)
 """The ids registered by this package."""

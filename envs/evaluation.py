@@ -3,8 +3,10 @@
 The paper tests each policy on 100 trials with goals 10 m away, in environments different
 from training. :func:`evaluation_trials` fixes those trials from a seed: on uneven terrain every
 trial gets its own terrain from :data:`~cce_envs.terrain.TEST_TERRAIN_SEEDS` (never used in
-training), and a start and goal drawn on it. Every method evaluated with the same seed meets
-the same trials, so their results pair up.
+training), and a start and goal drawn on it; consecutive evaluation seeds use disjoint
+terrains (:func:`held_out_terrain_seed`), so 10 seeds x 100 trials meet 1000 different terrains
+and confidence intervals over seeds include the variation across terrains. Every method
+evaluated with the same seed meets the same trials, so their results pair up.
 """
 
 from __future__ import annotations
@@ -19,11 +21,15 @@ import numpy as np
 
 from cce_envs.terrain import TEST_TERRAIN_SEEDS, is_test_terrain_seed
 
-__all__ = ["EpisodeResult", "evaluate", "evaluation_trials", "summarize"]
+__all__ = ["EpisodeResult", "evaluate", "evaluation_trials", "held_out_terrain_seed", "summarize"]
 
 #: The paper's test trials: "the goal 10 meters away".
 TEST_GOAL_DISTANCE = (10.0, 10.0)
-HUSKY_IDS = ("cce/HuskyEven-v0", "cce/HuskyUneven-v0")
+#: The Husky ids; the reward variant does not change what is measured at test time.
+HUSKY_IDS = (
+    "cce/HuskyEven-v0", "cce/HuskyUneven-v0", "cce/HuskyEvenArrival-v0", "cce/HuskyUnevenArrival-v0"
+)
+UNEVEN_IDS = ("cce/HuskyUneven-v0", "cce/HuskyUnevenArrival-v0")
 
 Policy = Callable[[np.ndarray], Any]
 
@@ -44,26 +50,48 @@ class EpisodeResult:
     path: list[list[float]] | None  # (x, y, z) per step, for the first few trials
 
 
+def held_out_terrain_seed(seed: int, trial: int, trials: int) -> int:
+    """The held-out terrain of trial ``trial`` of ``trials`` under evaluation seed ``seed``.
+
+    Terrain number ``(seed * trials + trial) mod 1000`` of :data:`TEST_TERRAIN_SEEDS`: the
+    trials of one seed are consecutive terrains and the next seed starts where this one
+    ended, so 10 consecutive seeds x 100 trials (the grid's ``10000 + s``, ``s = 0..9``) use
+    all 1000 test terrains exactly once, and any ``1000 // trials`` consecutive seeds use
+    disjoint sets. Beyond 1000 trials in all the numbering wraps around and terrains repeat
+    (each still once per 1000 consecutive (seed, trial) pairs). Deterministic: no RNG.
+
+    Example:
+        >>> held_out_terrain_seed(10_000, 0, 100), held_out_terrain_seed(10_001, 0, 100)
+        (10000, 10100)
+        >>> held_out_terrain_seed(10_009, 99, 100), held_out_terrain_seed(10_010, 0, 100)
+        (10999, 10000)
+    """
+    if not 0 <= trial < trials:
+        raise ValueError(f"trial must be in [0, trials={trials}), got {trial}")
+    return TEST_TERRAIN_SEEDS[(seed * trials + trial) % len(TEST_TERRAIN_SEEDS)]
+
+
 def evaluation_trials(env_id: str, episodes: int, seed: int, terrain_seed: int | None = None
                ) -> list[dict[str, Any]]:
     """The reset arguments of each trial: a seed, and on uneven terrain a test terrain
-    (``terrain_seed`` pins one for every trial)."""
+    (:func:`held_out_terrain_seed`, one per (seed, trial); ``terrain_seed`` pins one for every
+    trial)."""
     if env_id not in HUSKY_IDS:
         raise ValueError(f"evaluation runs on {HUSKY_IDS}, got {env_id!r}")
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
-    uneven = env_id == "cce/HuskyUneven-v0"
+    uneven = env_id in UNEVEN_IDS
     if terrain_seed is not None and not uneven:
-        raise ValueError(f"terrain_seed applies to cce/HuskyUneven-v0 only, got {terrain_seed!r} "
-                         f"with {env_id}")
+        raise ValueError(f"terrain_seed applies to {' or '.join(UNEVEN_IDS)} only, got "
+                         f"{terrain_seed!r} with {env_id}")
     if terrain_seed is not None and not is_test_terrain_seed(terrain_seed):
         raise ValueError(f"terrain_seed {terrain_seed!r} is not a held-out test terrain: use one "
                          f"of TEST_TERRAIN_SEEDS ({TEST_TERRAIN_SEEDS.start}.."
                          f"{TEST_TERRAIN_SEEDS.stop - 1})")
     tasks = []
     for episode in range(episodes):
-        terrain = terrain_seed if terrain_seed is not None else TEST_TERRAIN_SEEDS[
-            (seed + episode) % len(TEST_TERRAIN_SEEDS)]
+        terrain = terrain_seed if terrain_seed is not None else held_out_terrain_seed(
+            seed, episode, episodes)
         options = {"terrain_seed": terrain} if uneven else {}
         tasks.append({"seed": seed * 1000 + episode, "options": options})
     return tasks

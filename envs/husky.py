@@ -107,6 +107,8 @@ SPAWN_CLEAR_RADIUS = 2.0  # m around a start or goal that must be gentle
 TERRAINS = ("even", "uneven")
 GOAL_MODES = ("random", "fixed")
 RESET_OPTIONS = ("terrain_seed", "start", "goal")
+REWARDS = ("paper", "arrival")
+PAPER_HORIZON = 400  # the paper's T, the registered time limit
 
 _SQRT_2PI = math.sqrt(2.0 * math.pi)
 
@@ -125,6 +127,32 @@ def distance_reward(d_goal: float, beta: float, sigma: float) -> float:
     return 0.5 * beta * gaussian_density(d_goal, 0.5, sigma) + beta * gaussian_density(
         d_goal, 0.0, sigma
     )
+
+
+def max_distance_reward(beta: float, sigma: float) -> float:
+    """The largest value of :func:`distance_reward` over ``d_goal >= 0``.
+
+    Beyond 0.5 both densities fall, so the maximum lies in ``[0, 0.5]``: found on a grid of
+    step 0.001 there, then refined by golden-section search around the best grid point. With
+    the paper's values it is at ``d_goal`` = 0.0125, a hair above ``r_dist(0)``, since the
+    half-way peak's tail rises towards 0.5 faster than the goal peak falls.
+
+    Example:
+        >>> round(max_distance_reward(1.0, 0.2), 6), round(distance_reward(0.0, 1.0, 0.2), 6)
+        (2.041951, 2.038532)
+    """
+    grid = np.linspace(0.0, 0.5, 501)
+    values = [distance_reward(float(d), beta, sigma) for d in grid]
+    best = int(np.argmax(values))
+    low, high = float(grid[max(best - 1, 0)]), float(grid[min(best + 1, len(grid) - 1)])
+    ratio = (math.sqrt(5.0) - 1.0) / 2.0
+    for _ in range(60):  # the bracket shrinks to 0.002 * 0.618^60, below float resolution
+        a, b = high - ratio * (high - low), low + ratio * (high - low)
+        if distance_reward(a, beta, sigma) >= distance_reward(b, beta, sigma):
+            high = b
+        else:
+            low = a
+    return max(max(values), distance_reward(0.5 * (low + high), beta, sigma))
 
 
 def heading_reward(zeta_goal: float) -> float:
@@ -195,6 +223,36 @@ class HuskyNavigationEnv(gym.Env[np.ndarray, np.ndarray]):
     * ``r_elev = 1{|roll| >= pi/6 or |pitch| >= pi/6}``;
     * even terrain ``r_dist + r_head``; uneven ``r_dist + r_head - r_elev``.
 
+    **Reward variant** ``reward="arrival"`` (a stated deviation from the paper; ids
+    ``cce/HuskyEvenArrival-v0``, ``cce/HuskyUnevenArrival-v0``). Under the paper's reward
+    arriving does not pay: success ends the episode, while standing at the half-way peak
+    facing the goal earns about 2.08 per step until T, so parking half-way out-scores driving
+    to the goal (scripted returns ~790 vs ~230; the paper's own policies arrive, so its setup
+    must have paid for arriving in a way its text does not state). The variant keeps every
+    per-step term and adds, at the step that succeeds, the *arrival bonus*
+    ``(horizon - t) * r_max``: ``t`` is the step's index in the episode (1 for the first
+    step) and ``r_max = max r_dist + r_head`` (:func:`max_distance_reward`; 3.042 with the
+    defaults) the per-step reward of standing on the goal facing it, the largest the reward
+    pays anywhere (:attr:`goal_reward`). It is what the robot
+    would collect by staying at the goal for the rest of the episode, without those steps
+    being simulated or counted as samples. Since no state pays more than ``r_max`` per step,
+    reaching the goal is return-maximising for any learner that sums rewards up to T (and
+    with a discount ``gamma < 1`` the lump sum is worth more than the stream it replaces), and
+    every step sooner pays ``r_max - r_t >= 0`` more. A lump sum was chosen over spreading the
+    bonus because a Gymnasium episode that ended cannot pay later steps, and because the
+    reward-to-go of the arrival step is then exactly that of an absorbing goal. Measured
+    (``examples/scripted_returns.py``, seeds 0-19, on the episodes where the straight-line
+    driver arrives), mean return even / uneven: drive to the goal 1057 / 1068, park half-way
+    facing it 778 / 748, turn to face it and stand 409 / 415; drive/park >= 1.33 in every
+    such episode. Paying instead the arrival step's own reward for the steps left gave
+    >= 1.31, with no guarantee that no state pays more. ``info``
+    carries ``"arrival_bonus"`` (float, 0.0 except at success) at every step of this variant.
+    Flip-over and leaving the region end the episode as in the paper, forfeiting the rest.
+    The bonus counts to ``horizon`` (default the paper's T = 400): keep it equal to the
+    time limit (``gym.make(id, max_episode_steps=n, horizon=n)``); a step past it raises.
+    The paper's range ``r in [0, r_max]`` (its Sec. III) does not hold for the uneven reward
+    either way (``r_elev`` makes it as low as -1); the variant keeps that term unchanged.
+
     **Episode end**: terminated on success (horizontal distance to the goal at most
     ``goal_radius``, not flipped), on flip-over (the chassis' up axis more than
     ``flip_threshold`` from vertical) or on leaving the 100 m x 100 m region; truncated by the
@@ -245,6 +303,10 @@ class HuskyNavigationEnv(gym.Env[np.ndarray, np.ndarray]):
             back on their wheels, and all that passed 88 deg rolled over.
         beta: amplitude of ``r_dist``.
         sigma: standard deviation of the two ``r_dist`` peaks (the paper's 0.2).
+        reward: ``"paper"`` (default, exactly the paper's) or ``"arrival"`` (adds the arrival
+            bonus above).
+        horizon: the ``T`` the arrival bonus counts the remaining steps to (``"arrival"``
+            only; keep it equal to the time limit).
         render_mode: ``None`` or ``"rgb_array"`` (320x240 chase view, PyBullet's software
             renderer).
 
@@ -278,6 +340,9 @@ class HuskyNavigationEnv(gym.Env[np.ndarray, np.ndarray]):
         beta: float = 1.0,
         sigma: float = 0.2,
         render_mode: str | None = None,
+        *,
+        reward: str = "paper",
+        horizon: int = PAPER_HORIZON,
     ) -> None:
         if terrain not in TERRAINS:
             raise ValueError(f"terrain must be one of {TERRAINS}, got {terrain!r}")
@@ -318,6 +383,16 @@ class HuskyNavigationEnv(gym.Env[np.ndarray, np.ndarray]):
             raise ValueError(f"flip_threshold must be at most pi, got {flip_threshold!r}")
         self.beta = _check_number("beta", beta, strict=False)
         self.sigma = _check_number("sigma", sigma)
+        if reward not in REWARDS:
+            raise ValueError(f"reward must be one of {REWARDS}, got {reward!r}")
+        if isinstance(horizon, bool) or not isinstance(horizon, int | np.integer) or horizon < 1:
+            raise ValueError(f"horizon must be an int >= 1 (the time limit T), got {horizon!r}")
+        self.reward_mode = reward
+        self._arrival = reward == "arrival"
+        self.horizon = int(horizon)
+        #: ``r_max``: the per-step reward on the goal, facing it, level (the reward's maximum).
+        self.goal_reward = max_distance_reward(self.beta, self.sigma) + heading_reward(0.0)
+        self._steps = 0
         self.render_mode = render_mode
         self._pinned_terrain_seed = terrain_seed
         self._drawn_terrain_seed: int | None = None
@@ -394,6 +469,7 @@ class HuskyNavigationEnv(gym.Env[np.ndarray, np.ndarray]):
         self._correction = [0.0, 0.0]
         self._path_length = 0.0
         self._elevation_sq = 0.0
+        self._steps = 0
         obs, _, _, flipped = self._observe(x, y, quat, self._last_heading)
         return obs, self._info(x, y, z, success=False, flipped=flipped, out_of_bounds=False)
 
@@ -448,6 +524,18 @@ class HuskyNavigationEnv(gym.Env[np.ndarray, np.ndarray]):
         success = distance <= self.goal_radius and not flipped
         terminated = success or flipped or out_of_bounds
         info = self._info(x, y, z, success, flipped, out_of_bounds)
+        self._steps += 1
+        if self._arrival:
+            if self._steps > self.horizon:
+                raise RuntimeError(
+                    f"step {self._steps} of an episode with horizon={self.horizon}: "
+                    "reward='arrival' counts its bonus in steps left to the horizon, so the "
+                    "horizon must equal the time limit: gym.make(id, max_episode_steps=n, "
+                    "horizon=n)"
+                )
+            bonus = (self.horizon - self._steps) * self.goal_reward if success else 0.0
+            reward += bonus
+            info["arrival_bonus"] = bonus
         return obs, reward, terminated, False, info
 
     def render(self) -> np.ndarray | None:

@@ -38,6 +38,7 @@ SUCCESS_RADIUS = 0.45
 MAZE_CELLS: dict[str, tuple[tuple[int, int], tuple[int, int]]] = {
     "medium": ((1, 1), (6, 6)),
     "large": ((1, 1), (7, 9)),
+    "umaze": ((1, 1), (3, 1)),  # not the paper's: the two ends of the U (learning suite)
 }
 """``(start, goal)`` cells ``(row, column)`` per maze: opposite corners of the layout."""
 
@@ -57,7 +58,8 @@ def _gymnasium_robotics() -> tuple[Any, type]:
 
 def _layout(maze: str) -> list[list[int | str]]:
     maps, _ = _gymnasium_robotics()
-    layout = [list(row) for row in {"medium": maps.MEDIUM_MAZE, "large": maps.LARGE_MAZE}[maze]]
+    layouts = {"medium": maps.MEDIUM_MAZE, "large": maps.LARGE_MAZE, "umaze": maps.U_MAZE}
+    layout = [list(row) for row in layouts[maze]]
     (start_row, start_col), (goal_row, goal_col) = MAZE_CELLS[maze]
     layout[start_row][start_col] = maps.RESET
     layout[goal_row][goal_col] = maps.GOAL
@@ -99,7 +101,8 @@ class PointMazeEnv(gym.Env[np.ndarray, np.ndarray]):
     :attr:`maze_env`; :attr:`start` and :attr:`goal` are the xy centres of the two cells.
 
     Args:
-        maze: ``"medium"`` or ``"large"`` (gymnasium-robotics' ``MEDIUM_MAZE``, ``LARGE_MAZE``).
+        maze: ``"medium"`` or ``"large"`` (gymnasium-robotics' ``MEDIUM_MAZE``, ``LARGE_MAZE``),
+            or ``"umaze"`` (``U_MAZE``; :mod:`cce_envs.sparse_goals` uses it).
         render_mode: ``None``, ``"rgb_array"`` or ``"human"`` (MuJoCo's renderer).
     """
 

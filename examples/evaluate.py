@@ -38,7 +38,8 @@ def main(argv: list[str] | None = None) -> int:
                              "--planner)")
     parser.add_argument("--episodes", type=int, default=100, help="test trials")
     parser.add_argument("--seed", type=int, default=10_000,
-                        help="selects the trials; the same seed gives every method the same")
+                        help="selects the trials; the same seed gives every method the same, "
+                             "and consecutive seeds meet disjoint test terrains (uneven)")
     parser.add_argument("--terrain-seed", type=int, default=None,
                         help="run every trial on this terrain (uneven; default: a different "
                              "held-out terrain per trial)")

@@ -72,6 +72,10 @@ class RunRecord:
     entropies: np.ndarray = field(default_factory=lambda: np.zeros(0))
     successes: np.ndarray = field(default_factory=lambda: np.zeros(0))
     budget_saved: float = math.nan
+    # The parts of budget_saved saved by successful and by failed episodes (summary.json
+    # written before they existed: NaN, shown as n/a).
+    budget_saved_success: float = math.nan
+    budget_saved_failure: float = math.nan
     evaluation: dict | None = None
 
 
@@ -86,6 +90,8 @@ def load_training(record: RunRecord, summary: dict) -> None:
     record.successes = np.asarray(
         [math.nan if ok is None else float(ok) for ok in episodes["success"]], dtype=float)
     record.budget_saved = float(summary["budget_saved"])
+    record.budget_saved_success = float(summary.get("budget_saved_success", math.nan))
+    record.budget_saved_failure = float(summary.get("budget_saved_failure", math.nan))
 
 
 def load_runs(runs_dir: Path) -> list[RunRecord]:
@@ -151,6 +157,19 @@ METRICS = [  # (key in eval.json's metrics, header, scale, decimals)
 ]
 
 
+#: summary.json's budget shares: (RunRecord attribute, estimate key).
+BUDGET_PARTS = [("budget_saved", "budget_saved"),
+                ("budget_saved_success", "budget_saved_success"),
+                ("budget_saved_failure", "budget_saved_failure")]
+BUDGET_HEADER = "budget saved % | by successes % | by failures %"
+
+
+def budget_estimates(runs: list[RunRecord]) -> dict[str, tuple[float, float, float, int]]:
+    """IQM [95 % CI] over runs of the budget saved, in %, in all and by successes/failures."""
+    return {key: iqm_with_ci([100.0 * getattr(r, attribute) for r in runs])
+            for attribute, key in BUDGET_PARTS}
+
+
 def fmt(estimate: tuple[float, float, float, int], decimals: int) -> str:
     """``IQM [low, high]`` of an :func:`iqm_with_ci` estimate."""
     point, low, high, n = estimate
@@ -178,7 +197,7 @@ def navigation_table(records: list[RunRecord]) -> tuple[str, dict]:
                    record.method)].append(record)
     estimates: dict[tuple[str, str, str], dict[str, tuple]] = {}
     lines = ["| algorithm | terrain | method | seeds | SR % | PL m | EC | flip % | "
-             "budget saved % | paper SR / PL / EC |", "|" + "---|" * 10]
+             f"{BUDGET_HEADER} | paper SR / PL / EC |", "|" + "---|" * 12]
     algos = sorted({key[0] for key in cells if key[0]})
     for terrain in sorted({key[1] for key in cells}):
         for algo in algos:
@@ -195,15 +214,17 @@ def navigation_table(records: list[RunRecord]) -> tuple[str, dict]:
                         math.nan if r.evaluation["metrics"][key] is None
                         else scale * r.evaluation["metrics"][key]
                         for r in runs if r.evaluation is not None])
-                row["budget_saved"] = iqm_with_ci([100.0 * r.budget_saved for r in runs])
+                row.update(budget_estimates(runs))
                 estimates[("" if method == "ego-graph" else algo, terrain, method)] = row
-                paper = PAPER_TABLE.get((terrain, method)) if algo == "reinforce" else None
+                # The reward variant (HuskyEvenArrival, ...) is compared with the paper too.
+                paper = PAPER_TABLE.get((terrain.removesuffix("Arrival"), method)) \
+                    if algo == "reinforce" else None
                 paper_text = " / ".join("-" if v is None else str(v) for v in paper) \
                     if paper else ""
                 metric_text = " | ".join(fmt(row[key], decimals)
                                          for key, _, _, decimals in METRICS)
-                budget = fmt(row["budget_saved"], 1) \
-                    if method != "ego-graph" else "-"
+                budget = " | ".join(fmt(row[key], 1) for _, key in BUDGET_PARTS) \
+                    if method != "ego-graph" else "- | - | -"
                 lines.append(f"| {algo if method != 'ego-graph' else '-'} | {terrain} | "
                              f"{METHOD_LABEL.get(method, method)} | {len(runs)} | "
                              f"{metric_text} | {budget} | {paper_text} |")
@@ -237,8 +258,8 @@ def training_table(records: list[RunRecord], group: str) -> str:
         if record.group == group and record.returns.size:
             cells[(record.algo, record.terrain, record.method)].append(record)
     lines = ["| algorithm | env | method | seeds | episodes | return, last 10 episodes | "
-             "training episodes that succeeded % | K_c first -> last (mean) |",
-             "|" + "---|" * 8]
+             f"training episodes that succeeded % | K_c first -> last (mean) | {BUDGET_HEADER} |",
+             "|" + "---|" * 11]
     for algo, terrain, method in sorted(cells, key=lambda k: (k[1], k[0], method_rank(k[2]))):
         runs = cells[(algo, terrain, method)]
         final = iqm_with_ci([float(np.mean(r.returns[-10:])) for r in runs])
@@ -247,9 +268,11 @@ def training_table(records: list[RunRecord], group: str) -> str:
         success_text = f"{100 * np.mean(success):.1f}" if success else "n/a"
         first = np.mean([r.trajectory_lengths[0] for r in runs])
         last = np.mean([r.trajectory_lengths[-1] for r in runs])
+        budget = budget_estimates(runs)
         lines.append(f"| {algo} | {terrain} | {METHOD_LABEL.get(method, method)} | {len(runs)} | "
                      f"{len(runs[0].returns)} | {fmt(final, 1)} | {success_text} | "
-                     f"{first:.0f} -> {last:.0f} |")
+                     f"{first:.0f} -> {last:.0f} | "
+                     f"{' | '.join(fmt(budget[key], 1) for _, key in BUDGET_PARTS)} |")
     return "\n".join(lines)
 
 
@@ -351,6 +374,11 @@ def plot_budget_saved(estimates: dict, path: Path) -> bool:
                            [est[2] - est[0] for _, est in cells]])
         axis.bar(x, points, yerr=errors, capsize=4,
                  color=[METHOD_COLOR.get(m, "tab:gray") for m, _ in cells])
+        by_success = [estimates[(algo, terrain, m)]["budget_saved_success"][0] for m, _ in cells]
+        if not all(math.isnan(v) for v in by_success):
+            axis.bar(x, np.nan_to_num(by_success), width=0.4, color="none", edgecolor="black",
+                     hatch="//", label="of which by successful episodes (IQM)")
+            axis.legend(fontsize=7, loc="upper left")
         axis.set_xticks(x, [METHOD_LABEL.get(m, m) for m, _ in cells], rotation=20,
                         ha="right", fontsize=8)
         axis.set_ylabel("% of sample budget saved (IQM, 95 % CI)")
@@ -410,7 +438,13 @@ DEVIATIONS = """\
   episode while the half-way peak of `r_dist` plus `r_head` pays about 2 per step: scripted
   policies score about 230 driving to the goal, 415 turning to face it, 790 driving half-way
   and stopping (3 episodes each). We kept the reward exactly; this is the main reason learned
-  policies rarely reach the goal in our runs.
+  policies rarely reach the goal in our runs. The labelled variant `reward="arrival"`
+  (`cce/HuskyEvenArrival-v0`, `cce/HuskyUnevenArrival-v0`) adds, at success, the goal's
+  per-step reward for the steps left to T, so that arriving pays
+  (`python examples/scripted_returns.py`).
+- **Budget saved, split.** Every early end saves budget, a flip-over as much as an arrival:
+  the tables give the share saved by successful episodes and by the others (flip-over,
+  leaving the region) separately; they add up to the total per run.
 - **Entropy sign.** The paper's eq. 4 writes the Gaussian entropy with a leading minus; we
   use the differential entropy `0.5 log((2 pi e)^N det Sigma)` (positive for a wide policy),
   so that K grows as the policy becomes confident, as the paper intends.
@@ -425,7 +459,9 @@ DEVIATIONS = """\
   profile only.
 - **Test protocol.** 100 trials per run with goals exactly 10 m away; on uneven terrain every
   trial is on its own held-out terrain (seeds 10000-10999; training draws from 0-9999, one
-  terrain per training run, a new start and goal every episode). Deterministic policy mean.
+  terrain per training run, a new start and goal every episode), and the trials of
+  evaluation seeds 10000 + s, s = 0..9, use the 1000 test terrains once each, so CIs over
+  seeds include the variation across terrains. Deterministic policy mean.
 - **Metrics.** PL is the 3-D distance driven over successful trials; EC is the Euclidean norm
   of the chassis' height changes between consecutive 0.1 s control steps (m), averaged over
   all trials; a flip is a tilt beyond 75 deg.
@@ -486,11 +522,11 @@ def write_page(profile: str, records: list[RunRecord], output: Path, figures: Pa
         for method in ordered({r.method for r in pointmaze if r.terrain == terrain}):
             runs = [r for r in pointmaze if r.terrain == terrain and r.method == method]
             final = iqm_with_ci([float(np.mean(r.returns[-10:])) for r in runs])
-            budget = iqm_with_ci([100.0 * r.budget_saved for r in runs])
+            budget = budget_estimates(runs)
             pointmaze_lines.append(
                 f"| {terrain} | {METHOD_LABEL.get(method, method)} | {len(runs)} | "
                 f"{len(runs[0].returns)} | {fmt(final, 3)} | "
-                f"{fmt(budget, 1)} |")
+                f"{' | '.join(fmt(budget[key], 1) for _, key in BUDGET_PARTS)} |")
     page = [
         f"# Results: the `{profile}` profile",
         "",
@@ -537,7 +573,7 @@ def write_page(profile: str, records: list[RunRecord], output: Path, figures: Pa
     ]
     if pointmaze_lines:
         page += ["| maze | method | seeds | episodes | mean return of the last 10 episodes | "
-                 "budget saved % |", "|---|---|---|---|---|---|", *pointmaze_lines, "",
+                 f"{BUDGET_HEADER} |", "|" + "---|" * 8, *pointmaze_lines, "",
                  training_table(records, "pointmaze"), ""]
     page += [figure_line("pointmaze", "pointmaze_learning_curves.png",
                          "PointMaze learning curves (REINFORCE)"),

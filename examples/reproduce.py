@@ -60,13 +60,25 @@ HUSKY_METHODS = trajectory_methods(200, 300)
 HUSKY_K0 = {"cce/HuskyEven-v0": "180", "cce/HuskyUneven-v0": "200"}
 HUSKY_ALPHA = "3200"
 HUSKY_LEARNING_RATE = {"reinforce": "1e-4", "ppo": "5e-4", "sac": "3e-4"}
+# The paper's Husky settings (Table II and SIII): the scripts' defaults are chosen to work on
+# a user's own env, so the grid passes the paper's explicitly. The network is 64-128-512-128-64
+# ReLU; CCE measures the entropy from 0 (eq. 5 exactly); REINFORCE uses eq. 2.
+PAPER_NETWORK = ["--hidden-sizes", "64", "128", "512", "128", "64", "--activation", "relu"]
+HUSKY_PAPER_FLAGS = {
+    "reinforce": [*PAPER_NETWORK, "--estimator", "average-reward", "--entropy-floor", "0"],
+    "ppo": [*PAPER_NETWORK, "--entropy-floor", "0"],
+    "sac": [*PAPER_NETWORK],
+}
 POINTMAZE_METHODS = trajectory_methods(100, 280)
 POINTMAZE_K0 = "100"
 POINTMAZE_ALPHA = {"cce/PointMazeMedium-v0": "50000", "cce/PointMazeLarge-v0": "100000"}
 # The paper does not state PointMaze's episode count; these fit the quick profile's time.
 POINTMAZE_EPISODES = {"cce/PointMazeMedium-v0": 100, "cce/PointMazeLarge-v0": 30}
-# PointMaze: lr 0.01 and a 256-256 Gaussian policy (paper appendix).
-POINTMAZE_FLAGS = ["--learning-rate", "0.01", "--hidden-sizes", "256", "256"]
+# PointMaze: lr 0.01 and a 256-256 Gaussian policy (paper appendix). The reward is 1 at the
+# goal only, so REINFORCE needs the reward-to-go estimator: eq. 2 credits an action with its
+# own immediate reward, which is 0 for every action but the last.
+POINTMAZE_FLAGS = ["--learning-rate", "0.01", "--hidden-sizes", "256", "256",
+                   "--estimator", "reward-to-go"]
 
 
 @dataclass(frozen=True)
@@ -147,7 +159,7 @@ def build_runs(profile_name: str, results: Path = RESULTS) -> list[Run]:
                              "--seed", str(seed), "--total-episodes", str(profile.husky_episodes),
                              "--learning-rate", learning_rate, "--save-model",
                              "--output-dir", str(runs_root), "--run-name", name,
-                             "--no-progress", *flags]
+                             "--no-progress", *HUSKY_PAPER_FLAGS[algo], *flags]
                     if method == "cce":
                         train += ["--k0", HUSKY_K0[env_id], "--alpha", HUSKY_ALPHA]
                     evaluate = [python, str(ROOT / "examples" / "evaluate.py"),

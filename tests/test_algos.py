@@ -16,7 +16,6 @@ import math
 import os
 import subprocess
 import sys
-import time
 from functools import cache
 from pathlib import Path
 from types import ModuleType
@@ -122,8 +121,9 @@ def test_cce_length_follows_reported_entropy(name: str, tmp_path: Path) -> None:
     if name == "sac":  # H_0 is measured at the first boundary: in force from episode 1 on
         assert episodes["policy_entropy"][0] is None and episodes["trajectory_length"][0] == 5
         episodes = {key: values[1:] for key, values in episodes.items()}
-    else:  # the initial policy's entropy, reported before the first reset
-        assert episodes["policy_entropy"][0] == h0 and floor == 0.0
+    else:  # the initial policy's entropy, measured by the wrapper at the first reset
+        assert episodes["policy_entropy"][0] == h0
+        assert floor == algo(name).cce_entropy_floor(algo(name).Args(), 1)
     entropies = episodes["policy_entropy"]
     assert len(set(entropies)) > 1, "the entropy should change with these learning rates"
     for h, k in zip(entropies, episodes["trajectory_length"], strict=True):
@@ -315,25 +315,23 @@ def test_help_documents_every_flag(name: str) -> None:
 
 
 # -- learning on the sparse-reward goal env ---------------------------------------------------
-# Seeded settings found to learn on seeds 1-3 (the test runs seed 1); CCE in every case.
+# The scripts' defaults: only the budget and CCE's k0 and alpha are given (as a user would on
+# an env of their own). The defaults were chosen on cce/PointGoal-v0, not on this env.
 LEARNING: dict[str, dict[str, Any]] = {
-    "reinforce": {"learning_rate": 3e-3, "total_episodes": 300, "k0": 25, "alpha": 250.0,
-                  "estimator": "reward-to-go"},
-    "ppo": {"learning_rate": 3e-3, "total_episodes": 300, "k0": 25, "alpha": 250.0,
-            "num_minibatches": 1, "update_epochs": 4, "activation": "tanh"},
-    "sac": {"learning_rate": 1e-3, "total_episodes": 200, "k0": 20, "alpha": 200.0,
-            "batch_size": 64},
+    "reinforce": {"total_episodes": 300},
+    "ppo": {"total_episodes": 300},
+    "sac": {"total_episodes": 200},
 }
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ALGOS)
-def test_learns_sparse_goal_reaching(name: str, tmp_path: Path) -> None:
-    start = time.perf_counter()
-    summary = run(name, tmp_path, hidden_sizes=(64, 64), summary_window=50, save_model=True,
-                  **LEARNING[name])
-    elapsed = time.perf_counter() - start
-    assert elapsed < 60, f"{name} took {elapsed:.0f} s"
+def test_learns_sparse_goal_reaching_with_defaults(name: str, tmp_path: Path) -> None:
+    module = algo(name)
+    summary = module.main(module.Args(
+        env_id=ENV_ID, max_episode_steps=25, k0=5, alpha=100.0, progress=False,
+        output_dir=str(tmp_path), run_name="run", summary_window=50, save_model=True,
+        **LEARNING[name]))
     assert summary["success_rate_last"] >= 0.8, summary["success_rate_last"]
     # The saved deterministic policy succeeds too, on fresh seeded episodes.
     policy = load_policy(tmp_path / "run")

@@ -10,9 +10,17 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from cce_envs.ego_graph import EgoGraphParameters, EgoGraphPlanner
-from cce_envs.evaluation import EpisodeResult, evaluate, evaluation_trials, summarize
+from cce_envs.evaluation import (
+    EpisodeResult,
+    evaluate,
+    evaluation_trials,
+    held_out_terrain_seed,
+    summarize,
+)
 from cce_envs.terrain import TEST_TERRAIN_SEEDS, TRAIN_TERRAIN_SEEDS
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -32,6 +40,31 @@ def test_trials_are_held_out_and_the_same_for_every_caller():
     assert evaluation_trials("cce/HuskyEven-v0", episodes=2, seed=1)[0]["options"] == {}
 
 
+@pytest.mark.parametrize("env_id", ["cce/HuskyUneven-v0", "cce/HuskyUnevenArrival-v0"])
+def test_ten_evaluation_seeds_of_100_trials_use_every_test_terrain_once(env_id):
+    """The grid evaluates seed s on seed 10000 + s: every (seed, trial) has its own terrain."""
+    terrains = [task["options"]["terrain_seed"]
+                for seed in range(10_000, 10_010)
+                for task in evaluation_trials(env_id, episodes=100, seed=seed)]
+    assert sorted(terrains) == list(TEST_TERRAIN_SEEDS)
+
+
+@settings(max_examples=100, deadline=None)
+@given(seed=st.integers(0, 10**6), trials=st.integers(1, 1000))
+def test_consecutive_seeds_meet_disjoint_terrains_until_they_wrap(seed, trials):
+    seeds = max(1, len(TEST_TERRAIN_SEEDS) // trials)
+    terrains = [held_out_terrain_seed(s, t, trials)
+                for s in range(seed, seed + seeds) for t in range(trials)]
+    assert len(set(terrains)) == len(terrains) and set(terrains) <= set(TEST_TERRAIN_SEEDS)
+    if len(TEST_TERRAIN_SEEDS) % trials == 0:  # 1000 pairs used up: the numbering wraps
+        assert held_out_terrain_seed(seed + seeds, 0, trials) == terrains[0]
+
+
+def test_a_trial_index_outside_the_trials_is_refused():
+    with pytest.raises(ValueError, match=r"trial must be in \[0, trials=100\), got 100"):
+        held_out_terrain_seed(10_000, 100, 100)
+
+
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
@@ -39,7 +72,8 @@ def test_trials_are_held_out_and_the_same_for_every_caller():
         ({"episodes": 0}, r"episodes must be >= 1"),
         ({"terrain_seed": 3}, r"terrain_seed 3 is not a held-out test terrain"),
         ({"env_id": "cce/HuskyEven-v0", "terrain_seed": 10_000}, r"applies to "
-                                                                   r"cce/HuskyUneven-v0 only"),
+         r"cce/HuskyUneven-v0 or cce/HuskyUnevenArrival-v0 only, got 10000 with "
+         r"cce/HuskyEven-v0"),
     ],
 )
 def test_bad_trial_requests(kwargs, message):

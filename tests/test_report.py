@@ -38,6 +38,9 @@ def write_run(runs: Path, group: str, algo: str, env_id: str, method: str, seed:
         (folder / "summary.json").write_text(json.dumps({
             "format": SUMMARY_FORMAT,
             "budget_saved": 0.3 if method == "cce" else 0.05 + 0.01 * seed,
+            # CCE's runs save 25 % by arriving and 5 % by crashing; the others only crash.
+            "budget_saved_success": 0.25 if method == "cce" else 0.0,
+            "budget_saved_failure": 0.05 if method == "cce" else 0.05 + 0.01 * seed,
             "per_episode": {
                 "return": (np.cumsum(rng.normal(1.0, 0.5, episodes))).tolist(),
                 "length": [400] * episodes, "success": [False] * episodes,
@@ -98,6 +101,19 @@ def test_page_has_the_table_with_cis_and_the_papers_numbers(synthetic_results):
     assert "| 4 |" in fixed_200 and "(n=3)" not in fixed_200  # PL from the 3 runs that have it
     assert "| reinforce | HuskyEven | CCE | 4 | 12 |" in page  # the training table
     assert "180 -> 300 |" in page  # CCE's K_c, first and last episode
+
+
+def test_budget_saved_is_split_into_successes_and_failures(synthetic_results):
+    page = (synthetic_results / "results.md").read_text().splitlines()
+    # The navigation table, both training tables and the PointMaze table carry the split.
+    assert sum("| budget saved % | by successes % | by failures % |" in line
+               for line in page) == 4
+    rows = [line for line in page if line.startswith("| reinforce | HuskyEven | CCE |")]
+    assert len(rows) == 2  # navigation and training table
+    for row in rows:
+        assert "| 30.0 [30.0, 30.0] | 25.0 [25.0, 25.0] | 5.0 [5.0, 5.0] |" in row
+    planner = next(line for line in page if "Ego-graph (planner)" in line)
+    assert "| - | - | - |" in planner  # the planner is not trained: no budget
 
 
 def test_verdicts_follow_the_intervals(synthetic_results):

@@ -93,3 +93,27 @@ def test_bad_arguments_exit_with_a_message():
     assert result.returncode == 2
     assert "--workers must be >= 1, got 0" in result.stderr
     assert grid("--profile", "nope").returncode == 2
+
+
+def flag_value(command: list[str], flag: str) -> str:
+    return command[command.index(flag) + 1]
+
+
+def test_grid_passes_the_papers_settings_explicitly():
+    """The scripts' defaults are generic; the grid must not rely on them for the paper's."""
+    runs = reproduce.build_runs("full")
+    for run in runs:
+        if run.algo == "ego-graph":
+            continue
+        train = run.commands[0]
+        if run.group == "husky":
+            assert flag_value(train, "--activation") == "relu"
+            widths = train[train.index("--hidden-sizes") + 1:][:5]
+            assert widths == ["64", "128", "512", "128", "64"]
+            assert flag_value(train, "--learning-rate") == reproduce.HUSKY_LEARNING_RATE[run.algo]
+            if run.algo == "reinforce":
+                assert flag_value(train, "--estimator") == "average-reward"
+            if run.method == "cce" and run.algo != "sac":
+                assert flag_value(train, "--entropy-floor") == "0"
+        else:  # a goal-only reward: eq. 2 would give every action but the last zero weight
+            assert flag_value(train, "--estimator") == "reward-to-go"

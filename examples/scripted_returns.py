@@ -1,0 +1,82 @@
+"""Returns of three scripted Husky policies under the paper's reward and under ``"arrival"``.
+
+    python examples/scripted_returns.py --episodes 20
+
+The policies (``omega = clip(2 zeta_goal)`` steers towards the goal in all three):
+
+- ``drive``: full speed to the goal (the straight-line driver);
+- ``park``: the same until half-way (``d_goal <= 0.5``), then stop and keep facing the goal;
+- ``turn``: never drive, only turn to face the goal and stand.
+
+Each episode (seeds ``0..episodes-1``, the same start and goal for every policy) is run once
+per reward. The table compares the policies on the episodes where the driver arrives, as
+the issue that introduced the variant asks; ``drive/park`` and ``drive/turn`` are the ratios
+of the mean returns.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable
+
+import gymnasium as gym
+import numpy as np
+
+import cce_envs  # noqa: F401  (registers the ids)
+
+Policy = Callable[[np.ndarray], list[float]]
+
+
+def steer(obs: np.ndarray) -> float:
+    return float(np.clip(2.0 * obs[1], -1.0, 1.0))
+
+
+POLICIES: dict[str, Policy] = {
+    "drive": lambda obs: [1.0, steer(obs)],
+    "park": lambda obs: [1.0 if obs[0] > 0.5 else 0.0, steer(obs)],
+    "turn": lambda obs: [0.0, steer(obs)],
+}
+
+
+def episode_return(env: gym.Env, policy: Policy, seed: int) -> tuple[float, bool]:
+    """Undiscounted return of one episode and whether it reached the goal."""
+    obs, _ = env.reset(seed=seed)
+    total, done, info = 0.0, False, {}
+    while not done:
+        obs, reward, terminated, truncated, info = env.step(policy(obs))
+        total += float(reward)
+        done = terminated or truncated
+    return total, bool(info["navigation"]["success"])
+
+
+def measure(terrain: str, reward: str, episodes: int) -> dict[str, list[tuple[float, bool]]]:
+    env = gym.make(f"cce/Husky{terrain.capitalize()}-v0", reward=reward)
+    try:
+        return {name: [episode_return(env, policy, seed) for seed in range(episodes)]
+                for name, policy in POLICIES.items()}
+    finally:
+        env.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--episodes", type=int, default=20)
+    args = parser.parse_args(argv)
+    print("| terrain | reward | driver arrives | drive | park | turn | drive/park | drive/turn |")
+    print("|---|---|---|---|---|---|---|---|")
+    for terrain in ("even", "uneven"):
+        for reward in ("paper", "arrival"):
+            runs = measure(terrain, reward, args.episodes)
+            arrived = [i for i, (_, success) in enumerate(runs["drive"]) if success]
+            means = {name: float(np.mean([runs[name][i][0] for i in arrived]))
+                     for name in POLICIES}
+            print(f"| {terrain} | {reward} | {len(arrived)}/{args.episodes} | "
+                  f"{means['drive']:.0f} | {means['park']:.0f} | {means['turn']:.0f} | "
+                  f"{means['drive'] / means['park']:.2f} | "
+                  f"{means['drive'] / means['turn']:.2f} |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,210 @@
+"""Budget saved by successes vs failures, and the order of the wrappers and the time limit."""
+
+from __future__ import annotations
+
+import doctest
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium import spaces
+from gymnasium.wrappers import RecordEpisodeStatistics, TimeLimit
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from cce_envs import evaluation
+from cce_wrappers import (
+    ConfidenceControlledExploration,
+    FixedTrajectoryLength,
+    TrajectoryBoundaryWrapper,
+    outcomes,
+    trajectory_boundaries,
+    wrappers,
+)
+from cce_wrappers.checkpoint import build_summary
+from cce_wrappers.checkpoint import episode_success as reexported_episode_success
+from cce_wrappers.outcomes import episode_success
+from tests.scheduled_env import ScheduledEpisodeEnv
+
+
+class OutcomeEnv(gym.Env):
+    """Episode ``e`` terminates after ``plan[e][0]`` steps (``None``: never) and reports
+    ``info["is_success"] = plan[e][1]`` at that step (``None``: no key at all)."""
+
+    metadata: dict[str, Any] = {"render_modes": []}
+    observation_space = spaces.Box(0.0, 1.0, shape=(1,), dtype=np.float32)
+    action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+
+    def __init__(self, plan: list[tuple[int | None, bool | None]]) -> None:
+        self.plan, self._episode, self._steps = plan, -1, 0
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self._episode, self._steps = self._episode + 1, 0
+        return np.zeros(1, np.float32), {}
+
+    def step(self, action):
+        self._steps += 1
+        length, success = self.plan[self._episode % len(self.plan)]
+        terminated = length is not None and self._steps >= length
+        info = {"is_success": success} if terminated and success is not None else {}
+        return np.zeros(1, np.float32), 0.0, terminated, False, info
+
+
+def wrap(kind: str, env: gym.Env, **kwargs: Any) -> TrajectoryBoundaryWrapper:
+    if kind == "cce":
+        return ConfidenceControlledExploration(env, k0=3, alpha=30, **kwargs)
+    return FixedTrajectoryLength(env, k=3, **kwargs)
+
+
+# ---------------------------------------------------------------- the split
+
+
+@pytest.mark.parametrize("module", [outcomes, wrappers, evaluation])
+def test_docstring_examples_run(module):
+    result = doctest.testmod(module)
+    assert result.attempted > 0 and result.failed == 0
+
+
+def test_episode_success_has_one_definition():
+    assert reexported_episode_success is episode_success
+    assert episode_success({"navigation": {"success": False}, "is_success": True}) is False
+
+
+episodes = st.lists(
+    st.tuples(
+        st.integers(1, 30),                      # terminates at (beyond the horizon: truncated)
+        st.sampled_from([True, False, None]),    # success reported at termination
+        st.integers(0, 31),                      # the learner resets after this many steps
+    ),
+    min_size=1, max_size=8,
+)
+
+
+@settings(max_examples=150, deadline=None)
+@given(horizon=st.integers(1, 25), plan=episodes, kind=st.sampled_from(["cce", "fixed"]))
+def test_budget_saved_splits_into_successes_and_the_rest(horizon, plan, kind):
+    env = wrap(kind, TimeLimit(OutcomeEnv([(n, s) for n, s, _ in plan]), horizon),
+               max_episode_steps=horizon)
+    saved_success = saved_other = 0
+    for number, (terminate_at, success, reset_at) in enumerate(plan, start=1):
+        env.reset()
+        natural_end = min(terminate_at, horizon)
+        steps = min(natural_end, reset_at)
+        for _ in range(steps):
+            env.step(env.action_space.sample())
+        if steps == terminate_at <= horizon and success is True:
+            saved_success += horizon - steps
+        else:  # failure, no success key, truncation at T (saves 0), abandoned mid-way
+            saved_other += horizon - steps
+        budget = number * horizon
+        assert env.budget_saved_by_success == pytest.approx(saved_success / budget, abs=1e-12)
+        assert env.budget_saved_by_failure == pytest.approx(saved_other / budget, abs=1e-12)
+        assert env.budget_saved_by_success + env.budget_saved_by_failure == pytest.approx(
+            env.budget_saved, abs=1e-12)
+    assert env.episodes_succeeded == sum(
+        1 for n, s, r in plan if s is True and n <= horizon and r >= n)
+
+
+def test_a_flip_at_step_50_saves_budget_only_as_a_failure():
+    # The issue's example: T = 400, one arrival at step 100, one flip-over at step 50.
+    env = FixedTrajectoryLength(TimeLimit(OutcomeEnv([(100, True), (50, False)]), 400), k=25,
+                                max_episode_steps=400)
+    for _ in range(2):
+        env.reset()
+        while not any(env.step(env.action_space.sample())[2:4]):
+            pass
+    assert env.budget_saved == pytest.approx(1 - 150 / 800)
+    assert env.budget_saved_by_success == pytest.approx(300 / 800)
+    assert env.budget_saved_by_failure == pytest.approx(350 / 800)
+
+
+def test_the_split_needs_the_step_limit_like_budget_saved():
+    env = FixedTrajectoryLength(ScheduledEpisodeEnv(), k=3)
+    with pytest.raises(ValueError, match=r"budget_saved needs the episode step limit T"):
+        _ = env.budget_saved_by_success
+    with pytest.raises(ValueError, match=r"budget_saved needs the episode step limit T"):
+        _ = env.budget_saved_by_failure
+
+
+def test_summary_reports_the_split_from_the_episode_lists():
+    # T = 10, three episodes: success after 4 steps, failure after 2, truncated at 10.
+    per_episode = {"return": [1.0, 0.0, 0.0], "length": [4, 2, 10],
+                   "success": [True, False, False], "trajectory_length": [3, 3, 3],
+                   "policy_entropy": [None, None, None], "samples_used": [4, 6, 16]}
+    summary = build_summary(
+        algo="reinforce", args={"env_id": "x", "trajectory": "fixed", "seed": 0,
+                                "run_name": "r"},
+        per_episode=per_episode, samples_used=16, budget=30, updates=6, trajectories=6,
+        wall_time_s=1.0, initial_entropy=None, entropy_floor=None)
+    assert summary["budget_saved"] == pytest.approx(14 / 30)
+    assert summary["budget_saved_success"] == pytest.approx(6 / 30)
+    assert summary["budget_saved_failure"] == pytest.approx(8 / 30)
+
+
+# ---------------------------------------------------------------- wrapper order
+
+
+@pytest.mark.parametrize("kind", ["cce", "fixed"])
+@pytest.mark.parametrize("between", [False, True])
+def test_a_time_limit_outside_the_wrapper_is_refused_at_reset(kind, between):
+    inner = wrap(kind, ScheduledEpisodeEnv())
+    env = TimeLimit(RecordEpisodeStatistics(inner) if between else inner, 20)
+    name = type(inner).__name__
+    with pytest.raises(RuntimeError, match=(
+            rf"a TimeLimit\(max_episode_steps=20\) wraps this {name}: its truncations never "
+            rf"reach {name}.*Put the limit inside: {name}\(gym.wrappers.TimeLimit\(env, 20\)")):
+        env.reset(seed=0)
+
+
+def test_an_outer_time_limit_that_cannot_fire_is_allowed():
+    # The registered limit inside (50) always truncates first.
+    env = TimeLimit(FixedTrajectoryLength(gym.make("ScheduledEpisode-v0"), k=7), 60)
+    env.reset(seed=0)
+    steps = 0
+    while True:
+        steps += 1
+        *_, truncated, info = env.step(env.action_space.sample())
+        if truncated:
+            break
+    assert steps == 50 and info["trajectory_boundary"] is True
+
+
+def test_gym_make_of_the_spec_puts_the_time_limit_inside():
+    wrong = TimeLimit(FixedTrajectoryLength(ScheduledEpisodeEnv(), k=7), 30)
+    with pytest.raises(RuntimeError, match=r"TimeLimit\(max_episode_steps=30\) wraps"):
+        wrong.reset()
+    env = gym.make(FixedTrajectoryLength(gym.make("ScheduledEpisode-v0"), k=7,).spec,
+                   max_episode_steps=30)
+    assert isinstance(env, FixedTrajectoryLength) and env.max_episode_steps == 30
+    env.reset(seed=0)
+    flags = [env.step(env.action_space.sample()) for _ in range(30)]
+    assert flags[-1][3] is True and flags[-1][4]["trajectory_boundary"] is True
+    assert [t for t, step in enumerate(flags, 1) if step[4]["trajectory_boundary"]] == [
+        7, 14, 21, 28, 30]
+
+
+def test_vector_construction_puts_the_time_limit_inside():
+    envs = gym.make_vec("ScheduledEpisode-v0", num_envs=2, vectorization_mode="sync",
+                        wrappers=[lambda env: FixedTrajectoryLength(env, k=7)])
+    envs.reset(seed=0)
+    for _ in range(50):
+        *_, truncated, infos = envs.step(envs.action_space.sample())
+    assert truncated.all() and trajectory_boundaries(envs, infos).all()
+    envs.close()
+
+
+@pytest.mark.parametrize("kind", ["cce", "fixed"])
+def test_without_a_limit_inside_the_t_th_step_is_a_boundary_and_the_next_raises(kind):
+    env = wrap(kind, ScheduledEpisodeEnv(), max_episode_steps=8)
+    env.reset(seed=0)
+    flags = [env.step(env.action_space.sample())[4]["trajectory_boundary"] for _ in range(8)]
+    assert flags == [False, False, True, False, False, True, False, True]
+    with pytest.raises(RuntimeError, match=r"step 9 of an episode, past the step limit T=8 of "
+                                           r"the sample budget: nothing inside this wrapper "
+                                           r"ends episodes at T"):
+        env.step(env.action_space.sample())
+    env.reset()  # a new episode may run to T again
+    assert sum(env.step(env.action_space.sample())[4]["trajectory_boundary"]
+               for _ in range(8)) == 3

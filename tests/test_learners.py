@@ -1,0 +1,243 @@
+"""What REINFORCE and PPO do with sparse rewards: the defects of issue 8, one test each.
+
+Each test fails on the scripts as they were before the fix it names:
+
+- no update on no signal: a run that never sees a reward different from the first keeps its
+  initial policy exactly (its entropy never moves), unless ``--no-skip-no-signal``;
+- PPO at K = 1 still learns (a one-step trajectory's advantage is not normalised to 0), and
+  an entropy bonus cannot drive the log-std to NaN (it is bounded);
+- PPO's value loss is not clipped on raw returns by default: its critic tracks returns of
+  ~100 within a few updates;
+- PPO's gradient steps per trajectory follow its length (``--minibatch-size``);
+- the entropy that drives K_c is the clipped Gaussian's (a saturated policy is confident);
+- REINFORCE's reward-to-go bootstraps from V(s_next) at cuts and at the time limit.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from gymnasium import spaces
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from cce_wrappers import clipped_gaussian_entropy, diagonal_gaussian_entropy
+from tests.test_algos import TINY, algo, run
+
+ON_POLICY = ("reinforce", "ppo")
+
+
+class ConstantRewardEnv(gym.Env):
+    """Observation [t / T]; the reward is ``reward`` at every step; never terminates."""
+
+    metadata: dict[str, Any] = {"render_modes": []}
+
+    def __init__(self, reward: float = 0.0, horizon: int = 20) -> None:
+        self.reward, self.horizon = float(reward), horizon
+        self.observation_space = spaces.Box(0.0, 1.0, shape=(1,), dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self._t = 0
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        self._t = 0
+        return np.zeros(1, dtype=np.float32), {}
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        self._t += 1
+        return (np.array([self._t / self.horizon], dtype=np.float32), self.reward, False,
+                False, {})
+
+
+gym.register(id="ConstantReward-v0", entry_point=ConstantRewardEnv, max_episode_steps=20)
+CONSTANT = {"env_id": "tests.test_learners:ConstantReward-v0", "max_episode_steps": 20,
+            "k0": 5, "alpha": 50.0}
+
+
+# -- no update on no signal ------------------------------------------------------------------
+def saved_state(run_dir: Path) -> dict[str, torch.Tensor]:
+    """Every network the script trained, from its ``policy.pt``."""
+    return torch.load(run_dir / "policy.pt", weights_only=True)["agent_state_dict"]
+
+
+def actor_change(name: str, tmp_path: Path, run_name: str, **overrides: Any) -> float:
+    """Largest change of an actor parameter over a run (the critic's are left out)."""
+    summary = run(name, tmp_path, run_name=run_name, save_model=True, **overrides)
+    module = algo(name)
+    torch.manual_seed(summary["seed"])  # main() seeds torch just before building the agent
+    initial = module.Agent(1, 2, module.Args(**{**TINY, **overrides})).state_dict()
+    final = saved_state(tmp_path / run_name)
+    return max(float((final[key] - initial[key]).abs().max()) for key in initial
+               if not key.startswith("critic."))
+
+
+@pytest.mark.parametrize("name", ON_POLICY)
+def test_no_signal_leaves_the_policy_untouched(name: str, tmp_path: Path) -> None:
+    settings = {"total_episodes": 8, "learning_rate": 0.01, **CONSTANT}
+    assert actor_change(name, tmp_path, "quiet", **settings) == 0.0
+    # The same run without the rule moves the policy on pure noise.
+    assert actor_change(name, tmp_path, "noisy", skip_no_signal=False,
+                        norm_adv="none" if name == "ppo" else "trajectory", **settings) > 1e-4
+
+
+@pytest.mark.parametrize("name", ON_POLICY)
+def test_a_constant_nonzero_reward_is_no_signal_either(name: str, tmp_path: Path) -> None:
+    assert actor_change(name, tmp_path, "one", total_episodes=4, learning_rate=0.01,
+                        env_kwargs='{"reward": 1.0}', **CONSTANT) == 0.0
+
+
+# -- the policy: per-state log-std, bounded, H_0 the maximum ---------------------------------
+@pytest.mark.parametrize("name", ON_POLICY)
+def test_the_log_std_is_an_output_per_state(name: str) -> None:
+    module = algo(name)
+    agent = module.Agent(3, 2, module.Args())
+    with torch.no_grad():
+        agent.actor_logstd.weight.normal_()  # a trained head: the std depends on the state
+        _, log_std = agent(torch.randn(5, 3))
+    assert log_std.shape == (5, 2) and len(set(log_std[:, 0].tolist())) == 5
+    cleanrl = module.Agent(3, 2, module.Args(policy_std="parameter", init_log_std=0.0))
+    _, log_std = cleanrl(torch.randn(5, 3))
+    assert torch.allclose(log_std, torch.zeros(5, 2), atol=1e-6)
+
+
+@pytest.mark.parametrize("name", ON_POLICY)
+def test_initial_entropy_is_the_largest_the_policy_can_have(name: str) -> None:
+    module = algo(name)
+    agent = module.Agent(2, 2, module.Args())
+    h0 = agent.entropy_at(np.random.default_rng(0).normal(size=(64, 2)))
+    peak = clipped_gaussian_entropy(np.zeros(2), np.full(2, 0.4))
+    assert np.all(np.abs(h0 - peak) < 1e-3)
+    # Whatever the head outputs, the log-std stays in its bounds and the entropy <= H_0.
+    with torch.no_grad():
+        for parameter in agent.parameters():
+            parameter.mul_(1000.0)
+    mean, log_std = agent(torch.randn(256, 2))
+    assert torch.all(torch.isfinite(mean))
+    assert float(log_std.detach().min()) >= module.LOG_STD_MIN
+    assert float(log_std.detach().max()) <= module.LOG_STD_MAX
+    assert np.all(agent.entropy_at(np.random.default_rng(1).normal(size=(256, 2))) <= peak)
+
+
+def test_ppo_entropy_bonus_cannot_run_the_log_std_to_nan(tmp_path: Path) -> None:
+    summary = run("ppo", tmp_path, trajectory="fixed", fixed_length=1, ent_coef=10.0,
+                  learning_rate=0.05, total_episodes=6, save_model=True)
+    state = saved_state(tmp_path / "run")
+    assert all(torch.all(torch.isfinite(value)) for value in state.values())
+    assert all(math.isfinite(h) for h in summary["per_episode"]["policy_entropy"])
+
+
+# -- PPO at K = 1, value clipping, minibatches ----------------------------------------------
+def test_ppo_learns_from_one_step_trajectories(tmp_path: Path) -> None:
+    """K = 1: each update sees one transition. Its advantage must still move the policy."""
+    summary = run("ppo", tmp_path, trajectory="fixed", fixed_length=1, total_episodes=20,
+                  learning_rate=3e-3, update_epochs=2)
+    assert any(summary["per_episode"]["success"]), "no signal reached the learner"
+    entropies = summary["per_episode"]["policy_entropy"]
+    assert len(set(entropies)) > 1
+
+
+def critic_value_after(tmp_path: Path, run_name: str, **overrides: Any) -> float:
+    """V(s_0) after 15 updates on a raw reward of 10 per step."""
+    settings = {"env_id": CONSTANT["env_id"], "max_episode_steps": 20, "trajectory": "fixed",
+                "fixed_length": 20, "env_kwargs": '{"reward": 10.0}', "normalize_obs": False,
+                "normalize_reward": False, "gamma": 0.9, "total_episodes": 15,
+                "learning_rate": 0.03, **overrides}
+    run("ppo", tmp_path, run_name=run_name, save_model=True, **settings)
+    module = algo("ppo")
+    agent = module.Agent(1, 2, module.Args(hidden_sizes=TINY["hidden_sizes"]))
+    agent.load_state_dict(saved_state(tmp_path / run_name))
+    return float(agent.get_value(torch.zeros(1, 1)).detach())
+
+
+def test_ppo_critic_is_not_clipped_on_raw_returns(tmp_path: Path) -> None:
+    """V(s_0) = 10 (1 - 0.9^20) / 0.1 ~ 87.8. The default critic gets there in 15 updates;
+    a value loss clipped at 0.2 around the old values (the old default) lags far behind."""
+    target = 10 * (1 - 0.9 ** 20) / 0.1
+    assert critic_value_after(tmp_path, "default") == pytest.approx(target, rel=0.2)
+    assert critic_value_after(tmp_path, "clipped", clip_vloss=True) < 0.5 * target
+
+
+def test_ppo_gradient_steps_follow_the_trajectory_length(tmp_path: Path, monkeypatch) -> None:
+    steps: list[int] = []
+    original = torch.optim.Adam.step
+
+    def counting_step(self, *args, **kwargs):  # type: ignore[no-untyped-def]
+        steps.append(1)
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(torch.optim.Adam, "step", counting_step)
+    summary = run("ppo", tmp_path, env_id=CONSTANT["env_id"], max_episode_steps=20,
+                  trajectory="fixed", fixed_length=8, minibatch_size=3, update_epochs=2,
+                  total_episodes=2)
+    # Episodes of 20 steps cut at K = 8: trajectories 8, 8, 4 -> ceil(n / 3) minibatches.
+    assert summary["updates"] == 6
+    assert len(steps) == 2 * 2 * (3 + 3 + 2)
+
+
+# -- the entropy that drives K_c -------------------------------------------------------------
+@pytest.mark.parametrize("name", ON_POLICY)
+def test_reported_entropy_sees_the_clipping(name: str) -> None:
+    module = algo(name)
+    agent = module.Agent(1, 1, module.Args(policy_std="parameter"))
+    h0 = float(agent.entropy_at(np.zeros((1, 1)))[0])
+    with torch.no_grad():  # mean 3, log-std 0.5: 89 % of the actions sit at the bound
+        agent.actor_mean.bias.fill_(3.0)
+        fraction = (0.5 - module.LOG_STD_MIN) / (module.LOG_STD_MAX - module.LOG_STD_MIN)
+        agent.actor_logstd_raw.fill_(math.log(fraction / (1 - fraction)))
+    saturated = float(agent.entropy_at(np.zeros((1, 1)))[0])
+    assert saturated < h0 < float(diagonal_gaussian_entropy(np.full(1, 0.5)))
+    assert saturated == pytest.approx(clipped_gaussian_entropy(np.full(1, 3.0),
+                                                               np.full(1, 0.5)), abs=1e-5)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.floats(-6, 6), st.floats(-5, 2))
+def test_clipped_entropy_lies_between_the_floor_and_the_peak(mean: float, log_std: float
+                                                              ) -> None:
+    h = clipped_gaussian_entropy(np.array([mean]), np.array([log_std]))
+    floor = log_std + 0.5 * math.log(2 * math.pi * math.e)  # the unclipped Gaussian's
+    assert min(floor, 0.0) - 1e-9 <= h <= clipped_gaussian_entropy(np.zeros(1),
+                                                                   np.full(1, 0.4)) + 1e-9
+
+
+def test_clipped_entropy_matches_a_monte_carlo_estimate() -> None:
+    rng = np.random.default_rng(0)
+    mean, log_std = 0.7, -0.3
+    u = np.clip(rng.normal(mean, math.exp(log_std), 2_000_000), -1, 1)
+    p_low, p_high = np.mean(u == -1.0), np.mean(u == 1.0)
+    inside = u[(u > -1) & (u < 1)]
+    counts, edges = np.histogram(inside, bins=2000, range=(-1, 1))
+    density = counts / len(u) / (edges[1] - edges[0])
+    estimate = (-p_low * math.log(p_low) - p_high * math.log(p_high)
+                - np.sum(density[density > 0] * np.log(density[density > 0])) * (edges[1]
+                                                                               - edges[0]))
+    assert clipped_gaussian_entropy(np.array([mean]), np.array([log_std])) == \
+        pytest.approx(estimate, abs=3e-3)
+
+
+# -- REINFORCE bootstraps ------------------------------------------------------------------
+def test_reinforce_reward_to_go_bootstraps_unless_terminated(tmp_path: Path,
+                                                              monkeypatch) -> None:
+    module = algo("reinforce")
+    bootstraps: list[float] = []
+    original = module.discounted_returns
+
+    def recording(rewards, bootstrap, gamma):  # type: ignore[no-untyped-def]
+        bootstraps.append(bootstrap)
+        return original(rewards, bootstrap, gamma)
+
+    monkeypatch.setattr(module, "discounted_returns", recording)
+    summary = run("reinforce", tmp_path, trajectory="fixed", fixed_length=7, total_episodes=12)
+    successes = sum(bool(s) for s in summary["per_episode"]["success"])
+    assert len(bootstraps) == summary["updates"]
+    assert sum(b == 0.0 for b in bootstraps) == successes  # only terminations end a return
+    assert len(bootstraps) > successes
+    returns = original(np.array([0.0, 1.0]), 2.0, 0.5)
+    assert returns.tolist() == [0.5 * (1.0 + 0.5 * 2.0), 1.0 + 0.5 * 2.0]

@@ -1,0 +1,146 @@
+"""benchmarks/learning_suite.py: the runs it builds, a tiny suite end to end (resumed, then
+reported), CleanRL's stdout as a summary, and CleanRL skipped when its venv is missing."""
+
+from __future__ import annotations
+
+import ast
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+import learning_suite  # noqa: E402
+from learning_suite import SUITE, Selection  # noqa: E402
+
+from cce_wrappers.checkpoint import SUMMARY_FORMAT  # noqa: E402
+
+
+def selection(**changes) -> Selection:
+    fields = {"envs": tuple(SUITE), "algos": learning_suite.ALGOS,
+              "methods": learning_suite.METHODS, "seeds": (0,), "episodes": None,
+              "cleanrl": True, "cleanrl_dir": learning_suite.CLEANRL_DIR,
+              "cleanrl_python": learning_suite.CLEANRL_PYTHON}
+    return Selection(**(fields | changes))
+
+
+def test_runs_pass_only_the_documented_flags(tmp_path):
+    runs = {run.name: run for run in learning_suite.build_runs(selection(), tmp_path)}
+    # 3 envs x 3 algos x 2 methods, and the side by side on the two envs CleanRL runs on.
+    assert len(runs) == 18 + 4
+    command = runs["reinforce__PointGoal__cce__s0"].commands[0]
+    assert command[2:] == ["--env-id", "cce/PointGoal-v0", "--total-episodes", "300",
+                           "--max-episode-steps", "200", "--k0", "20", "--alpha", "400",
+                           "--seed", "0", "--threads", "1", "--no-progress",
+                           "--output-dir", str(tmp_path), "--run-name",
+                           "reinforce__PointGoal__cce__s0"]
+    fixed = runs["sac__PointMazeUMaze__fixed__s0"].commands[0]
+    assert fixed[-4:] == ["--trajectory", "fixed", "--fixed-length", "300"]
+    assert "--total-episodes" in fixed and fixed[fixed.index("--total-episodes") + 1] == "200"
+    ours = runs["ppo__LineGoal__cleanrl-settings__s0"].commands[0]
+    assert ours[-len(learning_suite.PPO_CLEANRL_SETTINGS):] == learning_suite.PPO_CLEANRL_SETTINGS
+    peer = runs["cleanrl-ppo__LineGoal__cleanrl-settings__s0"].commands[0]
+    assert peer[-7:] == ["--env-id", "cce/LineGoal-v0", "--seed", "0",
+                         "--total-timesteps", "60000", "--no-cuda"]
+    assert not any("PointMazeUMaze__cleanrl" in name for name in runs)
+
+
+def test_tiny_suite_end_to_end_resumes_and_reports(tmp_path, capsys):
+    argv = ["--envs", "cce/LineGoal-v0", "--algos", "reinforce", "--seeds", "0",
+            "--episodes", "3", "--no-cleanrl", "--results-dir", str(tmp_path / "results"),
+            "--report-dir", str(tmp_path / "docs")]
+    assert learning_suite.main(argv) == 0
+    out = capsys.readouterr().out
+    assert "2 runs, 0 already finished, 2 to run" in out
+    assert "reinforce__LineGoal__cce__s0: success" in out
+    for method in ("cce", "fixed"):
+        folder = tmp_path / "results" / "runs" / f"reinforce__LineGoal__{method}__s0"
+        summary = json.loads((folder / "summary.json").read_text())
+        assert summary["format"] == SUMMARY_FORMAT and summary["episodes"] == 3
+        assert summary["trajectory"] == method and summary["args"]["max_episode_steps"] == 100
+        assert (folder / "run.json").exists()
+        assert not list(folder.rglob("events.out.tfevents.*"))
+
+    assert learning_suite.main(argv) == 0
+    assert "2 runs, 2 already finished, 0 to run" in capsys.readouterr().out
+
+    assert learning_suite.main([*argv, "--report"]) == 0
+    page = (tmp_path / "docs" / "learning_suite.md").read_text()
+    assert page in capsys.readouterr().out
+    assert "| LineGoal | reinforce | cce | 1 |" in page
+    assert "| LineGoal | reinforce | fixed | 1 |" in page
+    report = json.loads((tmp_path / "docs" / "learning_suite.json").read_text())
+    assert [row["method"] for row in report["rows"]] == ["cce", "fixed"]
+    assert report["missing_runs"] == []
+    assert 0 <= report["rows"][0]["success_last"]["iqm"] <= 1
+
+    # A wider selection reports what it lacks.
+    assert learning_suite.main([*argv, "--seeds", "0", "1", "--report"]) == 0
+    report = json.loads((tmp_path / "docs" / "learning_suite.json").read_text())
+    assert report["missing_runs"] == ["reinforce__LineGoal__cce__s1",
+                                      "reinforce__LineGoal__fixed__s1"]
+    assert report["rows"][0]["missing"] == [1]
+    assert "Missing runs (2)" in (tmp_path / "docs" / "learning_suite.md").read_text()
+
+
+def test_cleanrl_stdout_becomes_a_summary(tmp_path):
+    run = learning_suite.cleanrl_run(SUITE["cce/PointGoal-v0"], 3, selection(), tmp_path)
+    run.folder.mkdir(parents=True)
+    (run.folder / "log.txt").write_text(
+        "$ python -c ...\nglobal_step=200, episodic_return=[0.]\nSPS: 700\n"
+        "global_step=230, episodic_return=[1.]\nglobal_step=250, episodic_return=[1.]\n")
+    (run.folder / "run.json").write_text(json.dumps({"seconds": 10.0}))
+    summary = learning_suite.summarize_cleanrl(run, SUITE["cce/PointGoal-v0"], 6000)
+    assert summary["algo"] == "cleanrl-ppo" and summary["seed"] == 3
+    assert summary["per_episode"]["length"] == [200, 30, 20]
+    assert summary["per_episode"]["success"] == [False, True, True]
+    assert summary["per_episode"]["samples_used"] == [200, 230, 250]
+    assert summary["samples_used"] == 4096  # two whole 2048-step rollouts of 6000 steps
+    assert learning_suite.success_rates(summary) == (2 / 3, 2 / 3)
+
+
+def test_cleanrl_is_skipped_with_a_message_without_its_venv(tmp_path, capsys):
+    argv = ["--envs", "cce/PointGoal-v0", "--algos", "ppo", "--seeds", "0", "--dry-run",
+            "--cleanrl-python", str(tmp_path / "missing" / "python"),
+            "--results-dir", str(tmp_path)]
+    assert learning_suite.main(argv) == 0
+    out = capsys.readouterr().out
+    assert "skipping CleanRL's runs" in out and "does not exist" in out
+    assert "ppo__PointGoal__cleanrl-settings__s0" in out and "cleanrl-ppo__" not in out
+    assert "to run: 180000 steps" in out  # cce, fixed, and our PPO at CleanRL's settings
+
+
+def test_ppo_cleanrl_settings_are_those_of_the_ppo_docstring():
+    docstring = ast.get_docstring(ast.parse((ROOT / "algos" / "ppo.py").read_text()))
+    block = docstring.split("CleanRL's ppo_continuous_action settings")[1].split("::")[1]
+    flags = " ".join(line for line in block.split("\n\n")[1].splitlines()
+                     if line.strip().startswith("--"))
+    assert flags.split() == learning_suite.PPO_CLEANRL_SETTINGS
+
+
+def test_report_puts_our_ppo_and_cleanrls_side_by_side(tmp_path):
+    runs = learning_suite.build_runs(selection(envs=("cce/PointGoal-v0",), algos=("ppo",),
+                                               methods=("cleanrl-settings",), seeds=(0, 1)),
+                                     tmp_path)
+    successes = {"ppo": [True] * 60, "cleanrl-ppo": [False] * 20 + [True] * 40}
+    for run in runs:
+        run.folder.mkdir(parents=True)
+        summary = {"per_episode": {"success": successes[run.algo]}, "samples_used": 1000}
+        (run.folder / "summary.json").write_text(json.dumps(summary))
+    report = learning_suite.build_report(runs, tmp_path)
+    [pair] = report["side_by_side"]
+    assert pair["ours"]["iqm"] == 1.0 and pair["cleanrl"]["iqm"] == 0.8
+    assert pair["difference"] == pytest.approx(0.2) and pair["meets_bar"] is True
+    page = learning_suite.markdown(report)
+    assert "| PointGoal | 100 [100, 100] | 80 [80, 80] | 1000 | 1000 | yes |" in page
+
+
+def test_random_policy_success_counts_successful_episodes(capsys):
+    # LineGoal at T = 100: about 1 % of the initial policy's episodes reach the goal.
+    assert learning_suite.random_policy_success("cce/LineGoal-v0", 20) <= 0.2
+    assert learning_suite.main(["--random-policy", "5", "--envs", "cce/PointGoal-v0"]) == 0
+    assert "cce/PointGoal-v0: 0.00 % +- 0.00 of 5 episodes (documented: 0.7 %)" in (
+        capsys.readouterr().out)

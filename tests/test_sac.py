@@ -1,0 +1,180 @@
+"""SAC-specific behaviour of ``algos/sac.py``: the entropy floor with the tanh Jacobian
+(issue 8, defect 6), no update on no signal, the exploration noise, the twin-critic ensemble.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from functools import cache
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+import cce_envs  # noqa: F401 - registers cce/PointGoal-v0
+from cce_wrappers import ConfidenceControlledExploration, tanh_gaussian_entropy
+
+ROOT = Path(__file__).resolve().parents[1]
+ENV_ID = "tests.sparse_goal_env:SparseGoal-v0"
+TINY: dict[str, Any] = {
+    "env_id": ENV_ID, "max_episode_steps": 25, "total_episodes": 6, "hidden_sizes": (16, 16),
+    "k0": 5, "alpha": 50.0, "batch_size": 16, "progress": False,
+}
+
+
+@cache
+def sac() -> ModuleType:
+    spec = importlib.util.spec_from_file_location("algos_sac", ROOT / "algos" / "sac.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def run(tmp_path: Path, **overrides: Any) -> dict[str, Any]:
+    module = sac()
+    return module.main(module.Args(**{**TINY, "output_dir": str(tmp_path), "run_name": "run",
+                                      **overrides}))
+
+
+def scalars(tmp_path: Path, tag: str) -> list[float]:
+    events = EventAccumulator(str(tmp_path / "run"))
+    events.Reload()
+    return [event.value for event in events.Scalars(tag)]
+
+
+def saturated_actor(args: Any, obs_dim: int, act_dim: int, mean: float) -> Any:
+    """An actor whose pre-tanh mean is ``mean`` and log-std LOG_STD_MIN in every state."""
+    actor = sac().Actor(obs_dim, act_dim, args)
+    with torch.no_grad():
+        for layer, bias in ((actor.fc_mean, mean), (actor.fc_logstd, -20.0)):
+            layer.weight.zero_()
+            layer.bias.fill_(bias)
+    return actor
+
+
+# -- defect 6: the tanh Jacobian and the entropy floor ----------------------------------------
+def test_saturated_policy_is_reported_at_the_floor_and_k_stays_at_most_alpha() -> None:
+    module = sac()
+    args = module.Args(**TINY)
+    floor = module.cce_entropy_floor(args, 2)
+    observations = np.zeros((32, 2), dtype=np.float32)
+    actor = saturated_actor(args, 2, 2, mean=6.0)
+    with torch.no_grad():
+        mean, log_std = actor(torch.from_numpy(observations))
+    estimate = float(np.mean(tanh_gaussian_entropy(mean.numpy(), log_std.numpy(), seed=0)))
+    assert estimate < floor - 10  # the tanh Jacobian takes the estimate far below the floor
+    reported = module.policy_entropy(actor, observations, floor)
+    assert reported == floor
+    env = ConfidenceControlledExploration(gym.make("cce/PointGoal-v0"), k0=20, alpha=400.0,
+                                          entropy_floor=floor)
+    h0 = module.policy_entropy(module.Actor(2, 2, args), observations, floor)
+    env.report_entropy(h0)
+    assert env.report_entropy(reported) == 400  # without the floor: K_c far above alpha
+    # An unsaturated policy's estimate is passed through unchanged.
+    centred = module.Actor(2, 2, args)
+    with torch.no_grad():
+        mean, log_std = centred(torch.from_numpy(observations))
+    assert module.policy_entropy(centred, observations, floor) == pytest.approx(float(np.mean(
+        tanh_gaussian_entropy(mean.numpy(), log_std.numpy(), seed=0))))
+
+
+def test_training_run_never_exceeds_alpha_or_its_buffer(tmp_path: Path,
+                                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    """End to end: a policy whose estimate sinks below the floor (as a saturated one does)
+    keeps K_c <= alpha and the tied replay buffer <= buffer_trajectories * alpha."""
+    module = sac()
+    calls = []
+
+    def sinking(mean: Any, log_std: Any, **kwargs: Any) -> np.ndarray:
+        calls.append(1)
+        value = tanh_gaussian_entropy(mean, log_std, **kwargs)
+        return value if len(calls) == 1 else value - 100.0 * len(calls)
+
+    monkeypatch.setattr(module, "tanh_gaussian_entropy", sinking)
+    summary = run(tmp_path, total_episodes=6, buffer_trajectories=2, alpha=30.0)
+    lengths = summary["per_episode"]["trajectory_length"]
+    assert lengths[0] == 5 and max(lengths[1:]) == 30 and min(lengths[2:]) == 30
+    assert all(h >= summary["entropy_floor"] for h in summary["per_episode"]["policy_entropy"][1:])
+    assert max(scalars(tmp_path, "cce/replay_size")) <= 2 * 30
+
+
+# -- no update on no signal -------------------------------------------------------------------
+UNREACHABLE = {"env_id": "cce/PointGoal-v0", "max_episode_steps": 20,
+               "env_kwargs": '{"distance": 1.9, "radius": 0.05}'}  # 20 steps cover 1.0 at most
+
+
+def test_no_gradient_step_before_the_first_informative_reward(tmp_path: Path) -> None:
+    summary = run(tmp_path, **UNREACHABLE, total_episodes=5, save_model=True)
+    assert not any(summary["per_episode"]["success"])
+    assert summary["updates"] == summary["trajectories"] >= 5  # boundaries still count
+    assert set(scalars(tmp_path, "losses/gradient_steps")) == {0.0}
+    # The policy is the initial one: its entropy stays H_0 (up to the probe states drawn),
+    # so K_c stays K_0; and its weights are the initial ones.
+    entropies = summary["per_episode"]["policy_entropy"][1:]
+    assert entropies == pytest.approx([summary["initial_entropy"]] * len(entropies), abs=0.01)
+    assert set(summary["per_episode"]["trajectory_length"]) == {TINY["k0"]}
+    state = torch.load(tmp_path / "run" / "policy.pt", weights_only=True)["agent_state_dict"]
+    torch.manual_seed(1)  # the script's seed: its actor is the first network it builds
+    fresh = {f"actor.{k}": v for k, v in sac().Actor(2, 2, sac().Args(**TINY)).state_dict()
+             .items()}
+    for key, value in fresh.items():
+        assert torch.equal(state[key], value), key
+
+
+def test_gradient_steps_start_with_the_signal(tmp_path: Path) -> None:
+    summary = run(tmp_path, total_episodes=8)
+    successes = summary["per_episode"]["success"]
+    assert any(successes)
+    steps = scalars(tmp_path, "losses/gradient_steps")
+    first = successes.index(True)
+    assert steps[:first] == [0.0] * first  # no reward but 0 before the first success
+    assert steps[first] > 0
+
+
+def test_learning_starts_means_random_actions_and_no_gradient_steps(tmp_path: Path) -> None:
+    summary = run(tmp_path, total_episodes=4, learning_starts=10_000, trajectory="fixed",
+                  fixed_length=1)
+    assert summary["updates"] == summary["samples_used"]
+    assert set(scalars(tmp_path, "losses/gradient_steps")) == {0.0}
+
+
+# -- exploration noise ------------------------------------------------------------------------
+@pytest.mark.parametrize("steps", [200, 25, 7])
+@pytest.mark.parametrize("beta", [0.0, 1.0, 2.0])
+def test_colored_noise_is_standard_normal_per_step(beta: float, steps: int) -> None:
+    noise = sac().colored_noise(np.random.default_rng(0), beta, (3000, 2), steps)
+    assert noise.shape == (3000, 2, steps)
+    assert np.abs(noise.mean(axis=(0, 1))).max() < 0.1
+    assert np.abs(noise.std(axis=(0, 1)) - 1).max() < 0.1
+    lag1 = float(np.mean(noise[..., 1:] * noise[..., :-1]))
+    assert (abs(lag1) < 0.05) if beta == 0 else lag1 > 0.25
+
+
+# -- the twin critics as one ensemble ---------------------------------------------------------
+def test_q_ensemble_members_are_independent_mlps() -> None:
+    module = sac()
+    args = module.Args(**{**TINY, "hidden_sizes": (8, 16)})
+    qf = module.QEnsemble(3, 2, args)
+    obs, act = torch.randn(5, 3), torch.randn(5, 2)
+    values = qf(obs, act)
+    assert values.shape == (2, 5)
+    for member in (0, 1):
+        net = torch.nn.Sequential(torch.nn.Linear(5, 8), torch.nn.ReLU(), torch.nn.Linear(8, 16),
+                                  torch.nn.ReLU(), torch.nn.Linear(16, 1))
+        net.load_state_dict({k.removeprefix("net."): v
+                             for k, v in qf.member_state_dict(member).items()})
+        expected = net(torch.cat([obs, act], -1)).squeeze(-1)
+        assert torch.allclose(values[member], expected, atol=1e-6)
+    assert not torch.allclose(values[0], values[1])
+    # Gradients of one member's loss reach that member's weights only.
+    values[0].sum().backward()
+    assert all(float(w.grad[1].abs().sum()) == 0 for w in qf.weights)
+    assert all(float(w.grad[0].abs().sum()) > 0 for w in qf.weights)
