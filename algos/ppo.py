@@ -18,8 +18,9 @@ The policy, its entropy and the probe states are those of ``algos/reinforce.py``
 docstring): the network outputs a per-state mean and log-std (``--policy-std parameter``:
 CleanRL's state-independent log-std), the log-std is bounded to [-5, 2] and starts at 0.4,
 where the clipped Gaussian's entropy peaks, so H_c cannot rise above H_0; the entropy that
-drives K_c is the clipped Gaussian's (the env receives ``clip(u, -1, 1)``, rescaled),
-averaged by the wrapper over a reservoir of the states seen, at every episode start.
+drives K_c is the clipped Gaussian's (the env receives ``clip(u, -1, 1)``,
+rescaled), averaged by the wrapper over a reservoir of the states seen, at every episode
+start.
 
 Work per sample does not depend on K: every epoch splits the trajectory into minibatches of
 ``--minibatch-size`` transitions (the last one shorter), so a 40-step tail gets a third of
@@ -191,8 +192,9 @@ class Args:
     """the log-std: an output of the policy network, per state (the paper's), or one
     state-independent parameter (CleanRL's)"""
     init_log_std: float = 0.4
-    """initial log-std in every state (normalised action units); 0.4 maximises the entropy
-    of the clipped Gaussian, so that H_0 is the largest entropy the policy can have"""
+    """initial log-std in every state (normalised action units); at 0.4 the clipped
+    Gaussian's entropy peaks, so H_0 is the largest entropy the policy can have (elsewhere
+    H_c can rise above H_0 and K_c fall below k0); CleanRL: 0"""
 
 
 class ArgsError(ValueError):
@@ -308,6 +310,9 @@ def mlp(sizes: list[int], activation: str, out_std: float | None) -> nn.Sequenti
 
 LOG_SQRT_2PI = float(0.5 * np.log(2 * np.pi))
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
+# The clipped Gaussian's entropy on [-1, 1] is largest at mean 0 and log-std 0.4 (1.385 per
+# dimension): a policy that starts there has the largest entropy it can ever have.
+MAX_ENTROPY_LOG_STD = 0.4
 
 
 class Agent(nn.Module):
@@ -319,8 +324,8 @@ class Agent(nn.Module):
         self.critic = mlp([obs_dim, *args.hidden_sizes, 1], args.activation, 1.0)
         self.trunk = mlp([obs_dim, *args.hidden_sizes], args.activation, None)
         self.actor_mean = layer_init(nn.Linear(args.hidden_sizes[-1], act_dim), std=0.01)
-        # The log-std is LOG_STD_MIN + (LOG_STD_MAX - LOG_STD_MIN) * sigmoid(raw): bounded,
-        # smooth, and --init-log-std at the start (raw = the bias, the weights near 0).
+        # log_std = LOG_STD_MIN + (LOG_STD_MAX - LOG_STD_MIN) * sigmoid(raw): bounded and
+        # smooth, --init-log-std at the start (raw = the bias, the weights near 0).
         fraction = (args.init_log_std - LOG_STD_MIN) / (LOG_STD_MAX - LOG_STD_MIN)
         raw = float(np.log(fraction / (1 - fraction)))
         if args.policy_std == "state":

@@ -11,32 +11,35 @@ the script is the few lines marked ``# CCE:``.
 The policy (the paper's, l.175: the network "outputs the estimated mean and covariance" for
 each state) is a diagonal Gaussian whose mean and log-std are both outputs of one MLP, over
 actions normalised to [-1, 1]; the env receives ``low + (clip(u, -1, 1) + 1) / 2 *
-(high - low)``. The log-std is squashed into ``[LOG_STD_MIN, LOG_STD_MAX]`` = [-5, 2] by a
-sigmoid (never NaN, never collapsed below the floor) and starts at ``--init-log-std`` = 0.4
-in every state. ``--policy-std parameter`` gives CleanRL's state-independent log-std instead.
+(high - low)``. ``--policy-std parameter`` gives CleanRL's state-independent log-std instead.
 
 Entropy (what drives K_c): the action the env receives is *clipped*, so the entropy reported
 is that of the clipped Gaussian (``cce_wrappers.clipped_gaussian_entropy``: the atoms at the
 bounds plus the density inside), which falls when the policy saturates, where the Gaussian's
-would not. It peaks at log-std 0.4 with mean 0, which is why the policy starts there: the
-initial entropy H_0 is the largest the policy can ever have, so H_c cannot rise above H_0
-and drive K_c to the lower clip (the paper's remedy, l.192: "initialize ... so that H_0 is
-the maximum possible entropy"). The policy's entropy is the mean over *probe states*: a
-uniform sample (reservoir, 256 states) of every observation seen so far, measured by the
-wrapper at every episode start (the pull protocol, ``set_entropy_probe``). Why these states:
-they are where the policy acts, so their entropy is its confidence on its own state
-distribution, and a running sample of the whole run is far less noisy than the last
-trajectory's states (which change with wherever the last episode went). The default entropy
-floor is the entropy at the log-std floor, ``N * (LOG_STD_MIN + log(2 pi e) / 2)``, the least
-this policy can have, so the ratio of eq. 5 runs from 1 (H_0) to 0 (fully confident).
+would not. The log-std is squashed into [-5, 2] by a sigmoid (never NaN, never below the
+floor) and starts at ``--init-log-std`` = 0.4 in every state, where the clipped Gaussian's
+entropy peaks (1.385 per dimension, at mean 0): the initial entropy H_0 is then the largest
+the policy can ever have, so H_c cannot rise above H_0 and drive K_c to the lower clip (the
+paper's remedy, l.192: make "H_0 ... the maximum possible entropy"), and the start explores
+widely (about half of the initial actions sit at the bounds). The entropy is the
+mean over *probe states*: a uniform sample (reservoir, 256 states) of every observation
+seen so far, measured by the wrapper at every episode start (the pull protocol,
+``set_entropy_probe``). Why these states: they are where the policy acts, so their entropy is
+its confidence on its own state distribution, and a running sample of the whole run is far
+less noisy than the last trajectory's states (which change with wherever the last episode
+went). The default entropy floor is the entropy at the log-std floor,
+``N * (LOG_STD_MIN + log(2 pi e) / 2)``, the least this policy can have, so the ratio of eq. 5
+runs from 1 (H_0) to 0 (fully confident).
 
 Estimators (``--estimator``):
 
 - ``reward-to-go`` (default): ``-mean_t A_t log pi(a_t|s_t)``, ``A_t = G_t - V(s_t)``, with
   ``G_t`` the discounted reward-to-go inside the trajectory, bootstrapped from
   ``V(s_next)`` where the trajectory was cut at K_c or the episode truncated at T (0 only
-  where it terminated), and ``V`` a critic fitted to ``G_t`` by the same optimiser. Needed
-  for goal-only rewards: every action before the goal gets credit for it.
+  where it terminated), and ``V`` a critic fitted to the returns for ``--value-epochs``
+  epochs after the trajectory's single policy step (with its own optimiser, so that its
+  steps cannot move the actor through Adam's momentum). Needed for goal-only rewards: every
+  action before the goal gets credit for it.
 - ``average-reward``: the paper's eq. 2, ``-1/(K-1) sum_k (r_k - b) log pi(a_k|s_k)``, with
   ``b`` an exponential moving average of the per-step reward (``--baseline-ema``). It credits
   an action only with its own immediate reward, so it cannot learn a goal-only reward; on the
@@ -184,8 +187,9 @@ class Args:
     """the log-std: an output of the policy network, per state (the paper's), or one
     state-independent parameter (CleanRL's)"""
     init_log_std: float = 0.4
-    """initial log-std in every state (normalised action units); 0.4 maximises the entropy
-    of the clipped Gaussian, so that H_0 is the largest entropy the policy can have"""
+    """initial log-std in every state (normalised action units); at 0.4 the clipped
+    Gaussian's entropy peaks, so H_0 is the largest entropy the policy can have (elsewhere
+    H_c can rise above H_0 and K_c fall below k0); CleanRL: 0"""
 
 
 class ArgsError(ValueError):
@@ -303,6 +307,9 @@ def mlp(sizes: list[int], activation: str, out_std: float | None) -> nn.Sequenti
 
 LOG_SQRT_2PI = float(0.5 * np.log(2 * np.pi))
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
+# The clipped Gaussian's entropy on [-1, 1] is largest at mean 0 and log-std 0.4 (1.385 per
+# dimension): a policy that starts there has the largest entropy it can ever have.
+MAX_ENTROPY_LOG_STD = 0.4
 
 
 class Agent(nn.Module):
@@ -315,8 +322,8 @@ class Agent(nn.Module):
             self.critic = mlp([obs_dim, *args.hidden_sizes, 1], args.activation, 1.0)
         self.trunk = mlp([obs_dim, *args.hidden_sizes], args.activation, None)
         self.actor_mean = layer_init(nn.Linear(args.hidden_sizes[-1], act_dim), std=0.01)
-        # The log-std is LOG_STD_MIN + (LOG_STD_MAX - LOG_STD_MIN) * sigmoid(raw): bounded,
-        # smooth, and --init-log-std at the start (raw = the bias, the weights near 0).
+        # log_std = LOG_STD_MIN + (LOG_STD_MAX - LOG_STD_MIN) * sigmoid(raw): bounded and
+        # smooth, --init-log-std at the start (raw = the bias, the weights near 0).
         fraction = (args.init_log_std - LOG_STD_MIN) / (LOG_STD_MAX - LOG_STD_MIN)
         raw = float(np.log(fraction / (1 - fraction)))
         if args.policy_std == "state":

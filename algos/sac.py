@@ -13,11 +13,13 @@ Design (the paper only says SAC "adaptively changes the size of the replay buffe
   exactly at boundaries (one "update" = one flagged step; ``cce/updates`` counts them).
   A transition is trainable once ``--learning-starts`` samples have been taken (CleanRL's
   meaning: uniform actions and no gradient steps before) and the run has seen a signal.
-- No update on no signal: until the run has seen two different rewards, the rewards carry
-  no information (a sparse task before its first success: all 0). SAC's soft targets then
-  hold only the entropy bonus, and auto-tuning would only shrink the temperature, i.e. the
-  policy's entropy, towards the target -N: exploration would collapse before the first
-  success (the issue measured for PPO's normalised advantages). So a boundary before the
+- No update on no signal: until the run has seen two different rewards (or a termination
+  under a constant non-zero reward, whose targets then differ), the returns carry no
+  information (a sparse task before its first success: all 0). The critics' targets are
+  then a constant (plus the entropy bonus with ``--entropy-backup``), the actor follows the
+  critics' noise, and auto-tuning shrinks the temperature and with it the policy's entropy
+  towards the target -N: exploration would collapse before the first success (as measured
+  for PPO's normalised advantages on all-zero rewards). So a boundary before the
   first informative reward takes zero gradient steps: it is still an update in the
   protocol's sense (counted, entropy reported), it just leaves the networks as they are.
   The policy stays the initial, nearly uniform one, its entropy at H_0 and K_c at K_0.
@@ -65,17 +67,26 @@ Design (the paper only says SAC "adaptively changes the size of the replay buffe
   The log-std starts at ``--init-log-std`` = -0.2 in every state, near the maximum (the
   paper's advice: start at maximum entropy so that H_c cannot rise far above H_0).
 - ``--ent-coef`` (the "+ max entropy" baseline) is a temperature floor: the temperature used
-  in the soft targets and the actor loss is ``alpha + ent_coef``, so exploration stays up even
-  when auto-tuning drives alpha towards 0.
-- Speed (the same maths as the plain loop): the twin critics are one batched ensemble (every
-  layer one ``baddbmm`` over both members), the critics' weights take no gradient in the
-  actor loss, fused Adam, one ``_foreach_lerp_`` for the target update, one gather per
-  minibatch from a single replay array, the temperature stays a tensor (no host round trip
-  per step), and losses are read out once per episode.
+  in the actor loss (and the soft targets, with ``--entropy-backup``) is ``alpha + ent_coef``,
+  so exploration stays up even when auto-tuning drives alpha towards 0.
+- Defaults, chosen for sparse goal-reaching on envs nobody tuned them on: 128-128 ReLU,
+  batch 128, lr 3e-4 (actor) / 1e-3 (critics, temperature; CleanRL's), one gradient step per
+  sample, pink noise, no entropy backup, the whole run in the buffer. With only ``--env-id
+  --total-episodes 300 --max-episode-steps 200 --k0 20 --alpha 400``: ``cce/PointGoal-v0``
+  seeds 1, 2, 3 succeed in 100 % of the last 50 episodes (first success at episodes 3, 15,
+  23), at angle 2.5 100 %, fixed K = 200 100 %; the 1-D ``SparseGoal-v0`` (T = 25) 92 %;
+  about 2-3 minutes each on one (shared) thread. The 128-128 network at batch 128 costs about
+  1/8 of CleanRL's 256-256 at batch 256 in GEMM work; 256-256 started alike (seed 1: 10
+  successes in its first 45 episodes, against 12 in 42; stopped there) at a third the speed.
+- Speed (the same maths as the plain loop): the critics' weights take no gradient in the
+  actor loss (CleanRL computes and discards them), fused Adam, one ``_foreach_lerp_`` for the
+  target update, one gather per minibatch from a single replay array, the temperature stays
+  a tensor (no host round trip per step), and losses are read out once per episode.
 
 Usage: ``python algos/sac.py --help``; outputs: see ``cce_wrappers/checkpoint.py``.
-The paper's Husky settings (standard SAC on the paper's network): ``--hidden-sizes 64 128
-512 128 64 --q-lr 3e-4 --buffer-trajectories 10 --noise-color 0 --entropy-backup`` (env,
+The paper's Husky settings (standard SAC on the paper's network, batch and buffer as this
+script had them before): ``--hidden-sizes 64 128 512 128 64 --batch-size 256 --q-lr 3e-4
+--buffer-trajectories 10 --noise-color 0 --entropy-backup`` (env ``cce/HuskyEven-v0``,
 E = 150, T = 400, K_0 = 180, alpha = 3200 and lr 3e-4 are the defaults).
 """
 
@@ -338,38 +349,6 @@ def layer_init(layer: nn.Linear, std: float = float(np.sqrt(2)), bias: float = 0
     return layer
 
 
-class QEnsemble(nn.Module):
-    """The twin soft Q-networks as one ensemble: layer i of both is one weight tensor
-    ``(2, in, out)``, so each layer is one batched GEMM; ``forward`` returns ``(2, batch)``.
-    Each member is initialised like ``layer_init`` (orthogonal, last layer std 1)."""
-
-    def __init__(self, obs_dim: int, act_dim: int, args: Args, members: int = 2) -> None:
-        super().__init__()
-        sizes = [obs_dim + act_dim, *args.hidden_sizes, 1]
-        self.act = {"relu": torch.relu, "tanh": torch.tanh}[args.activation]
-        self.weights, self.biases = nn.ParameterList(), nn.ParameterList()
-        for i, (fan_in, fan_out) in enumerate(itertools.pairwise(sizes)):
-            std = 1.0 if i == len(sizes) - 2 else float(np.sqrt(2))
-            weight = torch.stack([layer_init(nn.Linear(fan_in, fan_out), std).weight.T
-                                  for _ in range(members)]).detach().contiguous()
-            self.weights.append(nn.Parameter(weight))
-            self.biases.append(nn.Parameter(torch.zeros(members, 1, fan_out)))
-        self.layers = list(zip(self.weights, self.biases, strict=True))  # the same tensors
-
-    def forward(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
-        (weight, bias), *layers = self.layers
-        x = torch.matmul(torch.cat([obs, actions], -1), weight) + bias
-        for weight, bias in layers:
-            x = torch.baddbmm(bias, self.act(x), weight)
-        return x.squeeze(-1)
-
-    def member_state_dict(self, member: int) -> dict[str, torch.Tensor]:
-        """Member ``member`` as the state dict of an ``nn.Sequential`` of Linear layers."""
-        return {f"net.{2 * i}.{name}": tensor for i, (weight, bias) in enumerate(self.layers)
-                for name, tensor in (("weight", weight[member].T.detach()),
-                                     ("bias", bias[member, 0].detach()))}
-
-
 def mlp(sizes: list[int], activation: str) -> nn.Sequential:
     """Linear layers of the given sizes, each followed by ``activation``."""
     act = {"relu": nn.ReLU, "tanh": nn.Tanh}[activation]
@@ -377,6 +356,34 @@ def mlp(sizes: list[int], activation: str) -> nn.Sequential:
     for fan_in, fan_out in itertools.pairwise(sizes):
         layers += [layer_init(nn.Linear(fan_in, fan_out)), act()]
     return nn.Sequential(*layers)
+
+
+class SoftQNetwork(nn.Module):
+    def __init__(self, obs_dim: int, act_dim: int, args: Args) -> None:
+        super().__init__()
+        *hidden, _ = mlp([obs_dim + act_dim, *args.hidden_sizes, 1], args.activation)
+        self.net = nn.Sequential(*hidden)  # no activation after the output layer
+        layer_init(self.net[-1], std=1.0)
+
+    def forward(self, obs_actions: torch.Tensor) -> torch.Tensor:
+        return self.net(obs_actions).squeeze(-1)
+
+
+class TwinQ(nn.Module):
+    """SAC's two soft Q-networks; ``forward`` concatenates its inputs once for both.
+
+    (Measured here: the two as one batched ensemble, every layer a ``baddbmm`` over both, is
+    no faster in the critic update and 0.5 ms slower in the actor's backward pass.)"""
+
+    def __init__(self, obs_dim: int, act_dim: int, args: Args) -> None:
+        super().__init__()
+        self.qf1, self.qf2 = SoftQNetwork(obs_dim, act_dim, args), \
+            SoftQNetwork(obs_dim, act_dim, args)
+
+    def forward(self, obs: torch.Tensor, actions: torch.Tensor) -> tuple[torch.Tensor,
+                                                                      torch.Tensor]:
+        obs_actions = torch.cat([obs, actions], -1)
+        return self.qf1(obs_actions), self.qf2(obs_actions)
 
 
 class Actor(nn.Module):
@@ -421,6 +428,12 @@ def policy_entropy(actor: Actor, observations: np.ndarray, floor: float) -> floa
     return max(estimate, floor)
 
 
+def informative(reward: float, first_reward: float, terminated: bool) -> bool:
+    """Whether a transition ends "no signal": its reward differs from the run's first one, or
+    it terminates under a constant non-zero reward (a survival task's only information)."""
+    return reward != first_reward or (terminated and reward != 0.0)
+
+
 def probe_observations(store: np.ndarray, stored: int, obs_col: slice, rng: np.random.Generator,
                     size: int) -> np.ndarray:
     """Up to ``size`` observations drawn uniformly from the first ``stored`` rows."""
@@ -453,8 +466,7 @@ def main(args: Args) -> dict[str, Any]:
     entropy_floor = cce_entropy_floor(args, act_dim)
 
     actor = Actor(obs_dim, act_dim, args)
-    qf = QEnsemble(obs_dim, act_dim, args)
-    qf_target = QEnsemble(obs_dim, act_dim, args)
+    qf, qf_target = TwinQ(obs_dim, act_dim, args), TwinQ(obs_dim, act_dim, args)
     qf_target.load_state_dict(qf.state_dict())
     qf_target.requires_grad_(False)
     q_optimizer = torch.optim.Adam(qf.parameters(), lr=q_lr, fused=True)
@@ -483,7 +495,7 @@ def main(args: Args) -> dict[str, Any]:
 
     history: dict[str, list[Any]] = {key: [] for key in EPISODE_KEYS}  # summary.json lists
     updates, gradient_steps, pending = 0, 0, 0
-    signal = False  # seen two different rewards (see "No update on no signal")
+    signal = False  # the returns carry information (see "No update on no signal")
     initial_entropy: float | None = None
     h_next = float("nan")
     losses: dict[str, torch.Tensor | None] = {}  # the latest, read out once per episode
@@ -517,8 +529,8 @@ def main(args: Args) -> dict[str, Any]:
             row[next_col] = obs
             row[rew_col] = float(reward)
             row[term_col] = float(terminated)  # truncation and cuts still bootstrap
-            if not signal and row[rew_col] != store[0, rew_col]:
-                signal = True
+            first_reward = float(store[0, rew_col.start])
+            signal = signal or informative(float(reward), first_reward, terminated)
             stored += 1
             t += 1
             pending += signal and stored > args.learning_starts
@@ -543,13 +555,14 @@ def main(args: Args) -> dict[str, Any]:
                     b_rew, b_term = batch[:, rew_col.start], batch[:, term_col.start]
                     with torch.no_grad():
                         next_act, next_log_prob = actor.sample(b_next_obs)
-                        min_q_next = qf_target(b_next_obs, next_act).min(0).values
+                        min_q_next = torch.min(*qf_target(b_next_obs, next_act))
                         if args.entropy_backup:
                             min_q_next = min_q_next - temperature * next_log_prob
                         q_target = b_rew + (1 - b_term) * args.gamma * min_q_next
-                    q_values = qf(b_obs, b_act)
-                    qf_losses = ((q_values - q_target) ** 2).mean(-1)  # (qf1, qf2) MSE
-                    qf_loss = qf_losses.sum()
+                    qf1_values, qf2_values = qf(b_obs, b_act)
+                    qf1_loss = F.mse_loss(qf1_values, q_target)
+                    qf2_loss = F.mse_loss(qf2_values, q_target)
+                    qf_loss = qf1_loss + qf2_loss
                     q_optimizer.zero_grad()
                     qf_loss.backward()
                     q_optimizer.step()
@@ -558,7 +571,7 @@ def main(args: Args) -> dict[str, Any]:
                         qf.requires_grad_(False)  # the actor loss needs no critic gradients
                         for _ in range(args.policy_frequency):
                             pi, log_pi = actor.sample(b_obs)
-                            min_q_pi = qf(b_obs, pi).min(0).values
+                            min_q_pi = torch.min(*qf(b_obs, pi))
                             actor_loss = (temperature * log_pi - min_q_pi).mean()
                             actor_optimizer.zero_grad()
                             actor_loss.backward()
@@ -576,7 +589,8 @@ def main(args: Args) -> dict[str, Any]:
 
                     if gradient_steps % args.target_network_frequency == 0:
                         torch._foreach_lerp_(q_target_params, q_params, args.tau)
-                    losses.update(qf_values=q_values.detach(), qf_losses=qf_losses.detach())
+                    losses.update(qf1_values=qf1_values.detach(), qf2_values=qf2_values.detach(),
+                                  qf1_loss=qf1_loss.detach(), qf2_loss=qf2_loss.detach())
                 seconds["updates"] += time.perf_counter() - clock
                 updates += 1
                 if stored - replay_start != replay_size:  # logged when it changes
@@ -611,13 +625,13 @@ def main(args: Args) -> dict[str, Any]:
         for name, value in seconds.items():  # cumulative seconds: where the time goes
             writer.add_scalar(f"charts/seconds_{name}", value, step)
         writer.add_scalar("cce/updates", updates, step)
-        if "qf_losses" in losses:  # the last gradient step's (CleanRL's keys)
-            qf1_loss, qf2_loss = losses["qf_losses"].tolist()
-            writer.add_scalar("losses/qf1_values", losses["qf_values"][0].mean().item(), step)
-            writer.add_scalar("losses/qf2_values", losses["qf_values"][1].mean().item(), step)
-            writer.add_scalar("losses/qf1_loss", qf1_loss, step)
-            writer.add_scalar("losses/qf2_loss", qf2_loss, step)
-            writer.add_scalar("losses/qf_loss", (qf1_loss + qf2_loss) / 2.0, step)
+        if "qf1_loss" in losses:  # the last gradient step's (CleanRL's keys)
+            values = {name: losses[name].mean().item() for name in (
+                "qf1_values", "qf2_values", "qf1_loss", "qf2_loss")}
+            for name, value in values.items():
+                writer.add_scalar(f"losses/{name}", value, step)
+            writer.add_scalar("losses/qf_loss", (values["qf1_loss"] + values["qf2_loss"]) / 2,
+                              step)
         for name in ("actor_loss", "alpha_loss"):
             if losses.get(name) is not None:
                 writer.add_scalar(f"losses/{name}", losses[name].item(), step)
@@ -634,10 +648,9 @@ def main(args: Args) -> dict[str, Any]:
     write_summary(run_dir, summary)
     if args.save_model:
         state = {f"actor.{key}": value for key, value in actor.state_dict().items()}
-        for name, net in (("qf", qf), ("qf_target", qf_target)):
-            for member in (0, 1):
-                state |= {f"{name[:2]}{member + 1}{name[2:]}.{key}": value
-                          for key, value in net.member_state_dict(member).items()}
+        for suffix, twin in (("", qf), ("_target", qf_target)):
+            state |= {f"{name}{suffix}.{key}": value for name, net in (
+                ("qf1", twin.qf1), ("qf2", twin.qf2)) for key, value in net.state_dict().items()}
         state["log_alpha"] = log_alpha.detach()
         save_policy(
             run_dir, actor.deterministic(), algo="sac", env_id=args.env_id,

@@ -92,7 +92,7 @@ def timed(command: list[str], env: dict[str, str], cwd: str,
 
 PAPER_FLAGS = {"env_id": "cce/HuskyEven-v0", "hidden_sizes": (64, 128, 512, 128, 64),
                "q_lr": 3e-4, "buffer_trajectories": 10, "noise_color": 0.0,
-               "entropy_backup": True}
+               "entropy_backup": True}  # algos/sac.py's paper flag set, batch size aside
 
 
 def load_sac() -> Any:
@@ -196,7 +196,8 @@ def main() -> None:
     parser.add_argument("--husky-repeats", type=int, default=1,
                         help="interleaved repeats of the Husky measurements (best is shown)")
     parser.add_argument("--husky-batch-sizes", type=int, nargs="+", default=[256, 128],
-                        help="minibatch sizes of the Husky runs (256: the paper-era default)")
+                        help="minibatch sizes of the Husky runs (256: the paper flag set's, "
+                             "128: the script's default)")
     parser.add_argument("--skip-cleanrl", action="store_true",
                         help="only the Husky measurement")
     parser.add_argument("--json", help="also write the results to this file")

@@ -62,10 +62,13 @@ HUSKY_ALPHA = "3200"
 HUSKY_LEARNING_RATE = {"reinforce": "1e-4", "ppo": "5e-4", "sac": "3e-4"}
 # The paper's Husky settings (Table II and SIII): the scripts' defaults are chosen to work on
 # a user's own env, so the grid passes the paper's explicitly. The network is 64-128-512-128-64
-# ReLU; CCE measures the entropy from 0 (eq. 5 exactly); REINFORCE uses eq. 2.
+# ReLU; CCE measures the entropy from 0 (eq. 5 exactly). REINFORCE's estimator is
+# reward-to-go, not eq. 2 (DESIGN: offer both, choose by measurement): the arrival reward pays
+# at the goal only, which eq. 2 cannot credit, and at lr 1e-4 eq. 2 moved K_c by < 10 steps in
+# 150 episodes where reward-to-go moved it by 40-100 (README, "Learning evidence").
 PAPER_NETWORK = ["--hidden-sizes", "64", "128", "512", "128", "64", "--activation", "relu"]
 HUSKY_PAPER_FLAGS = {
-    "reinforce": [*PAPER_NETWORK, "--estimator", "average-reward", "--entropy-floor", "0"],
+    "reinforce": [*PAPER_NETWORK, "--estimator", "reward-to-go", "--entropy-floor", "0"],
     "ppo": [*PAPER_NETWORK, "--entropy-floor", "0"],
     "sac": [*PAPER_NETWORK],
 }

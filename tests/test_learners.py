@@ -113,7 +113,7 @@ def test_initial_entropy_is_the_largest_the_policy_can_have(name: str) -> None:
     agent = module.Agent(2, 2, module.Args())
     h0 = agent.entropy_at(np.random.default_rng(0).normal(size=(64, 2)))
     peak = clipped_gaussian_entropy(np.zeros(2), np.full(2, 0.4))
-    assert np.all(np.abs(h0 - peak) < 1e-3)
+    assert np.all(np.abs(peak - h0) < 1e-3)
     # Whatever the head outputs, the log-std stays in its bounds and the entropy <= H_0.
     with torch.no_grad():
         for parameter in agent.parameters():
@@ -187,20 +187,23 @@ def test_reported_entropy_sees_the_clipping(name: str) -> None:
     module = algo(name)
     agent = module.Agent(1, 1, module.Args(policy_std="parameter"))
     h0 = float(agent.entropy_at(np.zeros((1, 1)))[0])
-    with torch.no_grad():  # mean 3, log-std 0.5: 89 % of the actions sit at the bound
+    with torch.no_grad():  # mean 3, log-std -0.5: 99.9 % of the actions sit at the bound
         agent.actor_mean.bias.fill_(3.0)
-        fraction = (0.5 - module.LOG_STD_MIN) / (module.LOG_STD_MAX - module.LOG_STD_MIN)
+        fraction = (-0.5 - module.LOG_STD_MIN) / (module.LOG_STD_MAX - module.LOG_STD_MIN)
         agent.actor_logstd_raw.fill_(math.log(fraction / (1 - fraction)))
     saturated = float(agent.entropy_at(np.zeros((1, 1)))[0])
-    assert saturated < h0 < float(diagonal_gaussian_entropy(np.full(1, 0.5)))
+    # Nearly deterministic: far below H_0, and far below the Gaussian entropy of its log-std.
+    assert saturated < 0.05 < h0 and saturated < float(diagonal_gaussian_entropy(np.full(1, -0.5)))
     assert saturated == pytest.approx(clipped_gaussian_entropy(np.full(1, 3.0),
-                                                               np.full(1, 0.5)), abs=1e-5)
+                                                               np.full(1, -0.5)), abs=1e-5)
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=300, deadline=None)
 @given(st.floats(-6, 6), st.floats(-5, 2))
 def test_clipped_entropy_lies_between_the_floor_and_the_peak(mean: float, log_std: float
                                                               ) -> None:
+    """What makes the scripts' H_0 the largest entropy: no mean and no log-std in the
+    policy's range [-5, 2] has more entropy than mean 0 at log-std 0.4, where they start."""
     h = clipped_gaussian_entropy(np.array([mean]), np.array([log_std]))
     floor = log_std + 0.5 * math.log(2 * math.pi * math.e)  # the unclipped Gaussian's
     assert min(floor, 0.0) - 1e-9 <= h <= clipped_gaussian_entropy(np.zeros(1),

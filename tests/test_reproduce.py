@@ -112,7 +112,7 @@ def test_grid_passes_the_papers_settings_explicitly():
             assert widths == ["64", "128", "512", "128", "64"]
             assert flag_value(train, "--learning-rate") == reproduce.HUSKY_LEARNING_RATE[run.algo]
             if run.algo == "reinforce":
-                assert flag_value(train, "--estimator") == "average-reward"
+                assert flag_value(train, "--estimator") == "reward-to-go"
             if run.method == "cce" and run.algo != "sac":
                 assert flag_value(train, "--entropy-floor") == "0"
         else:  # a goal-only reward: eq. 2 would give every action but the last zero weight

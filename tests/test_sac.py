@@ -158,23 +158,46 @@ def test_colored_noise_is_standard_normal_per_step(beta: float, steps: int) -> N
     assert (abs(lag1) < 0.05) if beta == 0 else lag1 > 0.25
 
 
-# -- the twin critics as one ensemble ---------------------------------------------------------
-def test_q_ensemble_members_are_independent_mlps() -> None:
+# -- the twin critics -------------------------------------------------------------------------
+def test_twin_critics_are_independent_and_the_checkpoint_names_both(tmp_path: Path) -> None:
     module = sac()
-    args = module.Args(**{**TINY, "hidden_sizes": (8, 16)})
-    qf = module.QEnsemble(3, 2, args)
+    qf = module.TwinQ(3, 2, module.Args(**{**TINY, "hidden_sizes": (8, 16)}))
     obs, act = torch.randn(5, 3), torch.randn(5, 2)
-    values = qf(obs, act)
-    assert values.shape == (2, 5)
-    for member in (0, 1):
-        net = torch.nn.Sequential(torch.nn.Linear(5, 8), torch.nn.ReLU(), torch.nn.Linear(8, 16),
-                                  torch.nn.ReLU(), torch.nn.Linear(16, 1))
-        net.load_state_dict({k.removeprefix("net."): v
-                             for k, v in qf.member_state_dict(member).items()})
-        expected = net(torch.cat([obs, act], -1)).squeeze(-1)
-        assert torch.allclose(values[member], expected, atol=1e-6)
-    assert not torch.allclose(values[0], values[1])
-    # Gradients of one member's loss reach that member's weights only.
-    values[0].sum().backward()
-    assert all(float(w.grad[1].abs().sum()) == 0 for w in qf.weights)
-    assert all(float(w.grad[0].abs().sum()) > 0 for w in qf.weights)
+    q1, q2 = qf(obs, act)
+    assert q1.shape == q2.shape == (5,) and not torch.allclose(q1, q2)
+    assert torch.equal(q1, qf.qf1.net(torch.cat([obs, act], -1)).squeeze(-1))
+    q1.sum().backward()
+    assert all(p.grad is None for p in qf.qf2.parameters())
+    run(tmp_path, total_episodes=2, save_model=True)
+    state = torch.load(tmp_path / "run" / "policy.pt", weights_only=True)["agent_state_dict"]
+    for name in ("qf1", "qf2", "qf1_target", "qf2_target"):
+        assert f"{name}.net.0.weight" in state and f"{name}.net.4.bias" in state
+
+
+def test_the_documented_paper_flag_set_parses_to_the_paper_settings() -> None:
+    import re
+
+    import tyro
+
+    module = sac()
+    flags = re.search(r"The paper's Husky settings.*?``(--[^`]+)``", module.__doc__, re.S)
+    assert flags is not None
+    args = tyro.cli(module.Args, args=flags.group(1).split())
+    assert args.env_id == "cce/HuskyEven-v0" and args.total_episodes == 150
+    assert args.hidden_sizes == (64, 128, 512, 128, 64) and args.activation == "relu"
+    assert args.learning_rate == args.q_lr == 3e-4
+    assert (args.k0, args.alpha) == (180, 3200.0)
+    assert args.entropy_backup and args.noise_color == 0 and args.batch_size == 256
+
+
+def test_what_counts_as_signal(tmp_path: Path) -> None:
+    informative = sac().informative
+    assert not informative(0.0, 0.0, terminated=False)
+    assert not informative(0.0, 0.0, terminated=True)  # all-zero returns, terminal or not
+    assert informative(1.0, 0.0, terminated=False)
+    assert not informative(1.0, 1.0, terminated=False)
+    assert informative(1.0, 1.0, terminated=True)  # a survival task's failure
+    # Zero rewards and scheduled terminations: no gradient step in the whole run.
+    run(tmp_path, env_id="tests.scheduled_env:ScheduledEpisode-v0", max_episode_steps=20,
+        env_kwargs='{"episode_lengths": [7, 12]}', total_episodes=4)
+    assert set(scalars(tmp_path, "losses/gradient_steps")) == {0.0}
