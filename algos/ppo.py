@@ -55,8 +55,9 @@ faster). CleanRL's ppo_continuous_action settings, for like-for-like comparisons
 
 The paper's Husky settings (``examples/reproduce.py`` passes them)::
 
-    --hidden-sizes 64 128 512 128 64 --activation relu --learning-rate 5e-4
-    --k0 180 --alpha 3200 --entropy-floor 0   (uneven terrain: --k0 200)
+    --env-id cce/HuskyEven-v0 --hidden-sizes 64 128 512 128 64 --activation relu
+    --learning-rate 5e-4 --k0 180 --alpha 3200 --entropy-floor 0
+    (uneven terrain: --env-id cce/HuskyUneven-v0 --k0 200)
 
 Usage: ``python algos/ppo.py --help``; outputs: see ``cce_wrappers/checkpoint.py``.
 """
@@ -93,6 +94,7 @@ from cce_wrappers.checkpoint import (
     EPISODE_KEYS,
     build_summary,
     episode_success,
+    observation_normalization,
     save_policy,
     summary_line,
     write_summary,
@@ -576,18 +578,11 @@ def main(args: Args) -> dict[str, Any]:
     )
     write_summary(run_dir, summary)
     if args.save_model:
-        obs_normalization = None
-        if args.normalize_obs:
-            wrapper = env
-            while not isinstance(wrapper, gym.wrappers.NormalizeObservation):
-                wrapper = wrapper.env
-            obs_normalization = {"mean": wrapper.obs_rms.mean, "var": wrapper.obs_rms.var,
-                                 "epsilon": wrapper.epsilon, "clip": 10.0}
         save_policy(
             run_dir, agent.deterministic(), algo="ppo", env_id=args.env_id,
             observation_shape=env.observation_space.shape, action_low=env.action_space.low,
             action_high=env.action_space.high, activation=args.activation, squash="clip",
-            args=dataclasses.asdict(args), obs_normalization=obs_normalization,
+            args=dataclasses.asdict(args), obs_normalization=observation_normalization(env),
             agent_state_dict=agent.state_dict(),
         )
     writer.close()

@@ -57,9 +57,11 @@ trajectory (K_c = 1) keeps its gradient.
 
 The paper's Husky settings are one flag set away (``examples/reproduce.py`` passes them)::
 
-    --hidden-sizes 64 128 512 128 64 --activation relu --learning-rate 1e-4
-    --k0 180 --alpha 3200 --entropy-floor 0 --estimator average-reward
-    --no-normalize-obs   (uneven terrain: --k0 200)
+    --env-id cce/HuskyEven-v0 --hidden-sizes 64 128 512 128 64 --activation relu
+    --learning-rate 1e-4 --k0 180 --alpha 3200 --entropy-floor 0
+    (uneven terrain: --env-id cce/HuskyUneven-v0 --k0 200; the paper's eq. 2 is
+    --estimator average-reward, which cannot learn the arrival reward's goal bonus and at
+    lr 1e-4 moved K_c by under 10 steps in 150 episodes, against 24-87 for reward-to-go)
 
 Usage: ``python algos/reinforce.py --help``; outputs: see ``cce_wrappers/checkpoint.py``.
 """
@@ -96,6 +98,7 @@ from cce_wrappers.checkpoint import (
     EPISODE_KEYS,
     build_summary,
     episode_success,
+    observation_normalization,
     save_policy,
     summary_line,
     write_summary,
@@ -563,18 +566,11 @@ def main(args: Args) -> dict[str, Any]:
     )
     write_summary(run_dir, summary)
     if args.save_model:
-        obs_normalization = None
-        if args.normalize_obs:
-            wrapper = env
-            while not isinstance(wrapper, gym.wrappers.NormalizeObservation):
-                wrapper = wrapper.env
-            obs_normalization = {"mean": wrapper.obs_rms.mean, "var": wrapper.obs_rms.var,
-                                 "epsilon": wrapper.epsilon, "clip": 10.0}
         save_policy(
             run_dir, agent.deterministic(), algo="reinforce", env_id=args.env_id,
             observation_shape=env.observation_space.shape, action_low=env.action_space.low,
             action_high=env.action_space.high, activation=args.activation, squash="clip",
-            args=dataclasses.asdict(args), obs_normalization=obs_normalization,
+            args=dataclasses.asdict(args), obs_normalization=observation_normalization(env),
             agent_state_dict=agent.state_dict(),
         )
     writer.close()

@@ -74,20 +74,26 @@ Design (the paper only says SAC "adaptively changes the size of the replay buffe
   sample, pink noise, no entropy backup, the whole run in the buffer. With only ``--env-id
   --total-episodes 300 --max-episode-steps 200 --k0 20 --alpha 400``: ``cce/PointGoal-v0``
   seeds 1, 2, 3 succeed in 100 % of the last 50 episodes (first success at episodes 3, 15,
-  23), at angle 2.5 100 %, fixed K = 200 100 %; the 1-D ``SparseGoal-v0`` (T = 25) 92 %;
-  about 2-3 minutes each on one (shared) thread. The 128-128 network at batch 128 costs about
-  1/8 of CleanRL's 256-256 at batch 256 in GEMM work; 256-256 started alike (seed 1: 10
-  successes in its first 45 episodes, against 12 in 42; stopped there) at a third the speed.
+  23), at angle 2.5 100 %, with ``--trajectory fixed --fixed-length 200`` 100 %; the 1-D
+  ``SparseGoal-v0`` (T = 25) 92 %; 1-2.5 minutes a run on one shared thread. 128-128 at
+  batch 128 costs about 1/8 of CleanRL's 256-256 at batch 256 in GEMM work; 256-256 started
+  alike (seed 1: 10 successes in its first 45 episodes, against 12 in 42; stopped there) at
+  a third of the speed.
 - Speed (the same maths as the plain loop): the critics' weights take no gradient in the
   actor loss (CleanRL computes and discards them), fused Adam, one ``_foreach_lerp_`` for the
   target update, one gather per minibatch from a single replay array, the temperature stays
-  a tensor (no host round trip per step), and losses are read out once per episode.
+  a tensor (no host round trip per step), entropy probes at episode ends only, losses read
+  out once per episode. ``benchmarks/sac_speed.py``: 1.33x CleanRL's script at its settings.
+  Not done, measured here: the twin critics as one ``baddbmm`` ensemble (no faster forward,
+  0.5 ms slower input-gradient backward), ``torch.compile`` (38 s to compile the critic
+  loss, 9 % off its step: break-even after ~70,000 steps), bf16 (this CPU has AVX2 only:
+  no AVX-512, no AMX; bf16 matmul runs at 1.5 GFLOP/s against fp32's 75).
 
 Usage: ``python algos/sac.py --help``; outputs: see ``cce_wrappers/checkpoint.py``.
 The paper's Husky settings (standard SAC on the paper's network, batch and buffer as this
-script had them before): ``--hidden-sizes 64 128 512 128 64 --batch-size 256 --q-lr 3e-4
---buffer-trajectories 10 --noise-color 0 --entropy-backup`` (env ``cce/HuskyEven-v0``,
-E = 150, T = 400, K_0 = 180, alpha = 3200 and lr 3e-4 are the defaults).
+script had them before): ``--env-id cce/HuskyEven-v0 --hidden-sizes 64 128 512 128 64
+--batch-size 256 --q-lr 3e-4 --buffer-trajectories 10 --noise-color 0 --entropy-backup``
+(E = 150, T = 400, K_0 = 180, alpha = 3200 and lr 3e-4 are the defaults).
 """
 
 from __future__ import annotations
@@ -153,8 +159,10 @@ class Args:
     """the summary's mean return and success rate are over this many last episodes"""
 
     # Environment and sample budget
-    env_id: str = "cce/HuskyEven-v0"
-    """gymnasium id (``module:id`` imports the module first; ``cce/...`` imports cce_envs)"""
+    env_id: str = "cce/HuskyEvenArrival-v0"
+    """gymnasium id (``module:id`` imports the module first; ``cce/...`` imports cce_envs);
+    the default is the Husky on even ground with the arrival reward (the paper's reward,
+    ``cce/HuskyEven-v0``, pays more for parking half-way than for arriving)"""
     total_episodes: int = 150
     """E, the number of training episodes; the sample budget is E * T"""
     max_episode_steps: int | None = None
@@ -619,6 +627,8 @@ def main(args: Args) -> dict[str, Any]:
             writer.add_scalar("cce/policy_entropy", h_c, step)
         writer.add_scalar("cce/samples_used", step, step)
         writer.add_scalar("cce/budget_saved", env.budget_saved, step)
+        writer.add_scalar("cce/budget_saved_success", env.budget_saved_by_success, step)
+        writer.add_scalar("cce/budget_saved_failure", env.budget_saved_by_failure, step)
         writer.add_scalar("losses/entropy", h_next, step)
         writer.add_scalar("losses/alpha", float(temperature) - args.ent_coef, step)
         writer.add_scalar("losses/gradient_steps", gradient_steps, step)

@@ -44,6 +44,7 @@ from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))  # env_speed
 
 
 def thread_env(pythonpath: str) -> dict[str, str]:
@@ -106,23 +107,10 @@ def load_sac() -> Any:
 
 
 def husky_env_rate(steps: int) -> float:
-    """Steps per CPU second of ``gym.make("cce/HuskyEven-v0")``, uniform random actions."""
-    import gymnasium as gym
+    """The Husky's own steps per CPU second under random actions (benchmarks/env_speed.py)."""
+    from env_speed import env_steps_per_second  # imports cce_envs, which registers the ids
 
-    import cce_envs  # noqa: F401 - registers the ids
-
-    env = gym.make("cce/HuskyEven-v0")
-    env.action_space.seed(0)
-    actions = [env.action_space.sample() for _ in range(steps)]
-    env.reset(seed=0)
-    start = time.process_time()
-    for action in actions:
-        _, _, terminated, truncated, _ = env.step(action)
-        if terminated or truncated:
-            env.reset()
-    elapsed = time.process_time() - start
-    env.close()
-    return steps / elapsed
+    return env_steps_per_second("cce/HuskyEven-v0", steps)
 
 
 def husky_training(episodes: int, workdir: str, batch_size: int) -> dict[str, float]:

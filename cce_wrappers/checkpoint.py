@@ -88,6 +88,7 @@ __all__ = [
     "episode_success",
     "load_policy",
     "load_summary",
+    "observation_normalization",
     "save_policy",
     "summary_line",
     "write_summary",
@@ -101,6 +102,24 @@ EPISODE_KEYS = (
 )
 _ACTIVATIONS = ("relu", "tanh")
 _SQUASHES = ("clip", "tanh")
+
+
+def observation_normalization(env: Any, clip: float = 10.0) -> dict[str, Any] | None:
+    """The ``obs_normalization`` entry of :func:`save_policy` for a wrapped env.
+
+    The statistics of the first ``gymnasium.wrappers.NormalizeObservation`` in ``env``'s
+    wrapper stack (``clip``: the bound the observations were clipped to after it), or ``None``
+    when there is none.
+    """
+    import gymnasium as gym
+
+    layer = env
+    while isinstance(layer, gym.Wrapper):
+        if isinstance(layer, gym.wrappers.NormalizeObservation):
+            return {"mean": layer.obs_rms.mean, "var": layer.obs_rms.var,
+                    "epsilon": layer.epsilon, "clip": float(clip)}
+        layer = layer.env
+    return None
 
 
 # -- policy checkpoints -----------------------------------------------------------------------
@@ -349,7 +368,8 @@ def build_summary(
         "budget": int(budget),
         "budget_saved": budget_saved,
         "budget_saved_success": saved_success,
-        "budget_saved_failure": budget_saved - saved_success,
+        # Rounded at 1e-12: the difference of two fractions of one budget, not a -1e-17.
+        "budget_saved_failure": round(budget_saved - saved_success, 12),
         "updates": int(updates),
         "trajectories": int(trajectories),
         "initial_entropy": None if initial_entropy is None else float(initial_entropy),

@@ -70,7 +70,8 @@ PAPER_NETWORK = ["--hidden-sizes", "64", "128", "512", "128", "64", "--activatio
 HUSKY_PAPER_FLAGS = {
     "reinforce": [*PAPER_NETWORK, "--estimator", "reward-to-go", "--entropy-floor", "0"],
     "ppo": [*PAPER_NETWORK, "--entropy-floor", "0"],
-    "sac": [*PAPER_NETWORK],
+    "sac": [*PAPER_NETWORK, "--batch-size", "256", "--q-lr", "3e-4", "--buffer-trajectories",
+            "10", "--noise-color", "0", "--entropy-backup"],  # standard SAC (algos/sac.py)
 }
 POINTMAZE_METHODS = trajectory_methods(100, 280)
 POINTMAZE_K0 = "100"
