@@ -78,6 +78,11 @@ POINTMAZE_K0 = "100"
 POINTMAZE_ALPHA = {"cce/PointMazeMedium-v0": "50000", "cce/PointMazeLarge-v0": "100000"}
 # The paper does not state PointMaze's episode count; these fit the quick profile's time.
 POINTMAZE_EPISODES = {"cce/PointMazeMedium-v0": 100, "cce/PointMazeLarge-v0": 30}
+# Training samples per second at the paper's settings on HuskyEven, one thread, measured on
+# this 2-core machine (REINFORCE and PPO: the scripts' own SPS while two other runs shared the
+# cores; SAC: per CPU second, benchmarks/sac_speed.py --husky), for --dry-run's projection.
+# PointMaze runs use REINFORCE's rate (its physics is ~10x cheaper than the Husky's).
+HUSKY_SAMPLES_PER_SECOND = {"reinforce": 550.0, "ppo": 450.0, "sac": 39.4}
 # PointMaze: lr 0.01 and a 256-256 Gaussian policy (paper appendix). The reward is 1 at the
 # goal only, so REINFORCE needs the reward-to-go estimator: eq. 2 credits an action with its
 # own immediate reward, which is 0 for every action but the last.
@@ -253,6 +258,40 @@ def select(runs: Iterable[Run], only: str | None) -> list[Run]:
     return [run for run in runs if only is None or only in run.name]
 
 
+def run_samples(run: Run) -> int:
+    """The training samples a run can take at most: its ``--total-episodes`` x T."""
+    if run.algo == "ego-graph":
+        return 0
+    train = run.commands[0]
+    episodes = int(train[train.index("--total-episodes") + 1])
+    return episodes * int(gym_spec_steps(run.env_id))
+
+
+def gym_spec_steps(env_id: str) -> int:
+    import gymnasium as gym
+
+    import cce_envs  # noqa: F401 - registers the ids
+
+    return gym.spec(env_id).max_episode_steps
+
+
+def print_projection(profile: str, pending: list[Run], workers: int) -> None:
+    """Projected training cost of the pending runs, per algorithm, from measured rates."""
+    print(f"profile {profile}: {len(pending)} runs to do (an upper bound: runs that reach "
+          "goals use fewer samples; evaluation adds ~20 s a run)")
+    total_hours = 0.0
+    for algo in sorted({run.algo for run in pending}):
+        runs = [run for run in pending if run.algo == algo]
+        samples = sum(run_samples(run) for run in runs)
+        rate = HUSKY_SAMPLES_PER_SECOND.get(algo)
+        hours = samples / rate / 3600 if rate else 0.0
+        total_hours += hours
+        print(f"  {algo:10s} {len(runs):4d} runs {samples:>12,d} samples "
+              f"~{hours:7.1f} core-hours" + (f" ({rate:g} samples/s)" if rate else ""))
+    print(f"  total ~{total_hours:.1f} core-hours: ~{total_hours / workers:.1f} h on {workers} "
+          f"workers, ~{total_hours / 16:.1f} h on 16 (e.g. a Ray cluster, --backend ray)")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -266,6 +305,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--only", default=None,
                         help="run only the cells whose name contains this text")
     parser.add_argument("--list", action="store_true", help="print the runs and exit")
+    parser.add_argument("--dry-run", action="store_true",
+                        help="print the runs still to do and their projected cost per "
+                             "algorithm (core-hours, and hours on --workers workers), and exit")
     parser.add_argument("--results-dir", type=Path, default=RESULTS,
                         help="where results/<profile>/ goes (default: the repo's results/)")
     args = parser.parse_args(argv)
@@ -278,6 +320,9 @@ def main(argv: list[str] | None = None) -> int:
             print(run.name)
         return 0
     pending = [run for run in runs if not (run.folder / "done").exists()]
+    if args.dry_run:
+        print_projection(args.profile, pending, args.workers)
+        return 0
     print(f"profile {args.profile}: {len(runs)} runs, {len(runs) - len(pending)} already "
           f"done, {len(pending)} to run on {args.workers} workers ({args.backend})")
     failures: list[str] = []

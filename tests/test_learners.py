@@ -244,3 +244,17 @@ def test_reinforce_reward_to_go_bootstraps_unless_terminated(tmp_path: Path,
     assert len(bootstraps) > successes
     returns = original(np.array([0.0, 1.0]), 2.0, 0.5)
     assert returns.tolist() == [0.5 * (1.0 + 0.5 * 2.0), 1.0 + 0.5 * 2.0]
+
+
+def test_clipped_entropy_limits_and_bad_inputs() -> None:
+    log_std = np.array([-1.0, 0.3])
+    unclipped = clipped_gaussian_entropy(np.zeros(2), log_std, low=-np.inf, high=np.inf)
+    assert unclipped == pytest.approx(diagonal_gaussian_entropy(log_std))
+    # A mean far outside the box: the action is the bound, nearly deterministic.
+    assert clipped_gaussian_entropy(np.full(2, 50.0), log_std) == pytest.approx(0.0, abs=1e-9)
+    with pytest.raises(ValueError, match="need low < high"):
+        clipped_gaussian_entropy(np.zeros(1), np.zeros(1), low=1.0, high=1.0)
+    with pytest.raises(ValueError, match="must have one shape"):
+        clipped_gaussian_entropy(np.zeros(2), np.zeros(3))
+    with pytest.raises(ValueError, match="mean must be finite"):
+        clipped_gaussian_entropy(np.array([np.nan]), np.zeros(1))

@@ -117,3 +117,16 @@ def test_grid_passes_the_papers_settings_explicitly():
                 assert flag_value(train, "--entropy-floor") == "0"
         else:  # a goal-only reward: eq. 2 would give every action but the last zero weight
             assert flag_value(train, "--estimator") == "reward-to-go"
+
+
+def test_dry_run_projects_the_cost_per_algorithm(tmp_path, capsys):
+    assert reproduce.main(["--profile", "full", "--dry-run", "--workers", "4",
+                           "--results-dir", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "profile full: 300 runs to do" in out
+    sac = next(line for line in out.splitlines() if line.strip().startswith("sac"))
+    # 80 SAC runs x 150 episodes x 400 steps at the measured rate.
+    hours = 80 * 150 * 400 / reproduce.HUSKY_SAMPLES_PER_SECOND["sac"] / 3600
+    assert "4,800,000 samples" in sac and f"~{hours:7.1f} core-hours" in sac
+    assert "on 4 workers" in out
+    assert not (tmp_path / "full").exists()  # a dry run writes nothing
