@@ -2,9 +2,9 @@
 
 Every algorithm runs in fixed-trajectory mode, in-process, on one env and one torch thread:
 
-- ``cce/HuskyEven-v0`` with the paper's settings (the scripts' defaults, K = 300);
+- ``cce/HuskyEven-v0`` with the paper's network and learning rates, K = 300;
 - ``Pendulum-v1`` with CleanRL's settings: PPO exactly as ``ppo_continuous_action.py``
-  (64-64 tanh, 2048-step rollouts, 32 minibatches, 10 epochs, lr 3e-4 annealed, observation
+  (64-64 tanh, 2048-step rollouts, minibatches of 64, 10 epochs, lr 3e-4 annealed, observation
   and reward normalisation; T = 2048 so that one rollout is 2048 steps of one episode, since
   our rollouts never span episodes), SAC as ``sac_continuous_action.py`` (256-256 ReLU,
   batch 256, one gradient step per sample, q-lr 1e-3, replay of the whole run), REINFORCE
@@ -35,9 +35,14 @@ ROOT = Path(__file__).resolve().parents[1]
 
 PENDULUM_PPO = {  # CleanRL ppo_continuous_action.py defaults, one env
     "hidden_sizes": (64, 64), "activation": "tanh", "learning_rate": 3e-4, "anneal_lr": True,
-    "fixed_length": 2048, "max_episode_steps": 2048, "num_minibatches": 32,
+    "fixed_length": 2048, "max_episode_steps": 2048, "minibatch_size": 64,
     "update_epochs": 10, "normalize_obs": True, "normalize_reward": True, "total_episodes": 5,
+    "clip_vloss": True, "norm_adv": "minibatch", "skip_no_signal": False,
+    "policy_std": "parameter", "init_log_std": 0.0,
 }
+# The paper's network and learning rates (examples/reproduce.py passes the same flags).
+HUSKY_PAPER = {"env_id": "cce/HuskyEven-v0", "hidden_sizes": (64, 128, 512, 128, 64),
+               "activation": "relu"}
 PENDULUM_SAC = {  # CleanRL sac_continuous_action.py defaults (but no 5000-step warm-up)
     "hidden_sizes": (256, 256), "activation": "relu", "learning_rate": 3e-4, "q_lr": 1e-3,
     "batch_size": 256, "utd_ratio": 1.0, "buffer_trajectories": 0, "fixed_length": 200,
@@ -47,9 +52,9 @@ PENDULUM_REINFORCE = {"hidden_sizes": (64, 64), "activation": "tanh", "fixed_len
                       "max_episode_steps": 200, "total_episodes": 50}
 CASES: dict[str, dict[str, dict[str, Any]]] = {
     "husky": {
-        "reinforce": {"env_id": "cce/HuskyEven-v0", "total_episodes": 10},
-        "ppo": {"env_id": "cce/HuskyEven-v0", "total_episodes": 10},
-        "sac": {"env_id": "cce/HuskyEven-v0", "total_episodes": 3},
+        "reinforce": {**HUSKY_PAPER, "learning_rate": 1e-4, "total_episodes": 10},
+        "ppo": {**HUSKY_PAPER, "learning_rate": 5e-4, "total_episodes": 10},
+        "sac": {**HUSKY_PAPER, "batch_size": 256, "q_lr": 3e-4, "total_episodes": 3},
     },
     "pendulum": {
         "reinforce": {"env_id": "Pendulum-v1", **PENDULUM_REINFORCE},
