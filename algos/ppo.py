@@ -311,10 +311,10 @@ def mlp(sizes: list[int], activation: str, out_std: float | None) -> nn.Sequenti
 
 
 LOG_SQRT_2PI = float(0.5 * np.log(2 * np.pi))
+# The log-std's range. --init-log-std defaults to 0.4 inside it: the clipped Gaussian's entropy
+# on [-1, 1] is largest at mean 0 and log-std 0.4 (1.385 per dimension), so a policy that
+# starts there has the largest entropy it can ever have.
 LOG_STD_MIN, LOG_STD_MAX = -5.0, 2.0
-# The clipped Gaussian's entropy on [-1, 1] is largest at mean 0 and log-std 0.4 (1.385 per
-# dimension): a policy that starts there has the largest entropy it can ever have.
-MAX_ENTROPY_LOG_STD = 0.4
 
 
 class Agent(nn.Module):
