@@ -30,7 +30,6 @@ Usage: ``python benchmarks/sac_speed.py [--repeats 3] [--steps 6000] [--husky] [
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import json
 import os
 import platform
@@ -97,13 +96,10 @@ PAPER_FLAGS = {"env_id": "cce/HuskyEven-v0", "hidden_sizes": (64, 128, 512, 128,
 
 
 def load_sac() -> Any:
-    """Import ``algos/sac.py`` as a module (the scripts are not a package)."""
-    spec = importlib.util.spec_from_file_location("algos_sac", ROOT / "algos" / "sac.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
+    """Import ``algos/sac.py`` as a module (benchmarks/train_sps.py's loader)."""
+    from train_sps import load_algo
+
+    return load_algo("sac")
 
 
 def husky_env_rate(steps: int) -> float:

@@ -4,9 +4,6 @@
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-from functools import cache
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -19,8 +16,8 @@ from tensorboard.backend.event_processing.event_accumulator import EventAccumula
 
 import cce_envs  # noqa: F401 - registers cce/PointGoal-v0
 from cce_wrappers import ConfidenceControlledExploration, tanh_gaussian_entropy
+from tests.test_algos import algo
 
-ROOT = Path(__file__).resolve().parents[1]
 ENV_ID = "tests.sparse_goal_env:SparseGoal-v0"
 TINY: dict[str, Any] = {
     "env_id": ENV_ID, "max_episode_steps": 25, "total_episodes": 6, "hidden_sizes": (16, 16),
@@ -28,14 +25,10 @@ TINY: dict[str, Any] = {
 }
 
 
-@cache
 def sac() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("algos_sac", ROOT / "algos" / "sac.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
+    """``algos/sac.py`` as a module: the one loader of tests/test_algos.py (one module object
+    under its ``sys.modules`` name)."""
+    return algo("sac")
 
 
 def run(tmp_path: Path, **overrides: Any) -> dict[str, Any]:
