@@ -314,15 +314,17 @@ def _mean(values: Sequence[float]) -> float | None:
     return float(np.mean(values)) if len(values) else None
 
 
-def _budget_saved_by_success(per_episode: Mapping[str, Sequence[Any]], budget: int) -> float:
-    """``sum(T - length) / budget`` over the successful episodes, ``T = budget / episodes``."""
+def _budget_saved_by_outcome(per_episode: Mapping[str, Sequence[Any]], budget: int,
+                             success: bool) -> float:
+    """``sum(T - length) / budget`` over the episodes that succeeded (``success=True``) or did
+    not (``False``: a failure, or no success reported), ``T = budget / episodes``."""
     episodes = len(per_episode["length"])
     if not budget or not episodes:
         return 0.0
     horizon = budget / episodes
-    return sum(horizon - int(length) for length, success
+    return sum(horizon - int(length) for length, outcome
                in zip(per_episode["length"], per_episode["success"], strict=True)
-               if success) / budget
+               if bool(outcome) == success) / budget
 
 
 def build_summary(
@@ -354,7 +356,6 @@ def build_summary(
     last_returns = [float(r) for r in per_episode["return"][-last_n:]]
     last_successes = [s for s in per_episode["success"][-last_n:] if s is not None]
     budget_saved = 1.0 - samples_used / budget if budget else 0.0
-    saved_success = _budget_saved_by_success(per_episode, budget)
     args_json = json.loads(json.dumps(dict(args), default=str))
     return {
         "format": SUMMARY_FORMAT,
@@ -367,9 +368,8 @@ def build_summary(
         "samples_used": int(samples_used),
         "budget": int(budget),
         "budget_saved": budget_saved,
-        "budget_saved_success": saved_success,
-        # Rounded at 1e-12: the difference of two fractions of one budget, not a -1e-17.
-        "budget_saved_failure": round(budget_saved - saved_success, 12),
+        "budget_saved_success": _budget_saved_by_outcome(per_episode, budget, success=True),
+        "budget_saved_failure": _budget_saved_by_outcome(per_episode, budget, success=False),
         "updates": int(updates),
         "trajectories": int(trajectories),
         "initial_entropy": None if initial_entropy is None else float(initial_entropy),
