@@ -57,7 +57,12 @@ def trajectory_methods(short: int, long: int) -> dict[str, list[str]]:
 
 
 HUSKY_METHODS = trajectory_methods(200, 300)
-HUSKY_K0 = {"cce/HuskyEven-v0": "180", "cce/HuskyUneven-v0": "200"}
+# Each terrain under the arrival reward (the grid's main cells: the paper's reward pays more
+# for parking half-way than for arriving, DESIGN/issue 9) and the paper's reward (a control).
+HUSKY_K0 = {"cce/HuskyEven-v0": "180", "cce/HuskyUneven-v0": "200",
+            "cce/HuskyEvenArrival-v0": "180", "cce/HuskyUnevenArrival-v0": "200"}
+ARRIVAL_ENVS = ("cce/HuskyEvenArrival-v0", "cce/HuskyUnevenArrival-v0")
+PAPER_REWARD_ENVS = ("cce/HuskyEven-v0", "cce/HuskyUneven-v0")
 HUSKY_ALPHA = "3200"
 HUSKY_LEARNING_RATE = {"reinforce": "1e-4", "ppo": "5e-4", "sac": "3e-4"}
 # The paper's Husky settings (Table II and SIII): the scripts' defaults are chosen to work on
@@ -110,6 +115,9 @@ class Profile:
     husky_envs: tuple[str, ...]
     seeds: int
     test_episodes: int
+    algo_seeds: dict[str, int] | None = None  # per-algorithm seed counts (default: seeds)
+    control_envs: tuple[str, ...] = ()  # the paper's reward: REINFORCE only, control_seeds
+    control_seeds: int = 5
     husky_episodes: int = 150
     pointmaze_envs: tuple[str, ...] = ()
     pointmaze_seeds: int = 5
@@ -134,8 +142,10 @@ PROFILES: dict[str, Profile] = {
                      test_episodes=100,
                      pointmaze_envs=("cce/PointMazeMedium-v0", "cce/PointMazeLarge-v0"),
                      pointmaze_episodes=POINTMAZE_EPISODES),
-    "full": Profile(algos=("reinforce", "ppo", "sac"),
-                    husky_envs=("cce/HuskyEven-v0", "cce/HuskyUneven-v0"), seeds=10,
+    # The replication: every algorithm under the arrival reward (10 seeds; SAC, ~40x the cost
+    # of a REINFORCE run, 5), and REINFORCE under the paper's reward as the control.
+    "full": Profile(algos=("reinforce", "ppo", "sac"), husky_envs=ARRIVAL_ENVS, seeds=10,
+                    algo_seeds={"sac": 5}, control_envs=PAPER_REWARD_ENVS, control_seeds=5,
                     test_episodes=100,
                     pointmaze_envs=("cce/PointMazeMedium-v0", "cce/PointMazeLarge-v0"),
                     pointmaze_episodes=POINTMAZE_EPISODES),
@@ -156,26 +166,28 @@ def build_runs(profile_name: str, results: Path = RESULTS) -> list[Run]:
     runs_root = results / profile_name / "runs"
     python = sys.executable
     runs = []
-    for algo in profile.algos:
+    cells = [(algo, env_id, (profile.algo_seeds or {}).get(algo, profile.seeds))
+             for algo in profile.algos for env_id in profile.husky_envs]
+    cells += [("reinforce", env_id, profile.control_seeds) for env_id in profile.control_envs]
+    for algo, env_id, seeds in cells:
         learning_rate = profile.learning_rate or HUSKY_LEARNING_RATE[algo]
-        for env_id in profile.husky_envs:
-            for method in profile.methods:
-                flags = HUSKY_METHODS[method]
-                for seed in range(profile.seeds):
-                    name = f"{algo}__{short_env(env_id)}__{method}__s{seed}"
-                    folder = runs_root / name
-                    train = [python, str(ROOT / "algos" / f"{algo}.py"), "--env-id", env_id,
-                             "--seed", str(seed), "--total-episodes", str(profile.husky_episodes),
-                             "--learning-rate", learning_rate, "--save-model",
-                             "--output-dir", str(runs_root), "--run-name", name,
-                             "--no-progress", *HUSKY_PAPER_FLAGS[algo], *flags]
-                    if method == "cce":
-                        train += ["--k0", HUSKY_K0[env_id], "--alpha", HUSKY_ALPHA]
-                    evaluate = [python, str(ROOT / "examples" / "evaluate.py"),
-                                "--run-dir", str(folder), "--episodes",
-                                str(profile.test_episodes), "--seed", str(evaluation_seed(seed))]
-                    runs.append(Run(name, "husky", algo, env_id, method, seed, folder,
-                                    [train, evaluate]))
+        for method in profile.methods:
+            flags = HUSKY_METHODS[method]
+            for seed in range(seeds):
+                name = f"{algo}__{short_env(env_id)}__{method}__s{seed}"
+                folder = runs_root / name
+                train = [python, str(ROOT / "algos" / f"{algo}.py"), "--env-id", env_id,
+                         "--seed", str(seed), "--total-episodes", str(profile.husky_episodes),
+                         "--learning-rate", learning_rate, "--save-model",
+                         "--output-dir", str(runs_root), "--run-name", name,
+                         "--no-progress", *HUSKY_PAPER_FLAGS[algo], *flags]
+                if method == "cce":
+                    train += ["--k0", HUSKY_K0[env_id], "--alpha", HUSKY_ALPHA]
+                evaluate = [python, str(ROOT / "examples" / "evaluate.py"),
+                            "--run-dir", str(folder), "--episodes",
+                            str(profile.test_episodes), "--seed", str(evaluation_seed(seed))]
+                runs.append(Run(name, "husky", algo, env_id, method, seed, folder,
+                                [train, evaluate]))
     if profile.ego_graph:
         for env_id in profile.husky_envs:
             for seed in range(profile.seeds):
@@ -319,7 +331,9 @@ def main(argv: list[str] | None = None) -> int:
         for run in runs:
             print(run.name)
         return 0
-    pending = [run for run in runs if not (run.folder / "done").exists()]
+    # Seed-major order: a grid stopped part-way leaves every cell with the same seeds done.
+    pending = sorted((run for run in runs if not (run.folder / "done").exists()),
+                     key=lambda run: run.seed)
     if args.dry_run:
         print_projection(args.profile, pending, args.workers)
         return 0
