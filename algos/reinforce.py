@@ -174,6 +174,10 @@ class Args:
     per trajectory lags, and its bias becomes the policy's)"""
     minibatch_size: int = 64
     """reward-to-go: transitions per minibatch of the critic regression"""
+    value_buffer: int = 0
+    """reward-to-go: the critic regresses on the last this-many transitions and their
+    returns (the same number of steps per trajectory, drawn from the buffer), not only on
+    the trajectory just finished; 0: the trajectory only"""
     baseline_ema: float = 0.1
     """average-reward: rate of the exponential moving average reward baseline"""
     ent_coef: float = 0.0
@@ -223,6 +227,8 @@ def check_args(args: Args) -> None:
                  "summary_window", "minibatch_size"):
         if getattr(args, flag) < 1:
             errors.append(f"--{flag.replace('_', '-')} must be >= 1, got {getattr(args, flag)}")
+    if args.value_buffer < 0:
+        errors.append(f"--value-buffer must be >= 0, got {args.value_buffer}")
     if args.value_epochs < 0:
         errors.append(f"--value-epochs must be >= 0, got {args.value_epochs}")
     if not 0.0 <= args.gamma <= 1.0:
@@ -428,14 +434,38 @@ def reinforce_loss(
     return policy_weight * policy_loss - args.ent_coef * entropy, stats, returns
 
 
+class ValueBuffer:
+    """The last ``capacity`` (observation, return) pairs, a ring buffer."""
+
+    def __init__(self, capacity: int, obs_dim: int) -> None:
+        self.obs = torch.zeros((capacity, obs_dim))
+        self.returns = torch.zeros(capacity)
+        self.capacity, self.size, self.next = capacity, 0, 0
+
+    def add(self, obs: torch.Tensor, returns: np.ndarray) -> None:
+        obs, returns = obs[-self.capacity:], returns[-self.capacity:]
+        slots = torch.from_numpy((self.next + np.arange(len(returns))) % self.capacity)
+        self.obs[slots] = obs
+        self.returns[slots] = torch.from_numpy(returns).float()
+        self.next = (self.next + len(returns)) % self.capacity
+        self.size = min(self.size + len(returns), self.capacity)
+
+
 def fit_critic(critic: nn.Module, optimizer: torch.optim.Optimizer, obs: torch.Tensor,
-               returns: np.ndarray, args: Args, shuffle: np.random.Generator) -> float:
-    """``--value-epochs`` epochs of minibatch regression of V(s) on the returns; last loss."""
+               returns: np.ndarray, args: Args, shuffle: np.random.Generator,
+               buffer: ValueBuffer | None = None) -> float:
+    """``--value-epochs`` epochs of minibatch regression of V(s) on the returns (with a
+    ``buffer``: as many minibatch steps, drawn from the buffer's recent transitions); last
+    loss."""
     targets = torch.from_numpy(returns).float()
-    indices, loss = np.arange(len(returns)), torch.zeros(())
+    if buffer is not None:
+        buffer.add(obs, returns)
+        obs, targets = buffer.obs[:buffer.size], buffer.returns[:buffer.size]
+    steps_per_epoch = -(-len(returns) // args.minibatch_size)
+    indices, loss = np.arange(len(targets)), torch.zeros(())
     for _epoch in range(args.value_epochs):
         shuffle.shuffle(indices)
-        for first in range(0, len(indices), args.minibatch_size):
+        for first in range(0, steps_per_epoch * args.minibatch_size, args.minibatch_size):
             mb = torch.from_numpy(indices[first:first + args.minibatch_size])
             loss = 0.5 * ((critic(obs[mb]).squeeze(-1) - targets[mb]) ** 2).mean()
             optimizer.zero_grad()
@@ -475,6 +505,8 @@ def main(args: Args) -> dict[str, Any]:
     optimizer = torch.optim.Adam(actor_parameters, lr=args.learning_rate)
     critic_optimizer = None if critic is None else \
         torch.optim.Adam(critic.parameters(), lr=args.learning_rate)
+    value_buffer = ValueBuffer(args.value_buffer, obs_dim) \
+        if critic is not None and args.value_buffer > 0 else None
     # CCE: the wrapper measures the policy's entropy over a reservoir of the states seen, at
     # every episode start (pull protocol); the first measurement is H_0.
     env.set_entropy_probe(agent.entropy_at, states=ReservoirProbeStates(seed=args.seed))
@@ -525,7 +557,7 @@ def main(args: Args) -> dict[str, Any]:
                 optimizer.step()
                 if critic is not None and critic_optimizer is not None and returns is not None:
                     stats["value_loss"] = fit_critic(critic, critic_optimizer, b_obs, returns,
-                                                     args, shuffle)
+                                                     args, shuffle, value_buffer)
                 updates += 1
                 n = 0
                 step = env.samples_used

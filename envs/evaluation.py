@@ -168,7 +168,13 @@ def summarize(results: list[EpisodeResult]) -> dict[str, Any]:
 
 
 def as_json(results: list[EpisodeResult]) -> list[dict[str, Any]]:
-    return [asdict(r) for r in results]
+    """The trials as JSON-ready dicts; recorded path points rounded to 1 mm (they are
+    drawn, not measured from, and grids commit one file per run)."""
+    records = [asdict(r) for r in results]
+    for record in records:
+        if record.get("path"):
+            record["path"] = [[round(float(c), 3) for c in point] for point in record["path"]]
+    return records
 
 
 def markdown_table(label: str, summary: dict[str, Any]) -> str:

@@ -83,7 +83,8 @@ def main(argv: list[str] | None = None) -> int:
     (output / "eval.json").write_text(json.dumps(
         {"env_id": env_id, "policy": label, "seed": args.seed,
          "terrain_seed": args.terrain_seed, "metrics": summary,
-         "wall_time_s": time.time() - started, "episodes": as_json(results)}, indent=1))
+         "wall_time_s": time.time() - started, "episodes": as_json(results)},
+        separators=(",", ":")))  # compact: grids commit one per run
     (output / "eval.md").write_text(f"Evaluation on {env_id}, seed {args.seed}\n\n{table}\n")
     print(table)
     return 0

@@ -1,12 +1,29 @@
 """Aggregate an experiment grid into tables, figures and ``docs/results.md``.
 
-    python examples/report.py --profile quick [--output docs]
+    python examples/report.py                       # the full profile -> docs/
+    python examples/report.py --profile quick       # another profile of reproduce.py
+    python examples/report.py --brief               # print the "Results in brief" block only
 
-Statistics follow Agarwal et al. (2021) through ``rliable``: per method and terrain, the
-interquartile mean (IQM) over seeds with a 95 % stratified-bootstrap confidence interval, for
-success rate (SR), path length over successful test episodes (PL), elevation cost (EC), flip
-rate and the share of the training sample budget saved. Learning curves show the mean over
-seeds with a 95 % bootstrap band.
+Reads only the small files every run folder commits (``run.json``, ``summary.json``,
+``eval.json``, ``done``), so it works on a fresh clone and on a grid that is still running:
+what is missing is listed per cell (seeds done of seeds planned, from
+``reproduce.build_runs``) with the command that continues the grid.
+
+Cells are named ``<algo> / <terrain> / <method>[ / <reward>]``: the terrain without the
+reward suffix (``HuskyEven``, ``HuskyUneven``, ``PointMazeMedium``, ...) and, for every Husky
+cell, ``arrival`` (``cce/Husky*Arrival-v0``, the full grid's main cells) or ``paper`` (the
+paper's reward, ``cce/HuskyEven-v0`` and ``cce/HuskyUneven-v0``). The Ego-graph planner's
+cells carry the reward of the env it was evaluated in; its test metrics do not depend on it.
+
+Statistics follow Agarwal et al. (2021): per cell, the interquartile mean (IQM) over seeds
+with a 95 % percentile-bootstrap confidence interval (seeds resampled: rliable's stratified
+bootstrap for one task, vectorised in numpy; rliable itself took 0.4 s per interval here).
+A claim of the paper is *supported* when CCE's interval and the baseline's do not overlap
+in the paper's direction, *contradicted* when they do not overlap the other way, and *not
+resolved* when they overlap; a cell with fewer than ``MIN_SEEDS`` finished seeds has *no
+data yet*. Learning curves are a trailing mean over ``SMOOTH_EPISODES`` episodes against the
+training samples used (the paper's budget axis), averaged over seeds with a 95 % bootstrap
+band.
 """
 
 from __future__ import annotations
@@ -15,8 +32,8 @@ import argparse
 import json
 import math
 import sys
-import warnings
 from collections import defaultdict
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -25,14 +42,24 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
-from rliable import library as rly
-from rliable import metrics
+from scipy.stats import trim_mean
 
 from cce_wrappers.checkpoint import load_summary
 
 ROOT = Path(__file__).resolve().parent.parent
 BOOTSTRAP_REPS = 2000
+CURVE_REPS = 500
+MIN_SEEDS = 3  # finished seeds a cell needs before a verdict rests on it
+SMOOTH_EPISODES = 10  # window of the learning curves
+LAST_EPISODES = 10  # "final" training performance: the mean over the last 10 episodes
+DPI = 100
 
+Estimate = tuple[float, float, float, int]  # IQM, CI low, CI high, seeds
+CellKey = tuple[str, str, str, str | None]  # algo, terrain, method, reward (None: PointMaze)
+NO_ESTIMATE: Estimate = (math.nan, math.nan, math.nan, 0)
+
+ALGO_ORDER = ["reinforce", "ppo", "sac", "ego-graph"]
+REWARD_LABEL = {"arrival": "arrival reward", "paper": "paper's reward", None: ""}
 METHOD_ORDER = ["ego-graph", "fixed-300-maxent", "fixed-200", "fixed-300",
                 "fixed-100", "fixed-280", "fixed-280-maxent", "cce"]
 METHOD_LABEL = {"ego-graph": "Ego-graph (planner)", "fixed-300-maxent": "fixed 300 + max entropy",
@@ -43,6 +70,8 @@ METHOD_COLOR = {"cce": "tab:orange", "fixed-200": "tab:blue", "fixed-300": "tab:
                 "fixed-300-maxent": "tab:purple", "ego-graph": "tab:gray",
                 "fixed-100": "tab:blue", "fixed-280": "tab:green",
                 "fixed-280-maxent": "tab:purple"}
+HUSKY_BASELINES = ("fixed-200", "fixed-300", "fixed-300-maxent")
+POINTMAZE_BASELINES = ("fixed-100", "fixed-280", "fixed-280-maxent")
 # The paper's Table I (REINFORCE, 100 simulated trials): SR %, PL m, EC.
 PAPER_TABLE = {
     ("HuskyEven", "fixed-300-maxent"): (58, 22.47, None),
@@ -55,33 +84,73 @@ PAPER_TABLE = {
     ("HuskyUneven", "fixed-300"): (31, 32.44, 2.236),
     ("HuskyUneven", "cce"): (72, 16.28, 1.985),
 }
+# Every figure file this script writes; one not drawn this time is deleted (no stale figure).
+FIGURES = {
+    "training_arrival": "training_arrival.png",
+    "training_paper": "training_paper_reward.png",
+    "budget": "budget_saved.png",
+    "schedule": "cce_schedule.png",
+    "paths_HuskyEven": "paths_HuskyEven.png",
+    "paths_HuskyUneven": "paths_HuskyUneven.png",
+    "pointmaze": "pointmaze.png",
+}
+OLD_FIGURES = ("learning_curves.png", "trajectory_length.png", "policy_entropy.png",
+               "pointmaze_learning_curves.png")
+MAIN_FIGURE = "training_arrival"
+
+
+def split_env(env_id: str) -> tuple[str, str | None]:
+    """``cce/HuskyEvenArrival-v0`` -> ``("HuskyEven", "arrival")``; the paper's reward ids
+    give ``"paper"``, any other env (PointMaze) ``None``."""
+    short = env_id.split("/")[-1].removesuffix("-v0")
+    if not short.startswith("Husky"):
+        return short, None
+    if short.endswith("Arrival"):
+        return short.removesuffix("Arrival"), "arrival"
+    return short, "paper"
+
+
+def cell_name(key: CellKey) -> str:
+    """``"reinforce / HuskyEven / cce / arrival"`` (PointMaze cells have no reward part)."""
+    return " / ".join(part for part in key if part)
+
+
+def label(method: str) -> str:
+    return METHOD_LABEL.get(method, method)
+
+
+def rank(items: Iterable[str], order: list[str]) -> list[str]:
+    return sorted(items, key=lambda x: (order.index(x) if x in order else len(order), x))
 
 
 @dataclass
 class RunRecord:
-    """What the report needs of one grid cell."""
+    """What the report needs of one finished run folder."""
 
     name: str
-    group: str
+    group: str  # "husky" or "pointmaze"
     algo: str
-    terrain: str  # short env name, e.g. HuskyUneven
+    terrain: str  # HuskyEven, HuskyUneven, PointMazeMedium, ...
+    reward: str | None  # "arrival", "paper" (Husky) or None
     method: str
     seed: int
     returns: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    successes: np.ndarray = field(default_factory=lambda: np.zeros(0))
     trajectory_lengths: np.ndarray = field(default_factory=lambda: np.zeros(0))
     entropies: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    successes: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    samples_used: np.ndarray = field(default_factory=lambda: np.zeros(0))  # cumulative
     budget_saved: float = math.nan
-    # The parts of budget_saved saved by successful and by failed episodes (summary.json
-    # written before they existed: NaN, shown as n/a).
     budget_saved_success: float = math.nan
     budget_saved_failure: float = math.nan
     evaluation: dict | None = None
 
+    @property
+    def key(self) -> CellKey:
+        return (self.algo, self.terrain, self.method, self.reward)
+
 
 def load_training(record: RunRecord, summary: dict) -> None:
-    """Per-episode curves from the training script's ``summary.json``
-    (format: :mod:`cce_wrappers.checkpoint`)."""
+    """Per-episode curves of ``summary.json`` (format: :mod:`cce_wrappers.checkpoint`)."""
     episodes = summary["per_episode"]
     record.returns = np.asarray(episodes["return"], dtype=float)
     record.trajectory_lengths = np.asarray(episodes["trajectory_length"], dtype=float)
@@ -89,343 +158,770 @@ def load_training(record: RunRecord, summary: dict) -> None:
         [math.nan if h is None else h for h in episodes["policy_entropy"]], dtype=float)
     record.successes = np.asarray(
         [math.nan if ok is None else float(ok) for ok in episodes["success"]], dtype=float)
+    samples = episodes.get("samples_used") or np.cumsum(episodes["length"]).tolist()
+    record.samples_used = np.asarray(samples, dtype=float)
     record.budget_saved = float(summary["budget_saved"])
     record.budget_saved_success = float(summary.get("budget_saved_success", math.nan))
     record.budget_saved_failure = float(summary.get("budget_saved_failure", math.nan))
 
 
-def load_runs(runs_dir: Path) -> list[RunRecord]:
-    records = []
-    for folder in sorted(runs_dir.iterdir()):
+def load_runs(runs_dir: Path) -> tuple[list[RunRecord], list[str]]:
+    """The finished runs under ``runs_dir`` (a ``done`` marker) and the names of the failed
+    ones (an ``error.txt`` and no ``done``); runs still going are neither."""
+    records, failed = [], []
+    for folder in sorted(p for p in runs_dir.iterdir() if p.is_dir()):
         if not (folder / "done").exists():
+            if (folder / "error.txt").exists():
+                failed.append(folder.name)
             continue
         run = json.loads((folder / "run.json").read_text())
+        terrain, reward = split_env(run["env_id"])
         record = RunRecord(name=run["name"], group=run["group"], algo=run["algo"],
-                           terrain=run["env_id"].split("/")[-1].removesuffix("-v0"),
-                           method=run["method"], seed=run["seed"])
+                           terrain=terrain, reward=reward, method=run["method"],
+                           seed=int(run["seed"]))
         if (folder / "summary.json").exists():
             load_training(record, load_summary(folder))
         if (folder / "eval.json").exists():
             record.evaluation = json.loads((folder / "eval.json").read_text())
         records.append(record)
-    return records
+    return records, failed
 
 
 # -- statistics -------------------------------------------------------------------------
-def interval_estimates(scores: np.ndarray, aggregate, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """rliable's stratified bootstrap of ``aggregate`` over ``scores`` (runs x tasks x ...):
-    the point estimate and the (2, ...) 95 % interval."""
-    with warnings.catch_warnings():
-        # rliable 1.2 hands arch a RandomState through a deprecated argument; same result.
-        warnings.filterwarnings("ignore", message="random_state is deprecated",
-                                category=FutureWarning)
-        point, interval = rly.get_interval_estimates(
-            {"x": scores}, aggregate, reps=BOOTSTRAP_REPS,
-            random_state=np.random.RandomState(seed))
-    return point["x"], interval["x"]
-
-
-def iqm_with_ci(values: list[float], seed: int = 0) -> tuple[float, float, float, int]:
-    """IQM over runs and its 95 % stratified-bootstrap CI (one task); NaNs dropped."""
-    scores = np.asarray([v for v in values if not math.isnan(v)], dtype=float)
+def iqm_with_ci(values: Iterable[float], seed: int = 0,
+                reps: int = BOOTSTRAP_REPS) -> Estimate:
+    """IQM over runs and its 95 % percentile-bootstrap CI (runs resampled); NaNs dropped."""
+    scores = np.asarray([v for v in values if v is not None and not math.isnan(v)],
+                        dtype=float)
     if scores.size == 0:
-        return math.nan, math.nan, math.nan, 0
+        return NO_ESTIMATE
     if scores.size == 1:
         return float(scores[0]), float(scores[0]), float(scores[0]), 1
-    point, interval = interval_estimates(
-        scores[:, None], lambda x: np.array([metrics.aggregate_iqm(x)]), seed)
-    return float(point[0]), float(interval[0, 0]), float(interval[1, 0]), int(scores.size)
+    rng = np.random.default_rng(seed)
+    samples = scores[rng.integers(0, scores.size, size=(reps, scores.size))]
+    low, high = np.percentile(trim_mean(samples, 0.25, axis=1), [2.5, 97.5])
+    return float(trim_mean(scores, 0.25)), float(low), float(high), int(scores.size)
 
 
-def mean_curve_with_band(curves: list[np.ndarray], seed: int = 0
-                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Mean over runs per episode, and a 95 % bootstrap band (runs resampled)."""
-    length = min(len(c) for c in curves)
-    matrix = np.stack([c[:length] for c in curves])  # (runs, episodes)
-    if len(curves) == 1:
-        return matrix[0], matrix[0], matrix[0]
-    point, interval = interval_estimates(matrix[:, None, :], lambda x: np.mean(x, axis=0)[0],
-                                         seed)
-    return point, interval[0], interval[1]
+def mean_with_band(matrix: np.ndarray, seed: int = 0, reps: int = CURVE_REPS
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean over runs (rows) per column and a 95 % bootstrap band (runs resampled)."""
+    mean = matrix.mean(axis=0)
+    if matrix.shape[0] == 1:
+        return mean, mean, mean
+    rng = np.random.default_rng(seed)
+    means = matrix[rng.integers(0, matrix.shape[0], size=(reps, matrix.shape[0]))].mean(axis=1)
+    low, high = np.percentile(means, [2.5, 97.5], axis=0)
+    return mean, low, high
 
 
-METRICS = [  # (key in eval.json's metrics, header, scale, decimals)
+def smoothed(values: np.ndarray, window: int = SMOOTH_EPISODES) -> np.ndarray:
+    """Trailing mean over the last ``window`` episodes (fewer at the start); NaNs skipped."""
+    out = np.full(values.shape, math.nan)
+    for index in range(values.size):
+        part = values[max(0, index - window + 1): index + 1]
+        if not np.isnan(part).all():
+            out[index] = np.nanmean(part)
+    return out
+
+
+def last_mean(values: np.ndarray, n: int = LAST_EPISODES) -> float:
+    part = values[-n:]
+    return math.nan if part.size == 0 or np.isnan(part).all() else float(np.nanmean(part))
+
+
+def first_valid(values: np.ndarray) -> float:
+    valid = values[~np.isnan(values)]
+    return float(valid[0]) if valid.size else math.nan
+
+
+def last_valid(values: np.ndarray) -> float:
+    valid = values[~np.isnan(values)]
+    return float(valid[-1]) if valid.size else math.nan
+
+
+EVAL_METRICS = [  # (key in eval.json's metrics, header, scale, decimals)
     ("success_rate", "SR %", 100.0, 0),
     ("path_length", "PL m", 1.0, 2),
     ("elevation_cost", "EC", 1.0, 3),
     ("flip_rate", "flip %", 100.0, 0),
 ]
+# Training metrics per run: (name, header, function of a run, decimals).
+TRAIN_METRICS: list[tuple[str, str, Callable[[RunRecord], float], int]] = [
+    ("final_return", f"return, last {LAST_EPISODES} episodes",
+     lambda r: last_mean(r.returns), 1),
+    ("final_training_success", f"training SR %, last {LAST_EPISODES} episodes",
+     lambda r: 100 * last_mean(r.successes), 0),
+    ("budget_saved", "budget saved %", lambda r: 100 * r.budget_saved, 1),
+    ("budget_saved_success", "by successes %", lambda r: 100 * r.budget_saved_success, 1),
+    ("budget_saved_failure", "by failures %", lambda r: 100 * r.budget_saved_failure, 1),
+    ("k_first", "K_c first", lambda r: first_valid(r.trajectory_lengths), 0),
+    ("k_last", "K_c last", lambda r: last_valid(r.trajectory_lengths), 0),
+    ("k_rise", "K_c last - first",
+     lambda r: last_valid(r.trajectory_lengths) - first_valid(r.trajectory_lengths), 0),
+    ("entropy_first", "H first", lambda r: first_valid(r.entropies), 3),
+    ("entropy_last", "H last", lambda r: last_valid(r.entropies), 3),
+    ("entropy_drop", "H first - last",
+     lambda r: first_valid(r.entropies) - last_valid(r.entropies), 3),
+]
 
 
-#: summary.json's budget shares: (RunRecord attribute, estimate key).
-BUDGET_PARTS = [("budget_saved", "budget_saved"),
-                ("budget_saved_success", "budget_saved_success"),
-                ("budget_saved_failure", "budget_saved_failure")]
-BUDGET_HEADER = "budget saved % | by successes % | by failures %"
-
-
-def budget_estimates(runs: list[RunRecord]) -> dict[str, tuple[float, float, float, int]]:
-    """IQM [95 % CI] over runs of the budget saved, in %, in all and by successes/failures."""
-    return {key: iqm_with_ci([100.0 * getattr(r, attribute) for r in runs])
-            for attribute, key in BUDGET_PARTS}
-
-
-def fmt(estimate: tuple[float, float, float, int], decimals: int) -> str:
-    """``IQM [low, high]`` of an :func:`iqm_with_ci` estimate."""
-    point, low, high, n = estimate
-    if math.isnan(point):
-        return "n/a"
-    text = f"{point:.{decimals}f} [{low:.{decimals}f}, {high:.{decimals}f}]"
-    return text if n >= 2 else f"{point:.{decimals}f} (n={n})"
-
-
-def method_rank(method: str) -> int:
-    """Position of a method in tables and legends (unknown methods last)."""
-    return METHOD_ORDER.index(method) if method in METHOD_ORDER else len(METHOD_ORDER)
-
-
-def ordered(methods: set[str]) -> list[str]:
-    return sorted(methods, key=method_rank)
-
-
-def navigation_table(records: list[RunRecord]) -> tuple[str, dict]:
-    """Markdown table of test metrics and budget saved; returns the estimates too."""
-    cells: dict[tuple[str, str, str], list[RunRecord]] = defaultdict(list)
+def cell_estimates(records: list[RunRecord]) -> dict[CellKey, dict[str, Estimate]]:
+    """Per cell, every metric as ``(IQM, low, high, seeds)``: the test metrics of
+    ``eval.json`` (SR and flip rate in %) and the training metrics of ``summary.json``."""
+    cells: dict[CellKey, list[RunRecord]] = defaultdict(list)
     for record in records:
-        if record.group == "husky":
-            cells[(record.algo if record.algo != "ego-graph" else "", record.terrain,
-                   record.method)].append(record)
-    estimates: dict[tuple[str, str, str], dict[str, tuple]] = {}
-    lines = ["| algorithm | terrain | method | seeds | SR % | PL m | EC | flip % | "
-             f"{BUDGET_HEADER} | paper SR / PL / EC |", "|" + "---|" * 12]
-    algos = sorted({key[0] for key in cells if key[0]})
-    for terrain in sorted({key[1] for key in cells}):
-        for algo in algos:
-            methods = {key[2] for key in cells if key[1] == terrain and key[0] in (algo, "")}
-            for method in ordered(methods):
-                runs = cells.get((algo, terrain, method)) or cells.get(("", terrain, method))
-                # The planner is not trained: one row, whatever the number of algorithms.
-                if not runs or (method == "ego-graph" and ("", terrain, method) in estimates):
-                    continue
-                row = {}
-                for key, _, scale, _ in METRICS:
-                    # None: undefined for this run (PL when no trial succeeded).
-                    row[key] = iqm_with_ci([
-                        math.nan if r.evaluation["metrics"][key] is None
-                        else scale * r.evaluation["metrics"][key]
-                        for r in runs if r.evaluation is not None])
-                row.update(budget_estimates(runs))
-                estimates[("" if method == "ego-graph" else algo, terrain, method)] = row
-                # The reward variant (HuskyEvenArrival, ...) is compared with the paper too.
-                paper = PAPER_TABLE.get((terrain.removesuffix("Arrival"), method)) \
-                    if algo == "reinforce" else None
-                paper_text = " / ".join("-" if v is None else str(v) for v in paper) \
-                    if paper else ""
-                metric_text = " | ".join(fmt(row[key], decimals)
-                                         for key, _, _, decimals in METRICS)
-                budget = " | ".join(fmt(row[key], 1) for _, key in BUDGET_PARTS) \
-                    if method != "ego-graph" else "- | - | -"
-                lines.append(f"| {algo if method != 'ego-graph' else '-'} | {terrain} | "
-                             f"{METHOD_LABEL.get(method, method)} | {len(runs)} | "
-                             f"{metric_text} | {budget} | {paper_text} |")
-    return "\n".join(lines), estimates
+        cells[record.key].append(record)
+    estimates = {}
+    for key, runs in cells.items():
+        row: dict[str, Estimate] = {}
+        evaluated = [r.evaluation["metrics"] for r in runs if r.evaluation]
+        if evaluated:
+            for metric, _, scale, _ in EVAL_METRICS:
+                row[metric] = iqm_with_ci(math.nan if m.get(metric) is None
+                                          else scale * m[metric] for m in evaluated)
+        trained = [r for r in runs if r.returns.size]
+        if trained:
+            for metric, _, function, _ in TRAIN_METRICS:
+                row[metric] = iqm_with_ci(function(r) for r in trained)
+        estimates[key] = row
+    return estimates
 
 
-def pointmaze_verdicts(records: list[RunRecord]) -> list[str]:
-    """The paper's PointMaze claims: CCE learns better on Medium, no gain on Large."""
-    lines = []
-    for maze, claim in (("PointMazeMedium", "CCE reaches a higher return (paper: yes)"),
-                        ("PointMazeLarge", "no gain from CCE (paper: comparable)")):
-        runs = [r for r in records if r.group == "pointmaze" and r.terrain == maze]
-        final = {m: iqm_with_ci([float(np.mean(r.returns[-10:])) for r in runs if r.method == m])
-                 for m in {r.method for r in runs}}
-        if "cce" not in final or len(final) < 2:
-            continue
-        best = max((m for m in final if m != "cce"), key=lambda m: final[m][0])
-        result = verdict(final["cce"], final[best], higher_is_better=True)
-        if maze == "PointMazeLarge":
-            result = ("consistent with the paper's non-result" if result.startswith("not")
-                      else f"differs from the paper's non-result: {result}")
-        lines.append(f"- **{maze}: {claim}**, return of the last 10 episodes vs the best "
-                     f"baseline ({METHOD_LABEL.get(best, best)}): {result}.")
+def fmt(estimate: Estimate | None, decimals: int) -> str:
+    """``IQM [low, high]`` of an estimate; ``(n=1)`` for one seed; ``n/a`` without value."""
+    if estimate is None or math.isnan(estimate[0]):
+        return "n/a"
+    point, low, high, n = estimate
+    if n < 2:
+        return f"{point:.{decimals}f} (n=1)"
+    return f"{point:.{decimals}f} [{low:.{decimals}f}, {high:.{decimals}f}]"
+
+
+# -- what the profile plans, and what is missing ----------------------------------------
+def planned_seeds(profile: str, results: Path) -> dict[CellKey, list[int]] | None:
+    """Seeds per cell that ``examples/reproduce.py --profile <profile>`` runs (None when the
+    profile is not one of reproduce.py's)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import reproduce
+
+    if profile not in reproduce.PROFILES:
+        return None
+    plan: dict[CellKey, list[int]] = defaultdict(list)
+    for run in reproduce.build_runs(profile, results):
+        terrain, reward = split_env(run.env_id)
+        plan[(run.algo, terrain, run.method, reward)].append(run.seed)
+    return dict(plan)
+
+
+def seed_ranges(seeds: Iterable[int]) -> str:
+    """``[0, 1, 2, 5]`` -> ``"s0-2, s5"``."""
+    seeds = sorted(seeds)
+    parts, start = [], None
+    for index, seed in enumerate(seeds):
+        if start is None:
+            start = seed
+        if index + 1 == len(seeds) or seeds[index + 1] != seed + 1:
+            parts.append(f"s{start}" if start == seed else f"s{start}-{seed}")
+            start = None
+    return ", ".join(parts)
+
+
+def algo_rank(algo: str) -> int:
+    return ALGO_ORDER.index(algo) if algo in ALGO_ORDER else len(ALGO_ORDER)
+
+
+def cell_order(key: CellKey) -> tuple:
+    """Arrival cells first, then the paper's reward, then PointMaze; by algorithm, terrain,
+    method."""
+    algo, terrain, method, reward = key
+    method_rank = METHOD_ORDER.index(method) if method in METHOD_ORDER else len(METHOD_ORDER)
+    return ({"arrival": 0, "paper": 1}.get(reward, 2), terrain.startswith("PointMaze"),
+            algo_rank(algo), terrain, method_rank, method)
+
+
+def done_seeds(records: list[RunRecord]) -> dict[CellKey, list[int]]:
+    done: dict[CellKey, list[int]] = defaultdict(list)
+    for record in records:
+        done[record.key].append(record.seed)
+    return done
+
+
+def continue_commands(profile: str) -> list[str]:
+    return [f"python examples/reproduce.py --profile {profile}   # finished runs are skipped",
+            f"python examples/reproduce.py --profile {profile} --backend ray   "
+            "# the same on a Ray cluster",
+            f"python examples/reproduce.py --profile {profile} --dry-run --workers 2   "
+            "# what is left and its projected cost",
+            f"python examples/report.py --profile {profile}   # then regenerate this page"]
+
+
+def progress_table(profile: str, plan: dict[CellKey, list[int]] | None,
+                   records: list[RunRecord]) -> list[str]:
+    """Per cell: seeds done of planned and the missing ones."""
+    done = done_seeds(records)
+    keys = sorted(set(done) | set(plan or {}), key=cell_order)
+    lines = ["| algorithm | env | reward | method | seeds done / planned | missing |",
+             "|---|---|---|---|---|---|"]
+    for key in keys:
+        algo, terrain, method, reward = key
+        have = sorted(set(done.get(key, [])))
+        want = sorted(set((plan or {}).get(key, [])))
+        missing = sorted(set(want) - set(have))
+        planned = str(len(want)) if plan is not None else "?"
+        lines.append(f"| {algo} | {terrain} | {reward or '-'} | {label(method)} | "
+                     f"{len(have)} / {planned} | {seed_ranges(missing) or '-'} |")
     return lines
 
 
-def training_table(records: list[RunRecord], group: str) -> str:
-    """Per cell: final return, share of training episodes that succeeded, K_c first -> last."""
-    cells: dict[tuple[str, str, str], list[RunRecord]] = defaultdict(list)
-    for record in records:
-        if record.group == group and record.returns.size:
-            cells[(record.algo, record.terrain, record.method)].append(record)
-    lines = ["| algorithm | env | method | seeds | episodes | return, last 10 episodes | "
-             f"training episodes that succeeded % | K_c first -> last (mean) | {BUDGET_HEADER} |",
-             "|" + "---|" * 11]
-    for algo, terrain, method in sorted(cells, key=lambda k: (k[1], k[0], method_rank(k[2]))):
-        runs = cells[(algo, terrain, method)]
-        final = iqm_with_ci([float(np.mean(r.returns[-10:])) for r in runs])
-        success = [float(np.nanmean(r.successes)) for r in runs
-                   if r.successes.size and not np.isnan(r.successes).all()]
-        success_text = f"{100 * np.mean(success):.1f}" if success else "n/a"
-        first = np.mean([r.trajectory_lengths[0] for r in runs])
-        last = np.mean([r.trajectory_lengths[-1] for r in runs])
-        budget = budget_estimates(runs)
-        lines.append(f"| {algo} | {terrain} | {METHOD_LABEL.get(method, method)} | {len(runs)} | "
-                     f"{len(runs[0].returns)} | {fmt(final, 1)} | {success_text} | "
-                     f"{first:.0f} -> {last:.0f} | "
-                     f"{' | '.join(fmt(budget[key], 1) for _, key in BUDGET_PARTS)} |")
-    return "\n".join(lines)
+def progress_summary(plan: dict[CellKey, list[int]] | None, records: list[RunRecord]
+                     ) -> tuple[int, int, dict[str, tuple[int, int]]]:
+    """Runs done, runs planned, and per algorithm (done, planned), over planned cells."""
+    done = {(r.key, r.seed) for r in records}
+    per_algo: dict[str, list[int]] = defaultdict(lambda: [0, 0])
+    if plan is None:
+        for record in records:
+            per_algo[record.algo][0] += 1
+        return len(records), 0, {a: (d, p) for a, (d, p) in per_algo.items()}
+    for key, seeds in plan.items():
+        for seed in seeds:
+            per_algo[key[0]][1] += 1
+            per_algo[key[0]][0] += (key, seed) in done
+    total_done = sum(d for d, _ in per_algo.values())
+    total = sum(p for _, p in per_algo.values())
+    return total_done, total, {a: (d, p) for a, (d, p) in per_algo.items()}
 
 
-def verdict(cce: tuple, baseline: tuple, higher_is_better: bool) -> str:
-    """Compare two (IQM, low, high, n) estimates by their 95 % CIs."""
+# -- verdicts ---------------------------------------------------------------------------
+def verdict(cce: Estimate, baseline: Estimate, higher_is_better: bool) -> str:
+    """Compare two estimates by their 95 % CIs: ``supported`` (CCE better, no overlap),
+    ``contradicted`` (CCE worse, no overlap) or ``not resolved`` (overlap)."""
     if math.isnan(cce[0]) or math.isnan(baseline[0]):
-        return "not measurable (no value for one side)"
+        return "not resolved: no value for one side"
     better = cce[1] > baseline[2] if higher_is_better else cce[2] < baseline[1]
     worse = cce[2] < baseline[1] if higher_is_better else cce[1] > baseline[2]
     if better:
-        return "holds (the 95 % CIs do not overlap)"
+        return "supported: the 95 % CIs do not overlap"
     if worse:
-        return "contradicted (CCE is worse; the 95 % CIs do not overlap)"
+        return "contradicted: CCE is worse and the 95 % CIs do not overlap"
     if cce[0] == baseline[0]:
-        return "not supported: CCE and the baseline have the same IQM"
+        return "not resolved: the CIs overlap and the IQMs are equal"
     leaning = (cce[0] > baseline[0]) == higher_is_better
-    return ("not resolved: the CIs overlap; the IQM points "
+    return ("not resolved: the CIs overlap; the IQMs "
             f"{'favour' if leaning else 'go against'} CCE")
 
 
-def claim_verdicts(estimates: dict) -> list[str]:
-    """CCE against the best trajectory-length baseline per claim, and against Ego-graph."""
-    lines = []
-    claims = [("success_rate", True, "higher success rate"),
-              ("path_length", False, "shorter paths"),
-              ("elevation_cost", False, "lower elevation cost"),
-              ("budget_saved", True, "more of the sample budget saved")]
-    for (algo, terrain, method), row in sorted(estimates.items()):
-        if method != "cce":
+def comparable_verdict(cce: Estimate, baseline: Estimate) -> str:
+    """For a claim of *no* difference: overlap supports it, a separation contradicts it."""
+    if math.isnan(cce[0]) or math.isnan(baseline[0]):
+        return "not resolved: no value for one side"
+    if cce[1] > baseline[2]:
+        return "contradicted: CCE is better and the 95 % CIs do not overlap"
+    if cce[2] < baseline[1]:
+        return "contradicted: CCE is worse and the 95 % CIs do not overlap"
+    return "supported: the 95 % CIs overlap"
+
+
+def sign_verdict(estimate: Estimate) -> str:
+    """For a claim that a per-run change is positive: its CI above 0, below 0, or across."""
+    if math.isnan(estimate[0]):
+        return "not resolved: no value"
+    if estimate[1] > 0:
+        return "supported: the 95 % CI is above 0"
+    if estimate[2] < 0:
+        return "contradicted: the 95 % CI is below 0"
+    return "not resolved: the 95 % CI includes 0"
+
+
+@dataclass(frozen=True)
+class Claim:
+    """One claim of the paper, tested per algorithm (and reward) where data exists."""
+
+    ident: str
+    source: str
+    text: str
+    terrain: str
+    metric: str
+    decimals: int
+    kind: str = "better"  # "better", "comparable" (no difference) or "positive" (CCE alone)
+    higher_is_better: bool = True
+    baselines: tuple[str, ...] = HUSKY_BASELINES
+    paper: str = ""
+
+
+CLAIMS = [
+    Claim("T1-even", "Table I", "CCE has a higher test success rate than fixed 200, fixed 300 "
+          "and fixed 300 + max entropy on even terrain", "HuskyEven", "success_rate", 0,
+          paper="SR 84 % vs 32 / 65 / 58 %"),
+    Claim("T1-uneven", "Table I", "CCE has a higher test success rate than the fixed-length "
+          "baselines on uneven terrain", "HuskyUneven", "success_rate", 0,
+          paper="SR 72 % vs 8 / 31 / 28 %"),
+    Claim("T2", "Table I", "CCE has a higher test success rate than the Ego-graph planner on "
+          "uneven terrain", "HuskyUneven", "success_rate", 0, baselines=("ego-graph",),
+          paper="SR 72 % vs 54 %"),
+    Claim("T3-even", "Table I", "CCE's successful test paths are shorter than the fixed-length "
+          "baselines' on even terrain", "HuskyEven", "path_length", 2,
+          higher_is_better=False, paper="PL 11.62 m vs 25.58 / 18.75 / 22.47 m"),
+    Claim("T3-uneven", "Table I", "CCE's successful test paths on uneven terrain are shorter "
+          "than fixed 300's, fixed 300 + max entropy's and Ego-graph's (the paper's fixed 200 "
+          "is shorter still: not claimed)", "HuskyUneven", "path_length", 2,
+          higher_is_better=False, baselines=("fixed-300", "fixed-300-maxent", "ego-graph"),
+          paper="PL 16.28 m vs 32.44 / 41.32 / 20.36 m"),
+    Claim("T4", "Table I", "CCE has a lower elevation cost than every baseline and Ego-graph on "
+          "uneven terrain", "HuskyUneven", "elevation_cost", 3, higher_is_better=False,
+          baselines=(*HUSKY_BASELINES, "ego-graph"),
+          paper="EC 1.985 vs 3.116 / 2.236 / 3.163 / 2.189"),
+]
+TERRAINS = (("HuskyEven", "even", 180), ("HuskyUneven", "uneven", 200))  # and CCE's k0
+CLAIMS += [
+    Claim(f"F1-{short}", f"Fig. {short}-training (fig:{short}_training)", "CCE converges to a "
+          f"higher cumulative reward than every fixed-length baseline ({short} terrain; return "
+          f"of the last {LAST_EPISODES} training episodes)", terrain, "final_return", 1,
+          paper="every algorithm, curves only")
+    for terrain, short, _ in TERRAINS]
+CLAIMS += [
+    Claim(f"F2-{short}", f"Fig. {short}-training (fig:{short}_training)", "CCE saves more of "
+          f"the training sample budget than fixed 300 and fixed 300 + max entropy ({short} "
+          "terrain; fixed 200 saves comparably, the paper says)", terrain, "budget_saved", 1,
+          baselines=("fixed-300", "fixed-300-maxent"), paper="bar plots, every algorithm")
+    for terrain, short, _ in TERRAINS]
+CLAIMS += [
+    Claim(f"F3-{short}", f"Fig. {short}-training (fig:{short}_training)", "CCE's saving comes "
+          "from reaching goals, fixed 200's from flip-overs: CCE saves more budget by "
+          f"successful episodes than fixed 200 ({short} terrain; implied by the caption)",
+          terrain, "budget_saved_success", 1, baselines=("fixed-200",),
+          paper="caption, no number")
+    for terrain, short, _ in TERRAINS]
+CLAIMS += [
+    Claim(f"K1-{short}", "Sec. IV text", f"CCE's K_c rises over training ({short} terrain; "
+          "K_c at the last episode - at the first)", terrain, "k_rise", 0, kind="positive",
+          baselines=(), paper=f"{k0} -> 300 in every run")
+    for terrain, short, k0 in TERRAINS]
+CLAIMS += [
+    Claim(f"K2-{short}", "Sec. III premise", "the policy entropy of CCE runs falls over "
+          f"training, so K_c rises ({short} terrain; H at the first episode - at the last)",
+          terrain, "entropy_drop", 3, kind="positive", baselines=(),
+          paper="premise of eq. 5, no number")
+    for terrain, short, _ in TERRAINS]
+CLAIMS += [
+    Claim("P1", "Fig. PointMaze (fig:pointmaze)", "CCE attains higher training performance "
+          f"than fixed 100, fixed 280 and fixed 280 + max entropy on PointMaze-Medium (return "
+          f"of the last {LAST_EPISODES} episodes)", "PointMazeMedium", "final_return", 3,
+          baselines=POINTMAZE_BASELINES, paper="curves, 5 trials"),
+    Claim("P2", "Fig. PointMaze (fig:pointmaze)", "CCE performs comparably to the baselines on "
+          f"PointMaze-Large (return of the last {LAST_EPISODES} episodes)", "PointMazeLarge",
+          "final_return", 3, kind="comparable", baselines=POINTMAZE_BASELINES,
+          paper="curves, 5 trials"),
+]
+
+
+VERDICT_WORDS = ("supported", "contradicted", "not resolved", "no data yet")
+
+
+def claim_lines(claim: Claim, estimates: dict[CellKey, dict[str, Estimate]],
+                records: list[RunRecord], plan: dict[CellKey, list[int]] | None
+                ) -> list[tuple[str, str]]:
+    """One ``(verdict word, line)`` per algorithm and reward that the plan or the data has
+    for the claim's terrain."""
+    done = done_seeds(records)
+    combos = {(k[0], k[3]) for k in set(plan or {}) | set(done)
+              if k[1] == claim.terrain and k[2] == "cce"}
+    out = []
+
+    def counts(key: CellKey) -> tuple[int, str]:
+        have = len(set(done.get(key, [])))
+        return have, (str(len(set(plan[key]))) if plan and key in plan else "?")
+
+    def planner_key(reward: str | None) -> CellKey | None:
+        candidates = [k for k in set(done) | set(plan or {}) if k[0] == "ego-graph"
+                      and k[1] == claim.terrain]
+        same = [k for k in candidates if k[3] == reward]
+        return (same or sorted(candidates, key=str) or [None])[0]
+
+    for algo, reward in sorted(combos, key=lambda c: cell_order((c[0], "", "", c[1]))):
+        who = f"{algo}" + (f", {REWARD_LABEL[reward]}" if reward else "")
+        cce_key = (algo, claim.terrain, "cce", reward)
+        keys = {"cce": cce_key}
+        for baseline in claim.baselines:
+            keys[baseline] = (planner_key(reward) if baseline == "ego-graph"
+                              else (algo, claim.terrain, baseline, reward))
+        missing = {m: k for m, k in keys.items() if k is None or counts(k)[0] < MIN_SEEDS}
+        seeds_text = ", ".join(f"{label(m)} {counts(k)[0]}/{counts(k)[1]}"
+                               for m, k in keys.items() if k is not None)
+        if "cce" in missing or len(missing) == len(keys):
+            out.append(("no data yet", f"  - {who}: **no data yet** (seeds done/planned: "
+                                       f"{seeds_text}; a verdict needs {MIN_SEEDS})"))
             continue
-        for key, higher, claim in claims:
-            if key == "elevation_cost" and "Uneven" not in terrain:
+        cce = estimates.get(cce_key, {}).get(claim.metric, NO_ESTIMATE)
+        if cce[3] < MIN_SEEDS:
+            out.append(("not resolved", f"  - {who}: **not resolved**: {claim.metric} is "
+                        f"defined for {cce[3]} of CCE's {counts(cce_key)[0]} runs (PL needs "
+                        "a successful test trial)"))
+            continue
+        if (claim.metric == "elevation_cost" and "success_rate" in estimates.get(cce_key, {})
+                and estimates[cce_key]["success_rate"][0] == 0):
+            out.append(("not resolved", f"  - {who}: **not resolved**: CCE's policies reached no "
+                        "goal, and a robot that hardly moves climbs nothing (EC "
+                        f"{fmt(cce, claim.decimals)})"))
+            continue
+        cce_text = f"CCE {fmt(cce, claim.decimals)}"
+        if claim.kind == "positive":
+            word_text = sign_verdict(cce)
+            extra = ""
+            if claim.metric == "k_rise":
+                row = estimates[cce_key]
+                extra = (f" (K_c {fmt(row.get('k_first'), 0)} -> "
+                         f"{fmt(row.get('k_last'), 0)})")
+            elif claim.metric == "entropy_drop":
+                row = estimates[cce_key]
+                extra = (f" (H {fmt(row.get('entropy_first'), 3)} -> "
+                         f"{fmt(row.get('entropy_last'), 3)})")
+            word = word_text.split(":")[0]
+            out.append((word, f"  - {who}: **{word}**{word_text[len(word):]}; {cce_text}"
+                              f"{extra}"))
+            continue
+        parts, words = [], []
+        for method, key in keys.items():
+            if method == "cce":
                 continue
-            if key == "elevation_cost" and row["success_rate"][0] == 0:
-                # A robot that gets nowhere climbs nothing: no claim can rest on that.
-                lines.append(f"- **{algo}, {terrain}: {claim}**: not meaningful, CCE's policies "
-                             "reached no goal (a low EC here means the robot hardly moved).")
+            if method in missing:
+                have, want = counts(key) if key else (0, "?")
+                parts.append(f"{label(method)}: no data yet ({have}/{want} seeds)")
+                words.append("no data yet")
                 continue
-            baselines = {m: r[key] for (a, t, m), r in estimates.items()
-                         if t == terrain and a == algo and m != "cce"
-                         and not math.isnan(r[key][0])}
-            if baselines:
-                best = (max if higher else min)(baselines, key=lambda m: baselines[m][0])
-                lines.append(f"- **{algo}, {terrain}: {claim}** vs the best trajectory-length "
-                             f"baseline ({METHOD_LABEL.get(best, best)}): "
-                             f"{verdict(row[key], baselines[best], higher)}.")
-            planner = estimates.get(("", terrain, "ego-graph"))
-            if planner is not None and key != "budget_saved" and "Uneven" in terrain:
-                lines.append(f"- **{algo}, {terrain}: {claim}** vs the Ego-graph planner: "
-                             f"{verdict(row[key], planner[key], higher)}.")
+            base = estimates.get(key, {}).get(claim.metric, NO_ESTIMATE)
+            text = (comparable_verdict(cce, base) if claim.kind == "comparable"
+                    else verdict(cce, base, claim.higher_is_better))
+            words.append(text.split(":")[0])
+            parts.append(f"{label(method)} {fmt(base, claim.decimals)}: {words[-1]}")
+        if "contradicted" in words:
+            word = "contradicted"
+        elif all(w == "supported" for w in words):
+            word = "supported"
+        else:
+            word = "not resolved"
+        out.append((word, f"  - {who}: **{word}**: {cce_text} vs " + "; ".join(parts)))
+    return out
+
+
+def verdict_section(estimates: dict[CellKey, dict[str, Estimate]], records: list[RunRecord],
+                    plan: dict[CellKey, list[int]] | None) -> tuple[list[str], dict[str, int]]:
+    """The claims, one verdict line per algorithm (and reward) each; and the counts."""
+    lines, tally = [], dict.fromkeys(VERDICT_WORDS, 0)
+    for claim in CLAIMS:
+        results = claim_lines(claim, estimates, records, plan)
+        if not results:
+            continue
+        lines.append(f"- **{claim.ident}: {claim.text}.** {claim.source}; paper: {claim.paper}.")
+        for word, line in results:
+            tally[word] += 1
+            lines.append(line)
+    return lines, tally
+
+
+# -- tables -----------------------------------------------------------------------------
+def navigation_table(estimates: dict[CellKey, dict[str, Estimate]],
+                     done: dict[CellKey, list[int]]) -> list[str]:
+    """Test metrics (paper Table I) per Husky cell with an evaluation."""
+    lines = ["| reward | terrain | algorithm | method | seeds | SR % | PL m | EC | flip % | "
+             "paper (REINFORCE) SR / PL / EC |", "|" + "---|" * 10]
+    keys = [k for k in estimates if k[3] is not None and "success_rate" in estimates[k]]
+    if not keys:
+        return ["*(No evaluated run yet.)*"]
+    for key in sorted(keys, key=lambda k: (cell_order(k)[0], k[1], cell_order(k)[2:])):
+        algo, terrain, method, reward = key
+        row = estimates[key]
+        paper = PAPER_TABLE.get((terrain, method))
+        paper_text = " / ".join("-" if v is None else str(v) for v in paper) if paper else ""
+        metrics = " | ".join(fmt(row[m], d) for m, _, _, d in EVAL_METRICS)
+        lines.append(f"| {reward} | {terrain} | {algo} | {label(method)} | "
+                     f"{len(done.get(key, []))} | {metrics} | {paper_text} |")
+    return lines
+
+
+def training_table(estimates: dict[CellKey, dict[str, Estimate]],
+                   done: dict[CellKey, list[int]], pointmaze: bool) -> list[str]:
+    names = ["final_return", "final_training_success", "budget_saved", "budget_saved_success",
+             "budget_saved_failure"]
+    headers = {m: h for m, h, _, _ in TRAIN_METRICS}
+    decimals = {m: d for m, _, _, d in TRAIN_METRICS}
+    keys = [k for k in estimates if "final_return" in estimates[k]
+            and k[1].startswith("PointMaze") == pointmaze]
+    if not keys:
+        return ["*(No finished training run yet.)*"]
+    lines = ["| env | reward | algorithm | method | seeds | "
+             + " | ".join(headers[m] for m in names) + " |", "|" + "---|" * (5 + len(names))]
+    for key in sorted(keys, key=cell_order):
+        algo, terrain, method, reward = key
+        row = estimates[key]
+        lines.append(f"| {terrain} | {reward or '-'} | {algo} | {label(method)} | "
+                     f"{len(done.get(key, []))} | "
+                     + " | ".join(fmt(row[m], 3 if pointmaze and m == "final_return"
+                                      else decimals[m]) for m in names) + " |")
+    return lines
+
+
+def schedule_table(estimates: dict[CellKey, dict[str, Estimate]],
+                   done: dict[CellKey, list[int]]) -> list[str]:
+    """K_c and the policy entropy at the first and last episode (IQM over seeds)."""
+    keys = [k for k in estimates if "k_first" in estimates[k]]
+    if not keys:
+        return ["*(No finished training run yet.)*"]
+    lines = ["| env | reward | algorithm | method | seeds | K_c first -> last | "
+             "H first -> last | H first - last |", "|" + "---|" * 8]
+    for key in sorted(keys, key=cell_order):
+        algo, terrain, method, reward = key
+        row = estimates[key]
+        lines.append(f"| {terrain} | {reward or '-'} | {algo} | {label(method)} | "
+                     f"{len(done.get(key, []))} | {fmt(row['k_first'], 0)} -> "
+                     f"{fmt(row['k_last'], 0)} | {fmt(row['entropy_first'], 3)} -> "
+                     f"{fmt(row['entropy_last'], 3)} | {fmt(row['entropy_drop'], 3)} |")
     return lines
 
 
 # -- figures ----------------------------------------------------------------------------
-def plot_learning_curves(records: list[RunRecord], group: str, path: Path,
-                         value: str = "returns", ylabel: str = "episodic return") -> bool:
-    panels = sorted({(r.algo, r.terrain) for r in records if r.group == group
-                     and getattr(r, value).size})
-    if not panels:
-        return False
-    figure, axes = plt.subplots(1, len(panels), figsize=(5 * len(panels), 3.6), squeeze=False)
-    for axis, (algo, terrain) in zip(axes[0], panels, strict=True):
-        runs = [r for r in records if (r.algo, r.terrain) == (algo, terrain)
-                and getattr(r, value).size]
-        for method in ordered({r.method for r in runs}):
-            curves = [getattr(r, value) for r in runs if r.method == method]
-            if value == "entropies" and all(np.isnan(c).all() for c in curves):
+def curve_on_samples(runs: list[RunRecord], attribute: str, scale: float = 1.0,
+                     points: int = 120) -> tuple[np.ndarray, np.ndarray] | None:
+    """Each run's smoothed per-episode ``attribute`` on a common samples-used grid, up to
+    the fewest samples any of the runs used (so every point averages every seed)."""
+    usable = [r for r in runs if r.samples_used.size and not np.isnan(getattr(r, attribute)).all()]
+    if not usable:
+        return None
+    start = max(float(r.samples_used[0]) for r in usable)
+    end = min(float(r.samples_used[-1]) for r in usable)
+    grid = np.linspace(start, max(end, start), points)
+    rows = []
+    for run in usable:
+        values = smoothed(scale * getattr(run, attribute))
+        valid = ~np.isnan(values)
+        rows.append(np.interp(grid, run.samples_used[valid], values[valid]))
+    return grid, np.stack(rows)
+
+
+def draw_curves(axis, runs: list[RunRecord], attribute: str, scale: float = 1.0,
+                by_samples: bool = True, legend: bool = False, methods: list[str] | None = None
+                ) -> bool:
+    """Mean over seeds per method with a 95 % bootstrap band; False when nothing drawn."""
+    drawn = False
+    for method in rank({r.method for r in runs} if methods is None else methods, METHOD_ORDER):
+        mine = [r for r in runs if r.method == method]
+        if by_samples:
+            curve = curve_on_samples(mine, attribute, scale)
+            if curve is None:
                 continue
-            mean, low, high = mean_curve_with_band(curves)
-            episodes = np.arange(1, len(mean) + 1)
-            color = METHOD_COLOR.get(method)
-            axis.plot(episodes, mean, color=color,
-                      label=f"{METHOD_LABEL.get(method, method)} (n={len(curves)})")
-            axis.fill_between(episodes, low, high, color=color, alpha=0.2)
-        axis.set_title(f"{algo} - {terrain}")
-        axis.set_xlabel("episode")
-        axis.set_ylabel(ylabel)
-        axis.grid(alpha=0.3)
-        axis.legend(fontsize=7)
+            x, matrix = curve
+        else:
+            mine = [r for r in mine if not np.isnan(getattr(r, attribute)).all()]
+            if not mine:
+                continue
+            length = min(getattr(r, attribute).size for r in mine)
+            matrix = np.stack([scale * getattr(r, attribute)[:length] for r in mine])
+            x = np.arange(1, length + 1)
+        mean, low, high = mean_with_band(matrix)
+        color = METHOD_COLOR.get(method)
+        axis.plot(x, mean, color=color, lw=1.5, label=f"{label(method)} (n={len(matrix)})")
+        axis.fill_between(x, low, high, color=color, alpha=0.15, lw=0)
+        drawn = True
+    axis.grid(alpha=0.3)
+    if legend and drawn:
+        axis.legend(fontsize=7, loc="best")
+    return drawn
+
+
+def plot_training(records: list[RunRecord], reward: str, path: Path) -> bool:
+    """Success rate and return over training, against samples used: one row per
+    algorithm, for each terrain a success-rate and a return panel."""
+    runs = [r for r in records if r.reward == reward and r.returns.size]
+    algos = rank({r.algo for r in runs}, ALGO_ORDER)
+    terrains = sorted({r.terrain for r in runs})
+    if not runs:
+        return False
+    columns = [(t, value) for t in terrains for value in ("successes", "returns")]
+    figure, axes = plt.subplots(len(algos), len(columns), squeeze=False,
+                                figsize=(3.6 * len(columns), 2.7 * len(algos) + 0.6))
+    for row, algo in enumerate(algos):
+        for column, (terrain, value) in enumerate(columns):
+            axis = axes[row, column]
+            mine = [r for r in runs if (r.algo, r.terrain) == (algo, terrain)]
+            drawn = draw_curves(axis, mine, value, 100.0 if value == "successes" else 1.0,
+                                legend=value == "successes")
+            what = "success rate %" if value == "successes" else "return"
+            axis.set_title(f"{algo}, {terrain}: {what}", fontsize=9)
+            if not drawn:
+                axis.text(0.5, 0.5, "no finished run yet", ha="center", va="center",
+                          transform=axis.transAxes, color="gray")
+            if row == len(algos) - 1:
+                axis.set_xlabel("training samples used")
+            axis.tick_params(labelsize=7)
+    figure.suptitle(f"Training on the Husky, {REWARD_LABEL[reward]}: trailing mean over "
+                    f"{SMOOTH_EPISODES} episodes, mean over seeds, 95 % bootstrap band",
+                    fontsize=10)
     figure.tight_layout()
-    figure.savefig(path, dpi=110)
+    figure.savefig(path, dpi=DPI)
     plt.close(figure)
     return True
 
 
-def plot_budget_saved(estimates: dict, path: Path) -> bool:
-    rows = [(key, row["budget_saved"]) for key, row in sorted(estimates.items())
-            if key[2] != "ego-graph" and not math.isnan(row["budget_saved"][0])]
+def plot_schedule(records: list[RunRecord], path: Path) -> bool:
+    """CCE's K_c per episode and every method's policy entropy, per algorithm and reward."""
+    runs = [r for r in records if r.group == "husky" and r.returns.size]
+    rows = sorted({(r.algo, r.reward) for r in runs if r.method == "cce"},
+                  key=lambda c: cell_order((c[0], "", "", c[1])))
     if not rows:
         return False
-    groups = sorted({(a, t) for (a, t, _), _ in rows})
-    figure, axes = plt.subplots(1, len(groups), figsize=(4.5 * len(groups), 3.4), squeeze=False)
-    for axis, (algo, terrain) in zip(axes[0], groups, strict=True):
-        cells = [(m, est) for (a, t, m), est in rows if (a, t) == (algo, terrain)]
-        cells.sort(key=lambda c: method_rank(c[0]))
-        x = np.arange(len(cells))
-        points = np.array([est[0] for _, est in cells])
-        errors = np.array([[est[0] - est[1] for _, est in cells],
-                           [est[2] - est[0] for _, est in cells]])
-        axis.bar(x, points, yerr=errors, capsize=4,
-                 color=[METHOD_COLOR.get(m, "tab:gray") for m, _ in cells])
-        by_success = [estimates[(algo, terrain, m)]["budget_saved_success"][0] for m, _ in cells]
-        if not all(math.isnan(v) for v in by_success):
-            axis.bar(x, np.nan_to_num(by_success), width=0.4, color="none", edgecolor="black",
-                     hatch="//", label="of which by successful episodes (IQM)")
-            axis.legend(fontsize=7, loc="upper left")
-        axis.set_xticks(x, [METHOD_LABEL.get(m, m) for m, _ in cells], rotation=20,
-                        ha="right", fontsize=8)
-        axis.set_ylabel("% of sample budget saved (IQM, 95 % CI)")
-        axis.set_title(f"{algo} - {terrain}")
-        axis.grid(alpha=0.3, axis="y")
+    terrains = sorted({r.terrain for r in runs})
+    columns = [(t, value) for t in terrains for value in ("trajectory_lengths", "entropies")]
+    figure, axes = plt.subplots(len(rows), len(columns), squeeze=False,
+                                figsize=(3.6 * len(columns), 2.5 * len(rows) + 0.6))
+    for i, (algo, reward) in enumerate(rows):
+        for j, (terrain, value) in enumerate(columns):
+            axis = axes[i, j]
+            mine = [r for r in runs if (r.algo, r.reward, r.terrain) == (algo, reward, terrain)]
+            methods = ["cce"] if value == "trajectory_lengths" else None
+            drawn = draw_curves(axis, mine, value, by_samples=False, methods=methods,
+                                legend=value == "entropies")
+            if drawn and value == "trajectory_lengths":
+                axis.axhline(300, color="gray", ls="--", lw=0.8, label="the paper's final K_c")
+                axis.axhline(400, color="black", ls=":", lw=0.8,
+                             label="T = 400 (above: one trajectory per episode)")
+                axis.legend(fontsize=6, loc="best")
+            what = "CCE's K_c" if value == "trajectory_lengths" else "policy entropy H"
+            axis.set_title(f"{algo} ({reward}), {terrain}: {what}", fontsize=8)
+            if not drawn:
+                axis.text(0.5, 0.5, "no finished run yet", ha="center", va="center",
+                          transform=axis.transAxes, color="gray")
+            if i == len(rows) - 1:
+                axis.set_xlabel("episode")
+            axis.tick_params(labelsize=7)
+    figure.suptitle("CCE's schedule: K_c rises as the entropy falls (mean over seeds, 95 % "
+                    "bootstrap band)", fontsize=10)
     figure.tight_layout()
-    figure.savefig(path, dpi=110)
+    figure.savefig(path, dpi=DPI)
+    plt.close(figure)
+    return True
+
+
+def plot_budget_saved(estimates: dict[CellKey, dict[str, Estimate]], path: Path) -> bool:
+    """Budget saved (IQM, 95 % CI) per method; hatched: the part saved by successes."""
+    keys = [k for k in estimates if k[3] is not None and "budget_saved" in estimates[k]
+            and not math.isnan(estimates[k]["budget_saved"][0])]
+    if not keys:
+        return False
+    panels = sorted({(k[0], k[3], k[1]) for k in keys},
+                    key=lambda p: cell_order((p[0], p[2], "", p[1])))
+    columns = min(4, len(panels))
+    rows = math.ceil(len(panels) / columns)
+    figure, axes = plt.subplots(rows, columns, squeeze=False,
+                                figsize=(3.4 * columns, 2.9 * rows))
+    for axis, (algo, reward, terrain) in zip(axes.flat, panels, strict=False):
+        methods = rank({k[2] for k in keys if (k[0], k[3], k[1]) == (algo, reward, terrain)},
+                       METHOD_ORDER)
+        cells = [estimates[(algo, terrain, m, reward)] for m in methods]
+        x = np.arange(len(methods))
+        points = np.array([c["budget_saved"][0] for c in cells])
+        errors = np.array([[c["budget_saved"][0] - c["budget_saved"][1] for c in cells],
+                           [c["budget_saved"][2] - c["budget_saved"][0] for c in cells]])
+        axis.bar(x, points, yerr=errors, capsize=3,
+                 color=[METHOD_COLOR.get(m, "tab:gray") for m in methods])
+        by_success = np.array([c["budget_saved_success"][0] for c in cells])
+        if not np.isnan(by_success).all():
+            axis.bar(x, np.nan_to_num(by_success), width=0.4, color="none", edgecolor="black",
+                     hatch="//", label="of which by successful episodes")
+            axis.legend(fontsize=6, loc="upper left")
+        top = np.nanmax([c["budget_saved"][2] for c in cells])
+        axis.set_ylim(0, 1.35 * top if top > 0 else 1.0)  # room for the legend
+        axis.set_xticks(x, [label(m) for m in methods], rotation=25, ha="right", fontsize=7)
+        axis.set_title(f"{algo} ({reward}), {terrain}", fontsize=8)
+        axis.set_ylabel("% of budget saved", fontsize=8)
+        axis.grid(alpha=0.3, axis="y")
+    for axis in list(axes.flat)[len(panels):]:
+        axis.set_visible(False)
+    figure.tight_layout()
+    figure.savefig(path, dpi=DPI)
+    plt.close(figure)
+    return True
+
+
+def plot_pointmaze(records: list[RunRecord], path: Path) -> bool:
+    runs = [r for r in records if r.group == "pointmaze" and r.returns.size]
+    if not runs:
+        return False
+    mazes = sorted({r.terrain for r in runs}, reverse=True)  # Medium, then Large
+    figure, axes = plt.subplots(1, len(mazes), squeeze=False, figsize=(4.5 * len(mazes), 3.3))
+    for axis, maze in zip(axes[0], mazes, strict=True):
+        draw_curves(axis, [r for r in runs if r.terrain == maze], "returns", legend=True)
+        axis.set_title(f"REINFORCE, {maze}", fontsize=9)
+        axis.set_xlabel("training samples used")
+        axis.set_ylabel(f"return (trailing mean, {SMOOTH_EPISODES} episodes)", fontsize=8)
+    figure.tight_layout()
+    figure.savefig(path, dpi=DPI)
     plt.close(figure)
     return True
 
 
 def plot_test_paths(records: list[RunRecord], terrain: str, path: Path) -> bool:
-    """Top-down paths of one test trial (same terrain, start and goal) for each method."""
+    """Top-down paths of test trial 0 (same terrain, start and goal) per method: REINFORCE
+    under the arrival reward where there is one, and the planner."""
     from cce_envs.plotting import plot_paths
     from cce_envs.terrain import flat_height_map, uneven_height_map
 
     candidates = [r for r in records if r.terrain == terrain and r.evaluation
                   and r.evaluation.get("episodes") and r.evaluation["episodes"][0].get("path")]
-    if not candidates:
+    learned = [r for r in candidates if r.algo != "ego-graph"]
+    if not learned:
         return False
-    seed = min(r.seed for r in candidates)
-    chosen: dict[str, RunRecord] = {}
-    for record in sorted(candidates, key=lambda r: (r.algo != "reinforce", r.algo)):
-        if record.seed == seed and record.method not in chosen:
-            chosen[record.method] = record
-    methods = ordered(set(chosen))
+    algo, reward = min({(r.algo, r.reward) for r in learned},
+                       key=lambda c: cell_order((c[0], "", "", c[1])))
+    chosen_runs = [r for r in candidates if r.algo == "ego-graph"
+                   or (r.algo, r.reward) == (algo, reward)]
+    seed = min(r.seed for r in chosen_runs if r.algo != "ego-graph")
+    chosen = {r.method: r for r in sorted(chosen_runs, key=lambda r: r.name) if r.seed == seed}
+    methods = rank(chosen, METHOD_ORDER)
     trial = chosen[methods[0]].evaluation["episodes"][0]
     terrain_seed = trial.get("terrain_seed")
     height_map = flat_height_map() if terrain_seed is None else uneven_height_map(terrain_seed)
-    figure = plt.figure(figsize=(6, 6))
+    figure = plt.figure(figsize=(5.5, 5.5))
     axis = figure.add_subplot()
     plot_paths(height_map, [chosen[m].evaluation["episodes"][0]["path"] for m in methods],
-               goals=[trial["goal"]], labels=[METHOD_LABEL.get(m, m) for m in methods], ax=axis)
-    # plot_paths draws three lines per path (path, start marker, end marker) in the default
-    # cycle: give each method its colour of the other figures, then rebuild the legend.
+               goals=[trial["goal"]], labels=[label(m) for m in methods], ax=axis)
+    # plot_paths draws three lines per path (path, start, end) in the default colour cycle:
+    # give each method its colour of the other figures, then rebuild the legend.
     lines = axis.get_lines()
     for index, method in enumerate(methods):
         for line in lines[3 * index: 3 * index + 3]:
             line.set_color(METHOD_COLOR.get(method, "black"))
     axis.legend(loc="best", fontsize="small")
-    axis.set_title(f"{terrain}: test trial 0 of seed {seed}"
-                   + (f" (terrain {terrain_seed})" if terrain_seed is not None else ""))
+    axis.set_title(f"{terrain}: test trial 0 of seed {seed}, {algo} ({reward})"
+                   + (f", terrain {terrain_seed}" if terrain_seed is not None else ""),
+                   fontsize=9)
     figure.colorbar(axis.images[0], ax=axis, shrink=0.7, label="height (m)")
     figure.tight_layout()
-    figure.savefig(path, dpi=110)
+    figure.savefig(path, dpi=DPI)
     plt.close(figure)
     return True
+
+
+def draw_figures(records: list[RunRecord], estimates: dict[CellKey, dict[str, Estimate]],
+                 figures: Path) -> dict[str, bool]:
+    """Every figure, into ``figures``; stale figures of this script are deleted."""
+    figures.mkdir(parents=True, exist_ok=True)
+    written = {
+        "training_arrival": plot_training(records, "arrival",
+                                          figures / FIGURES["training_arrival"]),
+        "training_paper": plot_training(records, "paper", figures / FIGURES["training_paper"]),
+        "budget": plot_budget_saved(estimates, figures / FIGURES["budget"]),
+        "schedule": plot_schedule(records, figures / FIGURES["schedule"]),
+        "pointmaze": plot_pointmaze(records, figures / FIGURES["pointmaze"]),
+    }
+    for terrain in ("HuskyEven", "HuskyUneven"):
+        written[f"paths_{terrain}"] = plot_test_paths(records, terrain,
+                                                      figures / FIGURES[f"paths_{terrain}"])
+    for key, name in FIGURES.items():
+        if not written.get(key):
+            (figures / name).unlink(missing_ok=True)
+    for name in OLD_FIGURES:
+        (figures / name).unlink(missing_ok=True)
+    return written
 
 
 # -- the page ---------------------------------------------------------------------------
@@ -433,30 +929,61 @@ DEVIATIONS = """\
 - **Simulator.** PyBullet with the Clearpath Husky URDF from `pybullet_data` on procedural
   heightfields (2 m hills plus steep 1.5-2 m rocks, relief capped at 4 m), not the authors'
   Unity world; absolute numbers are not comparable, the comparison between methods is what
-  is replicated. Ground friction 1.0 (Bullet's 0.5 lets the robot stall on rocks).
-- **Reward as written favours stopping short.** With the paper's reward, success ends the
-  episode while the half-way peak of `r_dist` plus `r_head` pays about 2 per step: scripted
-  policies score about 230 driving to the goal, 415 turning to face it, 790 driving half-way
-  and stopping (3 episodes each). We kept the reward exactly; this is the main reason learned
-  policies rarely reach the goal in our runs. The labelled variant `reward="arrival"`
-  (`cce/HuskyEvenArrival-v0`, `cce/HuskyUnevenArrival-v0`) adds, at success, the goal's
-  per-step reward for the steps left to T, so that arriving pays
-  (`python examples/scripted_returns.py`).
+  is replicated. Ground friction 1.0 (Bullet's 0.5 lets the robot stall on rocks); wheel
+  friction tuned so that `(v, omega)` is tracked (DESIGN.md).
+- **Reward: the grid's main cells use the arrival reward.** The paper's reward, as written,
+  pays more for parking at the half-way peak of `r_dist` facing the goal (~2 per step until
+  T) than for arriving, since success ends the episode: scripted policies score about 211
+  driving to the goal, 409 turning to face it and 778 driving half-way and stopping (even,
+  20 seeds, `python examples/scripted_returns.py`). `reward="arrival"`
+  (`cce/HuskyEvenArrival-v0`, `cce/HuskyUnevenArrival-v0`) keeps every per-step term and pays,
+  at the step that reaches the goal, the goal's per-step reward `r_max` for the steps left to
+  T (drive 1057, park 778): arriving, and arriving sooner, maximises the return. The
+  paper's reward stays as a REINFORCE control (5 seeds; the `paper` cells). See
+  `cce_envs.husky.HuskyNavigationEnv`.
 - **Budget saved, split.** Every early end saves budget, a flip-over as much as an arrival:
   the tables give the share saved by successful episodes and by the others (flip-over,
   leaving the region) separately; they add up to the total per run.
-- **Entropy sign.** The paper's eq. 4 writes the Gaussian entropy with a leading minus; we
-  use the differential entropy `0.5 log((2 pi e)^N det Sigma)` (positive for a wide policy),
-  so that K grows as the policy becomes confident, as the paper intends.
+- **Entropy sign and floor.** The paper's eq. 4 writes the Gaussian entropy with a leading
+  minus; we use the differential entropy `0.5 log((2 pi e)^N det Sigma)`, so that K grows as
+  the policy becomes confident, as the paper intends. REINFORCE and PPO measure it from 0
+  (eq. 5 exactly, `--entropy-floor 0`); K_c is clipped to >= 1.
+- **Policy head.** The network outputs a per-state mean and log-std (the paper's "mean and
+  covariance", l.175), the log-std bounded to [-5, 2] and starting at 0.4, where the clipped
+  Gaussian's entropy peaks, so H_c cannot rise above H_0 (the paper's remedy, l.192).
+- **Which entropy.** The entropy that drives K_c is that of the *clipped* Gaussian the env
+  actually receives (`clip(u, -1, 1)`: atoms at the bounds plus the density inside, closed
+  form), averaged over a reservoir of 256 states seen so far (probe states, measured by the
+  wrapper at every episode start). The paper does not say over which states; the authors'
+  code uses a grid over the state bounds or the last state. SAC reports the tanh-Gaussian
+  entropy (closed-form Gaussian part plus a sampled log-Jacobian), never below the entropy at
+  its log-std clamp.
 - **Heading observation.** The paper's `zeta_goal` is unsigned in [0, pi]; a memoryless
   policy cannot tell left from right with it, so we use the signed heading error in
   [-pi, pi].
-- **Estimator.** REINFORCE uses the paper's eq. 2 (immediate reward, EMA reward baseline,
-  `1/(K-1)`), chosen over reward-to-go by measurement on the Husky (README).
+- **REINFORCE estimator.** Discounted reward-to-go with a critic that bootstraps where K_c
+  cuts a trajectory or T truncates it, not the paper's eq. 2 (average-reward, immediate
+  reward only), which cannot credit a goal-only reward such as the arrival bonus, and at lr
+  1e-4 moved K_c by < 10 steps in 150 episodes where reward-to-go moved it by 40-100.
+- **No update on no signal.** While every reward a run has seen is one value (before the
+  first success of a sparse task), REINFORCE and PPO skip the policy step and SAC takes no
+  gradient step: every episode end is a boundary, and updates on signal-free trajectories
+  collapsed the entropy before the goal was found. Advantages are scaled by a running std of
+  the informative ones, never normalised per trajectory.
+- **PPO.** The rollout is exactly the trajectory between two boundaries ("PPO adaptively
+  changes the size of its buffer"); minibatches of 64, so the work per sample does not depend
+  on K; GAE bootstraps at cuts and truncations.
+- **SAC.** Standard SAC on the paper's network (white noise, the entropy bonus in the critic
+  targets, batch 256, lr 3e-4), with "adaptively change the size of the replay buffer"
+  implemented as a capacity of 10 x K_c transitions (resized when K_c changes); 5 seeds (its
+  runs cost ~40x a REINFORCE run), the paper 8-10.
+- **K_c has no upper clip.** eq. 5 exactly (k_min 1, no k_max): once the entropy has fallen
+  far enough K_c passes T = 400, and an episode is then a single trajectory (the paper
+  reports K_c ending at 300 in every run, below T).
 - **Max-entropy coefficient.** Not given in the paper; we use 0.01.
-- **SAC buffer.** "Adaptively change the size of the replay buffer" is implemented as a
-  capacity of `--buffer-trajectories` x K_c (resized when K_c changes); SAC is in the `full`
-  profile only.
+- **Ego-graph.** Our own implementation of the classical elevation-aware planner
+  (`cce_envs.ego_graph`: constant-`(v, omega)` arcs scored by elevation gradient, slope and
+  progress), with privileged access to the height map; not the authors' code.
 - **Test protocol.** 100 trials per run with goals exactly 10 m away; on uneven terrain every
   trial is on its own held-out terrain (seeds 10000-10999; training draws from 0-9999, one
   terrain per training run, a new start and goal every episode), and the trials of
@@ -465,148 +992,252 @@ DEVIATIONS = """\
 - **Metrics.** PL is the 3-D distance driven over successful trials; EC is the Euclidean norm
   of the chassis' height changes between consecutive 0.1 s control steps (m), averaged over
   all trials; a flip is a tilt beyond 75 deg.
-- **PointMaze episodes.** Not given in the paper; the profile runs 100 episodes on Medium and
-  30 on Large (T 2000 / 10000).
+- **Statistics.** The paper reports one mean per method (100 trials of one policy, it seems);
+  we train 10 seeds (SAC 5, the paper's reward 5) and report the IQM over seeds with 95 %
+  bootstrap CIs, and a verdict only where the CIs separate.
+- **PointMaze.** Episodes are not given in the paper; the grid runs 100 on Medium and 30 on
+  Large (T 2000 / 10000), REINFORCE with lr 0.01, a 256-256 policy and reward-to-go (the
+  reward is 1 at the goal only), CCE k0 100, alpha 50000 / 100000, 5 seeds.
 """
 
 
-def unfinished_runs(profile: str, results: Path, records: list[RunRecord]) -> list[str]:
-    """Runs that ``examples/reproduce.py --profile <profile>`` plans but that did not finish."""
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
-    import reproduce
-
-    if profile not in reproduce.PROFILES:
-        return []
-    finished = {record.name for record in records}
-    return sorted(run.name for run in reproduce.build_runs(profile, results)
-                  if run.name not in finished)
+def figure_block(written: dict[str, bool], key: str, relative: Path, caption: str) -> list[str]:
+    if not written.get(key):
+        return [f"*({caption}: no data yet.)*", ""]
+    return [f"![{caption}]({(relative / FIGURES[key]).as_posix()})", "", f"*{caption}*", ""]
 
 
-def write_page(profile: str, records: list[RunRecord], output: Path, figures: Path,
-               grid_log: Path, extra_deviations: str = "") -> Path:
-    table, estimates = navigation_table(records)
-    written = {}
-    written["learning_curves"] = plot_learning_curves(records, "husky",
-                                                      figures / "learning_curves.png")
-    written["budget_saved"] = plot_budget_saved(estimates, figures / "budget_saved.png")
-    written["trajectory_length"] = plot_learning_curves(
-        [r for r in records if r.method == "cce"], "husky", figures / "trajectory_length.png",
-        value="trajectory_lengths", ylabel="K_c (trajectory length)")
-    written["entropy"] = plot_learning_curves(
-        [r for r in records if r.method == "cce"], "husky", figures / "policy_entropy.png",
-        value="entropies", ylabel="policy entropy H_c")
-    terrains = sorted({r.terrain for r in records if r.group == "husky"})
-    for terrain in terrains:
-        written[f"paths_{terrain}"] = plot_test_paths(records, terrain,
-                                                      figures / f"paths_{terrain}.png")
-    written["pointmaze"] = plot_learning_curves(records, "pointmaze",
-                                                figures / "pointmaze_learning_curves.png")
-    invocations = json.loads(grid_log.read_text())["invocations"] if grid_log.exists() else []
-    wall = sum(i["wall_seconds"] for i in invocations)
-    seeds = sorted({r.seed for r in records})
-    machines = ", ".join(sorted({f"{i['workers']} workers on {i['cpus']} cores"
-                                 for i in invocations}))
-    stopped = sum(1 for i in invocations if not i.get("finished"))
-    if stopped:
-        machines += f"; {stopped} invocation(s) stopped before the end"
-    missing = unfinished_runs(profile, grid_log.parent.parent, records)
-    relative = Path("figures") if figures.parent == output else figures
+@dataclass
+class Report:
+    """Everything the page and the brief are made of."""
 
-    def figure_line(key: str, filename: str, caption: str) -> str:
-        return f"![{caption}]({relative / filename})\n\n*{caption}*\n" if written.get(key) \
-            else f"*({caption}: no data in this profile.)*\n"
+    profile: str
+    records: list[RunRecord]
+    failed: list[str]
+    plan: dict[CellKey, list[int]] | None
+    estimates: dict[CellKey, dict[str, Estimate]]
+    verdict_lines: list[str]
+    tally: dict[str, int]
 
-    pointmaze = [r for r in records if r.group == "pointmaze"]
-    pointmaze_lines = []
-    for terrain in sorted({r.terrain for r in pointmaze}):
-        for method in ordered({r.method for r in pointmaze if r.terrain == terrain}):
-            runs = [r for r in pointmaze if r.terrain == terrain and r.method == method]
-            final = iqm_with_ci([float(np.mean(r.returns[-10:])) for r in runs])
-            budget = budget_estimates(runs)
-            pointmaze_lines.append(
-                f"| {terrain} | {METHOD_LABEL.get(method, method)} | {len(runs)} | "
-                f"{len(runs[0].returns)} | {fmt(final, 3)} | "
-                f"{' | '.join(fmt(budget[key], 1) for _, key in BUDGET_PARTS)} |")
+
+def build_report(profile: str, results: Path) -> Report:
+    runs_dir = results / profile / "runs"
+    records, failed = load_runs(runs_dir) if runs_dir.is_dir() else ([], [])
+    plan = planned_seeds(profile, results)
+    estimates = cell_estimates(records)
+    lines, tally = verdict_section(estimates, records, plan)
+    return Report(profile, records, failed, plan, estimates, lines, tally)
+
+
+def brief(report: Report, figure_path: str, page_path: str) -> str:
+    """The "Results in brief" block (markdown, a handful of lines and the main figure)."""
+    done, total, per_algo = progress_summary(report.plan, report.records)
+    progress = ", ".join(f"{a} {d}/{p}" for a, (d, p) in
+                         sorted(per_algo.items(), key=lambda item: algo_rank(item[0])))
+    tally = report.tally
+    lines = [f"**Results in brief** (generated by `python examples/report.py --profile "
+             f"{report.profile} --brief`; details: [{page_path}]({page_path}))",
+             "",
+             f"- Grid `{report.profile}`: {done} of {total or '?'} runs done ({progress}); "
+             f"IQM over seeds [95 % bootstrap CI]."
+             + (f" {len(report.failed)} run(s) failed." if report.failed else ""),
+             f"- The paper's claims, one verdict per claim and algorithm: "
+             f"{tally['supported']} supported, {tally['contradicted']} contradicted, "
+             f"{tally['not resolved']} not resolved, {tally['no data yet']} with no data yet."]
+    est = report.estimates
+    for reward in ("arrival", "paper"):
+        parts = []
+        for key in sorted((k for k in est if k[2] == "cce" and k[3] == reward
+                           and "success_rate" in est[k]), key=cell_order):
+            algo, terrain = key[0], key[1]
+            baselines = {m: est[(algo, terrain, m, reward)]["success_rate"]
+                         for m in HUSKY_BASELINES
+                         if "success_rate" in est.get((algo, terrain, m, reward), {})}
+            best = max(baselines, key=lambda m: baselines[m][0]) if baselines else None
+            parts.append(f"{algo} {terrain.removeprefix('Husky').lower()} "
+                         f"{fmt(est[key]['success_rate'], 0)}"
+                         + (f" vs {label(best)} {fmt(baselines[best], 0)}" if best else ""))
+        if parts:
+            lines.append(f"- Test success rate %, {REWARD_LABEL[reward]}, CCE vs the best "
+                         "fixed-length baseline: " + "; ".join(parts) + ".")
+    planner = [f"{k[1].removeprefix('Husky').lower()} {fmt(est[k]['success_rate'], 0)}"
+               for k in sorted(est) if k[0] == "ego-graph" and "success_rate" in est[k]]
+    if planner:
+        lines.append("- Ego-graph planner, test success rate %: " + "; ".join(planner) + ".")
+    budget = [f"{k[0]} {k[1].removeprefix('Husky').lower()} ({k[3]}) "
+              f"{fmt(est[k]['budget_saved'], 0)} (by successes "
+              f"{fmt(est[k]['budget_saved_success'], 0)})"
+              for k in sorted(est, key=cell_order)
+              if k[2] == "cce" and k[3] is not None and "budget_saved" in est[k]]
+    if budget:
+        lines.append("- Budget saved by CCE %: " + "; ".join(budget) + ".")
+    schedule = [f"{k[0]} {k[1].removeprefix('Husky').lower()} ({k[3]}) "
+                f"{est[k]['k_first'][0]:.0f} -> {est[k]['k_last'][0]:.0f}"
+                for k in sorted(est, key=cell_order)
+                if k[2] == "cce" and k[3] is not None and "k_first" in est[k]]
+    if schedule:
+        lines.append("- CCE's K_c, first -> last episode (IQM): " + "; ".join(schedule) + ".")
+    maze = []
+    for key in sorted((k for k in est if k[1].startswith("PointMaze") and k[2] == "cce"
+                       and "final_return" in est[k]), key=cell_order):
+        baselines = {m: est[(key[0], key[1], m, None)]["final_return"]
+                     for m in POINTMAZE_BASELINES
+                     if "final_return" in est.get((key[0], key[1], m, None), {})}
+        best = max(baselines, key=lambda m: baselines[m][0]) if baselines else None
+        maze.append(f"{key[1].removeprefix('PointMaze')} {fmt(est[key]['final_return'], 2)}"
+                    + (f" vs {label(best)} {fmt(baselines[best], 2)}" if best else ""))
+    if maze:
+        lines.append(f"- PointMaze (REINFORCE), return of the last {LAST_EPISODES} training "
+                     "episodes, CCE vs the best baseline: " + "; ".join(maze) + ".")
+    if not report.records:
+        lines.append("- No run has finished yet: every verdict waits for data.")
+    lines += ["", f"![Training curves, arrival reward]({figure_path})"]
+    return "\n".join(lines)
+
+
+def write_page(report: Report, output: Path, grid_log: Path | None = None) -> Path:
+    """docs/results.md, docs/results.json and docs/figures/ from a :class:`Report`."""
+    output.mkdir(parents=True, exist_ok=True)
+    figures = output / "figures"
+    written = draw_figures(report.records, report.estimates, figures)
+    relative = Path("figures")
+    done = done_seeds(report.records)
+    profile = report.profile
+    invocations = (json.loads(grid_log.read_text())["invocations"]
+                   if grid_log is not None and grid_log.exists() else [])
+    wall = sum(i.get("wall_seconds", 0.0) for i in invocations)
+    done_runs, total, per_algo = progress_summary(report.plan, report.records)
+    progress = ", ".join(f"{a} {d} of {p}" for a, (d, p) in
+                         sorted(per_algo.items(), key=lambda item: algo_rank(item[0])))
+    figure_path = (relative / FIGURES[MAIN_FIGURE]).as_posix()
     page = [
         f"# Results: the `{profile}` profile",
         "",
-        "Generated by `python examples/report.py --profile " + profile + "` from the runs of "
-        "`python examples/reproduce.py --profile " + profile + "`; do not edit by hand.",
+        f"Generated by `python examples/report.py --profile {profile}` from the committed run "
+        f"folders of `python examples/reproduce.py --profile {profile}` "
+        f"(`results/{profile}/runs/`); do not edit by hand.",
         "",
-        f"- Runs: {len(records)}; seeds {seeds[0]}-{seeds[-1]} (training seed s, test "
-        "episodes drawn with seed 10000 + s, the same for every method)." if seeds else "",
-        f"- Grid wall time: {wall / 60:.1f} min over {len(invocations)} invocation(s) "
-        f"({machines})." if invocations else "- Grid wall time: not logged.",
-        (f"- Not finished ({len(missing)} of the profile's runs; rerun the grid to complete "
-         f"them, finished runs are skipped): {', '.join(missing)}." if missing else
-         "- Every run of the profile finished."),
-        "- Statistics: IQM over seeds [95 % stratified-bootstrap CI] (rliable, "
-        f"{BOOTSTRAP_REPS} replications). PL is over successful test episodes only.",
+        brief(report, figure_path, "results.md"),
+        "",
+        "## Grid progress",
+        "",
+        (f"- Runs done: {done_runs} of {total} planned ({progress})." if report.plan
+         is not None else f"- Runs done: {done_runs} (profile `{profile}` is not one of "
+         "reproduce.py's: planned runs unknown)."),
+        (f"- Grid wall time so far: {wall / 3600:.2f} h over {len(invocations)} invocation(s)."
+         if invocations else "- Grid wall time: not logged."),
+        (f"- Failed (see their `error.txt`; rerunning the grid retries them): "
+         f"{', '.join(report.failed)}." if report.failed else "- Failed runs: none."),
+        "- To continue (the seeds still missing per cell are listed at the end of this page):",
+        "",
+        "```bash",
+        *continue_commands(profile),
+        "```",
+        "",
+        "## Verdict per claim of the paper",
+        "",
+        f"Per claim, per algorithm and reward: **supported** (CCE's 95 % CI and the baseline's "
+        f"do not overlap, in the paper's direction), **contradicted** (they do not overlap the "
+        f"other way), **not resolved** (they overlap), **no data yet** (fewer than "
+        f"{MIN_SEEDS} finished seeds in a cell). A claim against several baselines is "
+        "supported only if it is supported against each, contradicted if contradicted against "
+        "any. The paper's numbers are REINFORCE's; its text says the same holds for PPO and "
+        "SAC.",
+        "",
+        *(report.verdict_lines or ["*(No claim has a cell in this profile.)*"]),
         "",
         "## Navigation on held-out terrain (paper Table I)",
         "",
-        table,
+        "IQM over seeds [95 % CI] of each run's 100 test trials. PL over successful trials only.",
         "",
-        "## Verdict per claim",
+        *navigation_table(report.estimates, done),
         "",
-        *claim_verdicts(estimates),
-        *pointmaze_verdicts(records),
+        *figure_block(written, "paths_HuskyEven", relative,
+                      "HuskyEven: test trial 0 of one seed, per method, over the height map"),
+        *figure_block(written, "paths_HuskyUneven", relative,
+                      "HuskyUneven: test trial 0 of one seed, per method, over the height map"),
+        "## Training (paper Figs. even/uneven training)",
         "",
-        "## Training",
+        *figure_block(written, "training_arrival", relative,
+                      "Training success rate and return against the samples used, arrival "
+                      f"reward (trailing mean over {SMOOTH_EPISODES} episodes; mean over seeds, "
+                      "95 % bootstrap band)"),
+        *figure_block(written, "training_paper", relative,
+                      "The same under the paper's reward (the control)"),
+        *training_table(report.estimates, done, pointmaze=False),
         "",
-        training_table(records, "husky"),
+        *figure_block(written, "budget", relative,
+                      "Share of the training sample budget saved (IQM, 95 % CI); hatched: the "
+                      "part saved by episodes that reached the goal"),
+        "## CCE's schedule: K_c and the policy entropy over training",
         "",
-        figure_line("learning_curves", "learning_curves.png",
-                    "Learning curves: episodic return, mean over seeds, 95 % bootstrap band"),
-        figure_line("budget_saved", "budget_saved.png",
-                    "Share of the training sample budget saved (IQM, 95 % CI)"),
-        figure_line("trajectory_length", "trajectory_length.png",
-                    "CCE trajectory length K_c over training"),
-        figure_line("entropy", "policy_entropy.png", "CCE policy entropy H_c over training"),
-        "## Test paths",
+        *figure_block(written, "schedule", relative,
+                      "CCE's K_c and every method's policy entropy per episode"),
+        *schedule_table(report.estimates, done),
         "",
-        *[figure_line(f"paths_{t}", f"paths_{t}.png",
-                      f"{t}: one test episode per method over the height map")
-          for t in terrains],
-        "## PointMaze (paper Fig. 5)",
+        "## PointMaze (paper Fig. PointMaze)",
+        "",
+        *training_table(report.estimates, done, pointmaze=True),
+        "",
+        *figure_block(written, "pointmaze", relative,
+                      "PointMaze training return against the samples used (REINFORCE)"),
+        "## Deviations from the paper",
+        "",
+        DEVIATIONS,
+        "## Runs done per cell",
+        "",
+        *progress_table(profile, report.plan, report.records),
         "",
     ]
-    if pointmaze_lines:
-        page += ["| maze | method | seeds | episodes | mean return of the last 10 episodes | "
-                 f"{BUDGET_HEADER} |", "|" + "---|" * 8, *pointmaze_lines, "",
-                 training_table(records, "pointmaze"), ""]
-    page += [figure_line("pointmaze", "pointmaze_learning_curves.png",
-                         "PointMaze learning curves (REINFORCE)"),
-             "## Deviations from the paper", "", DEVIATIONS + extra_deviations]
-    output.mkdir(parents=True, exist_ok=True)
     page_path = output / "results.md"
-    page_path.write_text("\n".join(page) + "\n")
-    (output / "results.json").write_text(json.dumps(
-        {" / ".join(key): {k: list(v) for k, v in row.items()} for key, row in estimates.items()},
-        indent=2))
+    page_path.write_text("\n".join(page))
+    (output / "results.json").write_text(json.dumps(results_json(report.estimates), indent=1)
+                                         + "\n")
     return page_path
 
 
+def results_json(estimates: dict[CellKey, dict[str, Estimate]]) -> dict[str, dict[str, list]]:
+    """``{"<algo> / <terrain> / <method>[ / <reward>]": {metric: [iqm, low, high, n]}}``;
+    SR, flip rate and budget shares in %, a value that does not exist as null."""
+    def clean(value: float) -> float | None:
+        return None if math.isnan(value) else round(value, 6)
+
+    return {cell_name(key): {metric: [clean(v) for v in estimate[:3]] + [int(estimate[3])]
+                             for metric, estimate in estimates[key].items()}
+            for key in sorted(estimates, key=cell_order)}
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--profile", default="quick")
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter,
+                                     epilog=__doc__.split("\n\n", 2)[2])
+    parser.add_argument("--profile", default="full",
+                        help="the reproduce.py profile to report (default: full)")
     parser.add_argument("--results", type=Path, default=ROOT / "results",
-                        help="where reproduce.py wrote its runs")
+                        help="where reproduce.py wrote its runs (results/<profile>/runs)")
     parser.add_argument("--output", type=Path, default=ROOT / "docs",
-                        help="folder for results.md (figures go to its figures/)")
+                        help="folder for results.md and results.json (figures go to its "
+                             "figures/)")
+    parser.add_argument("--brief", action="store_true",
+                        help="print the 'Results in brief' block for the README and exit "
+                             "(writes nothing)")
     args = parser.parse_args(argv)
     runs_dir = args.results / args.profile / "runs"
-    if not runs_dir.is_dir():
+    if not runs_dir.is_dir():  # a grid that has started has this folder, even if no run is done
         parser.error(f"no runs at {runs_dir}: run examples/reproduce.py --profile "
                      f"{args.profile} first")
-    records = load_runs(runs_dir)
-    if not records:
-        parser.error(f"no finished run under {runs_dir}")
-    figures = args.output / "figures"
-    figures.mkdir(parents=True, exist_ok=True)
-    page = write_page(args.profile, records, args.output, figures,
-                      grid_log=args.results / args.profile / "grid.json")
-    print(f"wrote {page} and figures in {figures} from {len(records)} runs")
+    report = build_report(args.profile, args.results)
+    if args.brief:
+        # Paths as the README (at the repository root) links them.
+        output = args.output.resolve()
+        base = output.relative_to(ROOT) if output.is_relative_to(ROOT) else output
+        print(brief(report, (base / "figures" / FIGURES[MAIN_FIGURE]).as_posix(),
+                    (base / "results.md").as_posix()))
+        return 0
+    page = write_page(report, args.output, grid_log=args.results / args.profile / "grid.json")
+    done, total, _ = progress_summary(report.plan, report.records)
+    print(f"wrote {page}, results.json and figures/ from {done} of {total or '?'} planned runs "
+          f"({len(report.records)} finished)")
     return 0
 
 

@@ -258,3 +258,40 @@ def test_clipped_entropy_limits_and_bad_inputs() -> None:
         clipped_gaussian_entropy(np.zeros(2), np.zeros(3))
     with pytest.raises(ValueError, match="mean must be finite"):
         clipped_gaussian_entropy(np.array([np.nan]), np.zeros(1))
+
+
+# -- REINFORCE's critic regresses on recent transitions ------------------------------------
+def test_value_buffer_keeps_the_most_recent_transitions() -> None:
+    module = algo("reinforce")
+    buffer = module.ValueBuffer(capacity=5, obs_dim=1)
+    for first in (0, 3, 6):  # three trajectories of 3: 0-2, 3-5, 6-8
+        values = np.arange(first, first + 3, dtype=np.float64)
+        buffer.add(torch.from_numpy(values).float()[:, None], values)
+    assert buffer.size == 5
+    assert sorted(buffer.returns.tolist()) == [4.0, 5.0, 6.0, 7.0, 8.0]
+    assert sorted(buffer.obs[:, 0].tolist()) == [4.0, 5.0, 6.0, 7.0, 8.0]
+    buffer.add(torch.arange(7.0)[:, None], np.arange(7.0))  # longer than the buffer
+    assert sorted(buffer.returns.tolist()) == [2.0, 3.0, 4.0, 5.0, 6.0]
+
+
+def test_value_buffer_fit_takes_as_many_steps_as_the_trajectory_alone() -> None:
+    module = algo("reinforce")
+    args = module.Args(value_epochs=3, minibatch_size=4)
+    critic = torch.nn.Linear(1, 1)
+    sizes: list[int] = []
+    original = critic.forward
+
+    def recording(inputs):  # type: ignore[no-untyped-def]
+        sizes.append(len(inputs))
+        return original(inputs)
+
+    critic.forward = recording  # type: ignore[method-assign]
+    optimizer = torch.optim.Adam(critic.parameters(), lr=1e-3)
+    buffer = module.ValueBuffer(capacity=100, obs_dim=1)
+    buffer.add(torch.zeros((90, 1)), np.zeros(90))
+    rng = np.random.default_rng(0)
+    module.fit_critic(critic, optimizer, torch.ones((6, 1)), np.ones(6), args, rng, buffer)
+    assert sizes == [4, 4] * 3  # ceil(6 / 4) full minibatches per epoch, from 96 transitions
+    sizes.clear()
+    module.fit_critic(critic, optimizer, torch.ones((6, 1)), np.ones(6), args, rng)
+    assert sizes == [4, 2] * 3  # without a buffer: the trajectory's 6 transitions

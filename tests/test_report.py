@@ -1,4 +1,9 @@
-"""report.py turns run folders into the results page, its table and every figure."""
+"""report.py turns committed run folders into the results page, results.json and figures.
+
+The fixture writes a small, partial `full` grid (real summary.json / eval.json shapes) with
+a clear CCE win (REINFORCE, even), a clear loss (REINFORCE, uneven), an overlap (PPO, even),
+no SAC run at all, two seeds of the paper-reward control and one failed run.
+"""
 
 from __future__ import annotations
 
@@ -14,170 +19,311 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "examples"))
 
 import report  # noqa: E402
+import reproduce  # noqa: E402
 
 from cce_envs.terrain import TEST_TERRAIN_SEEDS  # noqa: E402
 from cce_wrappers.checkpoint import SUMMARY_FORMAT  # noqa: E402
 
 HUSKY_METHODS = ["fixed-200", "fixed-300", "fixed-300-maxent", "cce"]
-SUCCESS = {"fixed-200": 0.2, "fixed-300": 0.3, "fixed-300-maxent": 0.25, "cce": 0.9,
-           "ego-graph": 0.5}
+POINTMAZE_METHODS = ["fixed-100", "fixed-280", "fixed-280-maxent", "cce"]
+EPISODES = 20
 
 
-def write_run(runs: Path, group: str, algo: str, env_id: str, method: str, seed: int,
-              episodes: int, rng: np.random.Generator, evaluation: bool) -> None:
+def write_run(runs: Path, algo: str, env_id: str, method: str, seed: int,
+              success: float | None, train_success: float) -> str:
+    """One finished run folder as reproduce.py leaves it; ``success``: test SR (None: no
+    eval.json), ``train_success``: share of training episodes that reach the goal."""
     name = f"{algo}__{env_id.split('/')[-1][:-3]}__{method}__s{seed}"
     folder = runs / name
     folder.mkdir(parents=True)
+    group = "pointmaze" if "PointMaze" in env_id else "husky"
     (folder / "run.json").write_text(json.dumps(
         {"name": name, "group": group, "algo": algo, "env_id": env_id, "method": method,
-         "seed": seed}))
+         "seed": seed, "folder": str(folder), "commands": [], "seconds": 1.0}))
     if algo != "ego-graph":
-        lengths = (np.linspace(180, 300, episodes) if method == "cce"
-                   else np.full(episodes, 300 if "300" in method else 200)).round()
-        entropy = np.linspace(2.8, 2.6, episodes) if method == "cce" else [None] * episodes
+        cce = method == "cce"
+        lengths = (np.linspace(180, 300, EPISODES) if cce
+                   else np.full(EPISODES, 300 if "300" in method else 200)).round()
+        entropy = np.linspace(2.8, 2.6, EPISODES) if cce else np.full(EPISODES, 2.8)
+        successes = (np.arange(EPISODES) % 10) < round(10 * train_success)
+        episode_length = np.where(successes, 100, 400)
+        saved_success = float(np.sum(400 - episode_length) / (400 * EPISODES))
         (folder / "summary.json").write_text(json.dumps({
-            "format": SUMMARY_FORMAT,
-            "budget_saved": 0.3 if method == "cce" else 0.05 + 0.01 * seed,
-            # CCE's runs save 25 % by arriving and 5 % by crashing; the others only crash.
-            "budget_saved_success": 0.25 if method == "cce" else 0.0,
-            "budget_saved_failure": 0.05 if method == "cce" else 0.05 + 0.01 * seed,
+            "format": SUMMARY_FORMAT, "algo": algo, "env_id": env_id, "seed": seed,
+            "budget_saved": saved_success + 0.01, "budget_saved_success": saved_success,
+            "budget_saved_failure": 0.01,
             "per_episode": {
-                "return": (np.cumsum(rng.normal(1.0, 0.5, episodes))).tolist(),
-                "length": [400] * episodes, "success": [False] * episodes,
+                "return": (100 * successes + seed).astype(float).tolist(),
+                "length": episode_length.tolist(), "success": successes.tolist(),
                 "trajectory_length": lengths.tolist(),
-                "policy_entropy": list(entropy) if method != "cce" else entropy.tolist(),
-                "samples_used": np.cumsum([400] * episodes).tolist()}}))
-    if evaluation:
+                # Before the first report the entropy is null.
+                "policy_entropy": [None, *entropy[1:].tolist()],
+                "samples_used": np.cumsum(episode_length).tolist()}}))
+    if success is not None:
         path = np.column_stack([np.linspace(0, 7, 30), np.linspace(0, 7, 30) ** 0.5,
                                 np.zeros(30)]).tolist()
-        success = SUCCESS[method] + rng.normal(0, 0.02)
         (folder / "eval.json").write_text(json.dumps({
-            "metrics": {"success_rate": success,
-                        # A run without a successful trial has no path length.
-                        "path_length": None if method == "fixed-200" and seed == 0
-                        else 12.0 + 10 * (1 - success),
-                        "elevation_cost": 0.5 + (1 - success), "flip_rate": 1 - success},
+            "env_id": env_id, "metrics": {
+                "episodes": 100, "success_rate": success,
+                # A run without a successful trial has no path length.
+                "path_length": None if success == 0 else 12.0 + 10 * (1 - success),
+                "elevation_cost": 0.5 + (1 - success), "flip_rate": 1 - success},
             "episodes": [{"path": path, "start": [0.0, 0.0, 0.0], "goal": [7.0, 7.0],
                           "terrain_seed": TEST_TERRAIN_SEEDS[0] if "Uneven" in env_id
                           else None}]}))
     (folder / "done").touch()
+    return name
+
+
+def write_grid(results: Path) -> int:
+    """The partial full grid of the module docstring; returns the number of finished runs."""
+    runs = results / "full" / "runs"
+    names = []
+    for seed in range(4):
+        for method in HUSKY_METHODS:
+            cce = method == "cce"
+            # Clear win: CCE 0.90 vs 0.20-0.30 at test, more training successes.
+            names.append(write_run(runs, "reinforce", "cce/HuskyEvenArrival-v0", method, seed,
+                                   (0.9 if cce else 0.2 + 0.05 * HUSKY_METHODS.index(method))
+                                   + 0.01 * seed, 0.8 if cce else 0.2))
+            # Clear loss: CCE 0.10 vs 0.60.
+            names.append(write_run(runs, "reinforce", "cce/HuskyUnevenArrival-v0", method,
+                                   seed, (0.1 if cce else 0.6) + 0.01 * seed, 0.1))
+        names.append(write_run(runs, "ego-graph", "cce/HuskyUnevenArrival-v0", "ego-graph",
+                               seed, 0.5 + 0.01 * seed, 0.0))
+    for seed, spread in enumerate((0.3, 0.5, 0.7)):
+        for method in HUSKY_METHODS:  # overlap: the same spread, CCE 0.05 higher
+            names.append(write_run(runs, "ppo", "cce/HuskyEvenArrival-v0", method, seed,
+                                   spread + (0.05 if method == "cce" else 0.0), 0.3))
+        for method in POINTMAZE_METHODS:
+            names.append(write_run(runs, "reinforce", "cce/PointMazeMedium-v0", method, seed,
+                                   None, 0.9 if method == "cce" else 0.1))
+    for seed in range(2):  # the paper-reward control: too few seeds for a verdict
+        names.append(write_run(runs, "reinforce", "cce/HuskyEven-v0", "cce", seed, 0.0, 0.0))
+    failed = runs / "sac__HuskyEvenArrival__cce__s0"
+    failed.mkdir()
+    (failed / "error.txt").write_text("exit code 1\n")
+    (runs / "ppo__HuskyEvenArrival__cce__s3").mkdir()  # running: no marker yet
+    (results / "full" / "grid.json").write_text(json.dumps({"invocations": [
+        {"wall_seconds": 1800.0, "workers": 2, "cpus": 2}]}))
+    return len(names)
 
 
 @pytest.fixture(scope="module")
-def synthetic_results(tmp_path_factory) -> Path:
-    root = tmp_path_factory.mktemp("results")
-    runs = root / "synthetic" / "runs"
-    rng = np.random.default_rng(0)
-    for env_id in ("cce/HuskyEven-v0", "cce/HuskyUneven-v0"):
-        for method in HUSKY_METHODS:
-            for seed in range(4):
-                write_run(runs, "husky", "reinforce", env_id, method, seed, 12, rng, True)
-    for seed in range(4):
-        write_run(runs, "husky", "ego-graph", "cce/HuskyUneven-v0", "ego-graph", seed, 0, rng,
-                  True)
-    for method in ("fixed-100", "cce"):
-        for seed in range(2):
-            write_run(runs, "pointmaze", "reinforce", "cce/PointMazeMedium-v0", method, seed,
-                      8, rng, False)
-    (root / "synthetic" / "grid.json").write_text(json.dumps({"invocations": [
-        {"wall_seconds": 120.0, "workers": 2, "cpus": 2}]}))
-    docs = root / "docs"
-    assert report.main(["--profile", "synthetic", "--results", str(root), "--output",
-                        str(docs)]) == 0
-    return docs
+def grid(tmp_path_factory) -> tuple[Path, Path, int]:
+    root = tmp_path_factory.mktemp("grid")
+    results, docs = root / "results", root / "docs"
+    finished = write_grid(results)
+    (docs / "figures").mkdir(parents=True)
+    (docs / "figures" / "learning_curves.png").write_bytes(b"stale")  # an old figure name
+    assert report.main(["--results", str(results), "--output", str(docs)]) == 0
+    return results, docs, finished
 
 
-def test_page_has_the_table_with_cis_and_the_papers_numbers(synthetic_results):
-    page = (synthetic_results / "results.md").read_text()
-    assert "| reinforce | HuskyUneven | CCE | 4 |" in page
-    assert "| - | HuskyUneven | Ego-graph (planner) | 4 |" in page
-    assert "72 / 16.28 / 1.985" in page  # the paper's CCE row, side by side
-    cce_row = next(line for line in page.splitlines()
-                   if line.startswith("| reinforce | HuskyEven | CCE"))
-    assert "[" in cce_row and "]" in cce_row  # IQM [95 % CI]
-    assert "Grid wall time: 2.0 min" in page
-    fixed_200 = next(line for line in page.splitlines()
-                     if line.startswith("| reinforce | HuskyEven | fixed 200"))
-    assert "| 4 |" in fixed_200 and "(n=3)" not in fixed_200  # PL from the 3 runs that have it
-    assert "| reinforce | HuskyEven | CCE | 4 | 12 |" in page  # the training table
-    assert "180 -> 300 |" in page  # CCE's K_c, first and last episode
+def page_of(grid) -> str:
+    return (grid[1] / "results.md").read_text()
 
 
-def test_budget_saved_is_split_into_successes_and_failures(synthetic_results):
-    page = (synthetic_results / "results.md").read_text().splitlines()
-    # The navigation table, both training tables and the PointMaze table carry the split.
-    assert sum("| budget saved % | by successes % | by failures % |" in line
-               for line in page) == 4
-    rows = [line for line in page if line.startswith("| reinforce | HuskyEven | CCE |")]
-    assert len(rows) == 2  # navigation and training table
-    for row in rows:
-        assert "| 30.0 [30.0, 30.0] | 25.0 [25.0, 25.0] | 5.0 [5.0, 5.0] |" in row
-    planner = next(line for line in page if "Ego-graph (planner)" in line)
-    assert "| - | - | - |" in planner  # the planner is not trained: no budget
+def verdict_line(page: str, claim: str, who: str) -> str:
+    """The verdict line of ``who`` (e.g. "reinforce, arrival reward") under ``claim``."""
+    lines = page.splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith(f"- **{claim}:"))
+    for line in lines[start + 1:]:
+        if not line.startswith("  - "):
+            break
+        if line.startswith(f"  - {who}:"):
+            return line
+    raise AssertionError(f"no line for {who} under {claim}")
 
 
-def test_verdicts_follow_the_intervals(synthetic_results):
-    page = (synthetic_results / "results.md").read_text()
-    assert "**reinforce, HuskyEven: higher success rate** vs the best trajectory-length " \
-           "baseline (fixed 300): holds" in page
-    assert "**reinforce, HuskyUneven: higher success rate** vs the Ego-graph planner: " \
-           "holds" in page
-    assert "HuskyEven: higher success rate** vs the Ego-graph" not in page
-    assert "**reinforce, HuskyUneven: lower elevation cost**" in page
-    assert "**reinforce, HuskyEven: lower elevation cost**" not in page  # flat: no EC claim
-    assert "**PointMazeMedium: CCE reaches a higher return (paper: yes)**" in page
+def test_page_sections_commands_and_deviations(grid):
+    page = page_of(grid)
+    assert page.startswith("# Results: the `full` profile")
+    for heading in ("## Grid progress", "## Verdict per claim of the paper",
+                    "## Navigation on held-out terrain (paper Table I)", "## Training",
+                    "## CCE's schedule", "## PointMaze", "## Deviations from the paper",
+                    "## Runs done per cell"):
+        assert heading in page
+    assert "python examples/reproduce.py --profile full   # finished runs are skipped" in page
+    assert "python examples/reproduce.py --profile full --backend ray" in page
+    assert "Grid wall time so far: 0.50 h" in page
+    for deviation in ("arrival reward", "reward-to-go", "clipped", "No update on no signal",
+                      "Standard SAC", "signed heading error"):
+        assert deviation in page
+    assert "| arrival | HuskyEven | reinforce | CCE | 4 | 92 [" in page  # Table I row
+    assert "84 / 11.62 / -" in page  # the paper's numbers side by side
+
+
+def test_missing_runs_are_listed_per_cell_against_the_plan(grid):
+    results, _, finished = grid
+    page = page_of(grid)
+    planned = len(reproduce.build_runs("full", results))
+    assert f"- Runs done: {finished} of {planned} planned" in page
+    for row in ("| reinforce | HuskyEven | arrival | CCE | 4 / 10 | s4-9 |",
+                "| ppo | HuskyEven | arrival | CCE | 3 / 10 | s3-9 |",
+                "| sac | HuskyUneven | arrival | fixed 200 | 0 / 5 | s0-4 |",
+                "| ego-graph | HuskyUneven | arrival | Ego-graph (planner) | 4 / 10 | s4-9 |",
+                "| ego-graph | HuskyEven | arrival | Ego-graph (planner) | 0 / 10 | s0-9 |",
+                "| reinforce | HuskyEven | paper | CCE | 2 / 5 | s2-4 |",
+                "| reinforce | PointMazeMedium | - | CCE | 3 / 5 | s3-4 |",
+                "| reinforce | PointMazeLarge | - | fixed 280 | 0 / 5 | s0-4 |"):
+        assert row in page
+    assert "Failed (see their `error.txt`" in page and "sac__HuskyEvenArrival__cce__s0" in page
+    assert "ppo__HuskyEvenArrival__cce__s3" not in page  # still running: neither done nor failed
+
+
+def test_results_json_keys_and_shape(grid):
+    data = json.loads((grid[1] / "results.json").read_text(),
+                      parse_constant=lambda c: pytest.fail(f"{c} is not JSON"))
+    assert set(data) >= {"reinforce / HuskyEven / cce / arrival",
+                         "reinforce / HuskyUneven / fixed-300-maxent / arrival",
+                         "ego-graph / HuskyUneven / ego-graph / arrival",
+                         "ppo / HuskyEven / fixed-200 / arrival",
+                         "reinforce / HuskyEven / cce / paper",
+                         "reinforce / PointMazeMedium / cce"}
+    assert not any(key.startswith("sac") for key in data)
+    for cell in data.values():
+        for estimate in cell.values():
+            assert len(estimate) == 4 and isinstance(estimate[3], int)
+            if estimate[0] is not None:
+                assert estimate[1] <= estimate[0] <= estimate[2]
+    cce = data["reinforce / HuskyEven / cce / arrival"]
+    assert cce["success_rate"][0] == pytest.approx(91.5) and cce["success_rate"][3] == 4
+    assert cce["k_first"][:2] == [180.0, 180.0] and cce["k_last"][0] == 300.0
+    assert cce["budget_saved_success"][0] == pytest.approx(60.0)  # in %
+    assert "success_rate" not in data["reinforce / PointMazeMedium / cce"]  # no test trials
+    assert "final_return" not in data["ego-graph / HuskyUneven / ego-graph / arrival"]
+
+
+def test_verdicts_for_a_win_a_loss_an_overlap_and_no_data(grid):
+    page = page_of(grid)
+    win = verdict_line(page, "T1-even", "reinforce, arrival reward")
+    assert "**supported**" in win and "CCE 92 [90, 93] vs fixed 200 22 [20, 23]: supported" in win
+    assert "**contradicted**" in verdict_line(page, "T1-uneven", "reinforce, arrival reward")
+    assert "**contradicted**" in verdict_line(page, "T2", "reinforce, arrival reward")
+    overlap = verdict_line(page, "T1-even", "ppo, arrival reward")
+    assert "**not resolved**: CCE 55 [35, 75] vs fixed 200 50 [30, 70]: not resolved; " \
+           "fixed 300 50 [30, 70]: not resolved" in overlap
+    assert verdict_line(page, "T1-even", "sac, arrival reward").startswith(
+        "  - sac, arrival reward: **no data yet** (seeds done/planned: CCE 0/5")
+    control = verdict_line(page, "T1-even", "reinforce, paper's reward")
+    assert "**no data yet**" in control and "CCE 2/5" in control
+    assert "**supported**" in verdict_line(page, "T3-even", "reinforce, arrival reward")
+    assert "**supported**" in verdict_line(page, "F1-even", "reinforce, arrival reward")
+    assert "**supported**" in verdict_line(page, "F2-even", "reinforce, arrival reward")
+    assert "**supported**" in verdict_line(page, "F3-even", "reinforce, arrival reward")
+    rise = verdict_line(page, "K1-even", "reinforce, arrival reward")
+    assert "**supported**" in rise and "(K_c 180 [180, 180] -> 300 [300, 300])" in rise
+    assert "**supported**" in verdict_line(page, "K2-even", "reinforce, arrival reward")
+    assert "**supported**" in verdict_line(page, "P1", "reinforce")
+    assert "**no data yet**" in verdict_line(page, "P2", "reinforce")
 
 
 def test_elevation_claim_needs_a_policy_that_reaches_goals():
-    zero = (0.0, 0.0, 0.0, 5)
-    estimates = {("reinforce", "HuskyUneven", "cce"): {
-        "success_rate": zero, "path_length": (math.nan,) * 3 + (0,),
-        "elevation_cost": (0.1, 0.1, 0.1, 5), "budget_saved": zero},
-        ("reinforce", "HuskyUneven", "fixed-300"): {
-        "success_rate": zero, "path_length": (math.nan,) * 3 + (0,),
-        "elevation_cost": (0.5, 0.4, 0.6, 5), "budget_saved": zero}}
-    lines = report.claim_verdicts(estimates)
-    assert any("lower elevation cost**: not meaningful" in line for line in lines)
-    assert not any("lower elevation cost** vs" in line for line in lines)
+    methods = ["cce", "fixed-200", "fixed-300", "fixed-300-maxent"]
+    records = [report.RunRecord(name=f"{m}{s}", group="husky", algo="reinforce",
+                                terrain="HuskyUneven", reward="arrival", method=m, seed=s)
+               for m in methods for s in range(3)]
+    estimates = {("reinforce", "HuskyUneven", m, "arrival"): {
+        "success_rate": (0.0, 0.0, 0.0, 3),
+        "elevation_cost": (0.1, 0.1, 0.1, 3) if m == "cce" else (0.5, 0.4, 0.6, 3)}
+        for m in methods}
+    claim = next(c for c in report.CLAIMS if c.ident == "T4")
+    [(word, line)] = report.claim_lines(claim, estimates, records, plan=None)
+    assert word == "not resolved" and "reached no goal" in line
+    estimates[("reinforce", "HuskyUneven", "cce", "arrival")]["success_rate"] = (0.5, 0.4,
+                                                                                 0.6, 3)
+    [(word, line)] = report.claim_lines(claim, estimates, records, plan=None)
+    # Ego-graph has neither runs nor a plan: that comparator has no data, so not resolved.
+    assert word == "not resolved" and "Ego-graph (planner): no data yet (0/? seeds)" in line
 
 
-def test_verdict_wording_for_ties_overlaps_and_separations():
+def test_verdict_wording():
     assert report.verdict((0.0, 0.0, 0.0, 5), (0.0, 0.0, 0.0, 5), True).startswith(
-        "not supported: CCE and the baseline have the same IQM")
+        "not resolved: the CIs overlap and the IQMs are equal")
     assert report.verdict((0.6, 0.5, 0.7, 5), (0.4, 0.3, 0.55, 5), True).startswith(
-        "not resolved: the CIs overlap; the IQM points favour CCE")
+        "not resolved: the CIs overlap; the IQMs favour CCE")
     assert report.verdict((10.0, 9.0, 11.0, 5), (14.0, 13.0, 15.0, 5), False).startswith(
-        "holds")
-    assert report.verdict((0.2, 0.1, 0.3, 5), (0.8, 0.7, 0.9, 5), True).startswith(
+        "supported")
+    assert report.verdict((10.0, 9.0, 11.0, 5), (14.0, 13.0, 15.0, 5), True).startswith(
         "contradicted")
+    assert report.comparable_verdict((0.5, 0.4, 0.6, 5), (0.45, 0.3, 0.5, 5)).startswith(
+        "supported")
+    assert report.comparable_verdict((0.9, 0.8, 1.0, 5), (0.2, 0.1, 0.3, 5)).startswith(
+        "contradicted: CCE is better")
+    assert report.sign_verdict((40.0, 10.0, 80.0, 5)).startswith("supported")
+    assert report.sign_verdict((-4.0, -8.0, -1.0, 5)).startswith("contradicted")
+    assert report.sign_verdict((1.0, -1.0, 3.0, 5)).startswith("not resolved")
 
 
-@pytest.mark.parametrize("figure", ["learning_curves.png", "budget_saved.png",
-                                    "trajectory_length.png", "policy_entropy.png",
-                                    "paths_HuskyEven.png", "paths_HuskyUneven.png",
-                                    "pointmaze_learning_curves.png"])
-def test_every_figure_is_drawn_and_linked(synthetic_results, figure):
-    path = synthetic_results / "figures" / figure
-    assert path.stat().st_size > 10_000
-    assert f"(figures/{figure})" in (synthetic_results / "results.md").read_text()
+@pytest.mark.parametrize("figure", sorted(report.FIGURES.values()))
+def test_every_figure_is_drawn_linked_and_small(grid, figure):
+    path = grid[1] / "figures" / figure
+    assert 10_000 < path.stat().st_size < 400_000
+    assert f"(figures/{figure})" in page_of(grid)
 
 
-def test_iqm_matches_rliable_on_known_scores():
+def test_stale_figures_are_removed(grid):
+    assert not (grid[1] / "figures" / "learning_curves.png").exists()
+
+
+def test_brief_block_is_short_and_links_the_main_figure(grid, capsys):
+    results, docs, finished = grid
+    argv = ["--results", str(results), "--output", str(docs), "--brief"]
+    assert report.main(argv) == 0
+    first = capsys.readouterr().out
+    assert report.main(argv) == 0
+    assert capsys.readouterr().out == first  # generated, and deterministic
+    lines = [line for line in first.splitlines() if line.strip()]
+    assert 5 <= len(lines) <= 11
+    assert lines[0].startswith("**Results in brief**")
+    assert lines[-1] == (f"![Training curves, arrival reward]({docs}/figures/"
+                         "training_arrival.png)")
+    assert f"{finished} of" in first and "sac 0/" in first
+    assert "reinforce even 92 [90, 93] vs fixed 300 + max entropy 32 [30, 33]" in first
+    assert first.strip() in page_of(grid).replace("](figures/", f"]({docs}/figures/") \
+        .replace("(results.md)", f"({docs}/results.md)").replace("[results.md]",
+                                                                 f"[{docs}/results.md]")
+
+
+def test_another_profile_still_reports(tmp_path):
+    runs = tmp_path / "quick" / "runs"
+    write_run(runs, "reinforce", "cce/HuskyEven-v0", "cce", 0, 0.5, 0.5)
+    assert report.main(["--profile", "quick", "--results", str(tmp_path), "--output",
+                        str(tmp_path / "docs")]) == 0
+    data = json.loads((tmp_path / "docs" / "results.json").read_text())
+    assert list(data) == ["reinforce / HuskyEven / cce / paper"]
+    page = (tmp_path / "docs" / "results.md").read_text()
+    assert "| reinforce | HuskyEven | paper | CCE | 1 / 5 | s1-4 |" in page
+
+
+def test_statistics():
     point, low, high, n = report.iqm_with_ci([0.0, 1.0, 2.0, 3.0, 100.0, 4.0, 5.0, 6.0])
-    assert n == 8
-    assert point == pytest.approx(3.5)  # the middle half: 2, 3, 4, 5
-    assert low <= point <= high
+    assert (n, point) == (8, pytest.approx(3.5))  # the middle half: 2, 3, 4, 5
+    assert low <= point <= high < 100
+    assert report.iqm_with_ci([math.nan, None, 2.0]) == (2.0, 2.0, 2.0, 1)
+    assert report.iqm_with_ci([]) == report.NO_ESTIMATE
+    np.testing.assert_allclose(report.smoothed(np.array([0.0, 2.0, 4.0, math.nan]), 2),
+                               [0.0, 1.0, 3.0, 4.0])
+    assert report.seed_ranges([0, 1, 2, 5, 7, 8]) == "s0-2, s5, s7-8"
+
+
+def test_curves_average_every_seed_up_to_the_fewest_samples():
+    def run(seed: int, samples: list[float]) -> report.RunRecord:
+        record = report.RunRecord(name=str(seed), group="husky", algo="ppo",
+                                  terrain="HuskyEven", reward="arrival", method="cce",
+                                  seed=seed)
+        record.returns = np.full(len(samples), float(seed))
+        record.samples_used = np.asarray(samples)
+        return record
+
+    grid, matrix = report.curve_on_samples([run(0, [100, 200, 300]), run(1, [50, 150])],
+                                           "returns", points=5)
+    assert grid[0] == 100 and grid[-1] == 150 and matrix.shape == (2, 5)
+    np.testing.assert_allclose(matrix, [[0.0] * 5, [1.0] * 5])
 
 
 def test_missing_results_is_a_clear_error(tmp_path, capsys):
     with pytest.raises(SystemExit):
         report.main(["--profile", "nothing", "--results", str(tmp_path)])
     assert "run examples/reproduce.py --profile nothing first" in capsys.readouterr().err
-
-
-def test_runs_the_profile_plans_but_that_did_not_finish_are_listed(tmp_path):
-    finished = [report.RunRecord(name="reinforce__HuskyEven__cce__s0", group="husky",
-                                 algo="reinforce", terrain="HuskyEven", method="cce", seed=0)]
-    assert report.unfinished_runs("micro", tmp_path, finished) == [
-        "reinforce__HuskyEven__fixed-300__s0"]
-    assert report.unfinished_runs("synthetic", tmp_path, finished) == []  # no such profile
