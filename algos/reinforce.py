@@ -174,10 +174,17 @@ class Args:
     per trajectory lags, and its bias becomes the policy's)"""
     minibatch_size: int = 64
     """reward-to-go: transitions per minibatch of the critic regression"""
-    value_buffer: int = 0
+    policy_minibatch_size: int = 0
+    """the policy update at a boundary is one pass over the trajectory in minibatches of
+    this many samples (each sample used once; steps per sample independent of K); 0: one
+    step on the whole trajectory"""
+    value_learning_rate: float | None = None
+    """reward-to-go: the critic's Adam step size; default: --learning-rate"""
+    value_buffer: int = 2048
     """reward-to-go: the critic regresses on the last this-many transitions and their
     returns (the same number of steps per trajectory, drawn from the buffer), not only on
-    the trajectory just finished; 0: the trajectory only"""
+    the trajectory just finished, which it would overfit (V then predicts the last
+    trajectory, and the next one's advantages inherit the error); 0: the trajectory only"""
     baseline_ema: float = 0.1
     """average-reward: rate of the exponential moving average reward baseline"""
     ent_coef: float = 0.0
@@ -218,6 +225,8 @@ def check_args(args: Args) -> None:
     errors = []
     if not args.learning_rate > 0:
         errors.append(f"--learning-rate must be > 0, got {args.learning_rate}")
+    if args.value_learning_rate is not None and not args.value_learning_rate > 0:
+        errors.append(f"--value-learning-rate must be > 0, got {args.value_learning_rate}")
     if args.k0 < 1:
         errors.append(f"--k0 must be >= 1, got {args.k0}")
     if args.k0 > args.alpha:
@@ -227,6 +236,8 @@ def check_args(args: Args) -> None:
                  "summary_window", "minibatch_size"):
         if getattr(args, flag) < 1:
             errors.append(f"--{flag.replace('_', '-')} must be >= 1, got {getattr(args, flag)}")
+    if args.policy_minibatch_size < 0:
+        errors.append(f"--policy-minibatch-size must be >= 0, got {args.policy_minibatch_size}")
     if args.value_buffer < 0:
         errors.append(f"--value-buffer must be >= 0, got {args.value_buffer}")
     if args.value_epochs < 0:
@@ -393,15 +404,15 @@ def discounted_returns(rewards: np.ndarray, bootstrap: float, gamma: float) -> n
     return returns
 
 
-def reinforce_loss(
-    agent: Agent, obs: torch.Tensor, next_obs: torch.Tensor, actions: torch.Tensor,
-    rewards: np.ndarray, terminated: bool, args: Args, state: dict[str, Any],
-) -> tuple[torch.Tensor, dict[str, float], np.ndarray | None]:
-    """The policy loss of one trajectory, its parts for logging, and (reward-to-go) the
-    critic's regression targets. ``state`` carries what the estimator keeps between
-    trajectories (reward baseline, advantage statistics, whether any signal was seen)."""
+def sample_weights(
+    agent: Agent, obs: torch.Tensor, next_obs: torch.Tensor, rewards: np.ndarray,
+    terminated: bool, args: Args, state: dict[str, Any],
+) -> tuple[np.ndarray, dict[str, float], np.ndarray | None]:
+    """Per-sample weights ``w`` of one trajectory's policy loss ``-sum_t w_t log pi(a_t|s_t)``,
+    the estimator's numbers for logging, and (reward-to-go) the critic's regression targets.
+    ``state`` carries what the estimator keeps between trajectories (reward baseline,
+    advantage statistics, whether any signal was seen)."""
     n = len(rewards)
-    log_prob, log_std = agent.log_prob(obs, actions)
     # No update on no signal: while all rewards seen so far are one value, advantages are
     # noise (see the module docstring); the policy term is skipped.
     if state["first_reward"] is None:
@@ -413,7 +424,6 @@ def reinforce_loss(
     if args.estimator == "average-reward":  # paper eq. 2 with an EMA reward baseline
         weights = (rewards - state["reward_baseline"]) / max(n - 1, 1)
         state["reward_baseline"] += args.baseline_ema * (rewards.mean() - state["reward_baseline"])
-        policy_loss = -(torch.from_numpy(weights).float() * log_prob).sum()
         stats["reward_baseline"] = state["reward_baseline"]
     else:  # discounted reward-to-go, bootstrapped at cuts and time limits
         with torch.no_grad():
@@ -427,11 +437,17 @@ def reinforce_loss(
             advantages = advantages / (np.sqrt(state["advantages"].var) + 1e-8)
         elif args.norm_adv == "trajectory" and n > 1:
             advantages = (advantages - advantages.mean()) / (advantages.std() + 1e-8)
-        policy_loss = -(torch.from_numpy(advantages).float() * log_prob).mean()
-    stats["policy_loss"] = policy_loss.item()
-    # Gaussian entropy of the unclipped policy: the bonus of the max-entropy baseline.
+        weights = advantages / n
+    return policy_weight * weights, stats, returns
+
+
+def policy_loss(agent: Agent, obs: torch.Tensor, actions: torch.Tensor, weights: np.ndarray,
+                args: Args) -> torch.Tensor:
+    """``-sum_t w_t log pi(a_t|s_t)`` minus the entropy bonus (the max-entropy baseline's:
+    the Gaussian entropy of the unclipped policy, mean over the states)."""
+    log_prob, log_std = agent.log_prob(obs, actions)
     entropy = (log_std + 0.5 * np.log(2 * np.pi * np.e)).sum(-1).mean()
-    return policy_weight * policy_loss - args.ent_coef * entropy, stats, returns
+    return -(torch.from_numpy(weights).float() * log_prob).sum() - args.ent_coef * entropy
 
 
 class ValueBuffer:
@@ -504,7 +520,7 @@ def main(args: Args) -> dict[str, Any]:
     # Two optimisers: critic-only steps must not move the actor through Adam's momentum.
     optimizer = torch.optim.Adam(actor_parameters, lr=args.learning_rate)
     critic_optimizer = None if critic is None else \
-        torch.optim.Adam(critic.parameters(), lr=args.learning_rate)
+        torch.optim.Adam(critic.parameters(), lr=args.value_learning_rate or args.learning_rate)
     value_buffer = ValueBuffer(args.value_buffer, obs_dim) \
         if critic is not None and args.value_buffer > 0 else None
     # CCE: the wrapper measures the policy's entropy over a reservoir of the states seen, at
@@ -545,16 +561,25 @@ def main(args: Args) -> dict[str, Any]:
             # CCE: one update at every flagged step, from the n transitions since the last.
             if info["trajectory_boundary"]:
                 obs_buf[n] = obs  # s_next: bootstrapped unless the episode terminated
-                b_obs = torch.from_numpy(obs_buf[:n])
-                loss, stats, returns = reinforce_loss(
-                    agent, b_obs, torch.from_numpy(obs_buf[n:n + 1]),
-                    torch.from_numpy(act_buf[:n]), rew_buf[:n], bool(terminated), args,
-                    estimator_state)
-                optimizer.zero_grad()
-                loss.backward()
-                if args.max_grad_norm > 0:
-                    nn.utils.clip_grad_norm_(actor_parameters, args.max_grad_norm)
-                optimizer.step()
+                b_obs, b_actions = torch.from_numpy(obs_buf[:n]), torch.from_numpy(act_buf[:n])
+                weights, stats, returns = sample_weights(
+                    agent, b_obs, torch.from_numpy(obs_buf[n:n + 1]), rew_buf[:n],
+                    bool(terminated), args, estimator_state)
+                # One pass over the trajectory in minibatches of --policy-minibatch-size:
+                # every sample's gradient is applied once, and the number of policy steps per
+                # sample does not depend on K (Adam's step size does not scale with n).
+                order = shuffle.permutation(n) if args.policy_minibatch_size else np.arange(n)
+                size = args.policy_minibatch_size or n
+                for first in range(0, n, size):
+                    mb = order[first:first + size]
+                    loss = policy_loss(agent, b_obs[mb], b_actions[mb], weights[mb] * n / len(mb),
+                                       args)
+                    optimizer.zero_grad()
+                    loss.backward()
+                    if args.max_grad_norm > 0:
+                        nn.utils.clip_grad_norm_(actor_parameters, args.max_grad_norm)
+                    optimizer.step()
+                stats["policy_loss"] = loss.item()
                 if critic is not None and critic_optimizer is not None and returns is not None:
                     stats["value_loss"] = fit_critic(critic, critic_optimizer, b_obs, returns,
                                                      args, shuffle, value_buffer)

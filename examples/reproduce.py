@@ -266,8 +266,9 @@ def run_ray(pending: list[Run], address: str | None, workers: int,
         ray.shutdown()
 
 
-def select(runs: Iterable[Run], only: str | None) -> list[Run]:
-    return [run for run in runs if only is None or only in run.name]
+def select(runs: Iterable[Run], only: str | None, algos: list[str] | None = None) -> list[Run]:
+    return [run for run in runs if (only is None or only in run.name)
+            and (algos is None or run.algo in algos)]
 
 
 def run_samples(run: Run) -> int:
@@ -316,6 +317,9 @@ def main(argv: list[str] | None = None) -> int:
                         help="an existing Ray cluster ('auto'); default: start a local one")
     parser.add_argument("--only", default=None,
                         help="run only the cells whose name contains this text")
+    parser.add_argument("--algos", nargs="+", default=None,
+                        choices=["reinforce", "ppo", "sac", "ego-graph"],
+                        help="run only these algorithms' cells (default: all the profile's)")
     parser.add_argument("--list", action="store_true", help="print the runs and exit")
     parser.add_argument("--dry-run", action="store_true",
                         help="print the runs still to do and their projected cost per "
@@ -326,7 +330,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.workers < 1:
         parser.error(f"--workers must be >= 1, got {args.workers}")
 
-    runs = select(build_runs(args.profile, args.results_dir), args.only)
+    runs = select(build_runs(args.profile, args.results_dir), args.only, args.algos)
     if args.list:
         for run in runs:
             print(run.name)

@@ -125,8 +125,27 @@ def test_dry_run_projects_the_cost_per_algorithm(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "profile full: 300 runs to do" in out
     sac = next(line for line in out.splitlines() if line.strip().startswith("sac"))
-    # 80 SAC runs x 150 episodes x 400 steps at the measured rate.
-    hours = 80 * 150 * 400 / reproduce.HUSKY_SAMPLES_PER_SECOND["sac"] / 3600
-    assert "4,800,000 samples" in sac and f"~{hours:7.1f} core-hours" in sac
+    # 40 SAC runs (2 terrains x 4 methods x 5 seeds) x 150 episodes x 400 steps at the
+    # measured rate.
+    hours = 40 * 150 * 400 / reproduce.HUSKY_SAMPLES_PER_SECOND["sac"] / 3600
+    assert "2,400,000 samples" in sac and f"~{hours:7.1f} core-hours" in sac
     assert "on 4 workers" in out
     assert not (tmp_path / "full").exists()  # a dry run writes nothing
+
+
+def test_full_profile_is_the_replication_grid():
+    """Arrival reward for every algorithm (10 seeds, SAC 5), REINFORCE under the paper's
+    reward as the control (5 seeds), each with the paper's four trajectory methods."""
+    runs = [run for run in reproduce.build_runs("full") if run.group == "husky"
+            and run.algo != "ego-graph"]
+    cells: dict[tuple[str, str], set[int]] = {}
+    for run in runs:
+        cells.setdefault((run.algo, run.env_id), set()).add(run.seed)
+        assert run.method in reproduce.HUSKY_METHODS
+    assert cells == {
+        **{(algo, env): set(range(10)) for algo in ("reinforce", "ppo")
+           for env in reproduce.ARRIVAL_ENVS},
+        **{("sac", env): set(range(5)) for env in reproduce.ARRIVAL_ENVS},
+        **{("reinforce", env): set(range(5)) for env in reproduce.PAPER_REWARD_ENVS},
+    }
+    assert len(runs) == 4 * (2 * 10 * 2 + 5 * 2 + 5 * 2)
