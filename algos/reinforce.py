@@ -36,10 +36,13 @@ Estimators (``--estimator``):
 - ``reward-to-go`` (default): ``-mean_t A_t log pi(a_t|s_t)``, ``A_t = G_t - V(s_t)``, with
   ``G_t`` the discounted reward-to-go inside the trajectory, bootstrapped from
   ``V(s_next)`` where the trajectory was cut at K_c or the episode truncated at T (0 only
-  where it terminated), and ``V`` a critic fitted to the returns for ``--value-epochs``
-  epochs after the trajectory's single policy step (with its own optimiser, so that its
-  steps cannot move the actor through Adam's momentum). Needed for goal-only rewards: every
-  action before the goal gets credit for it.
+  where it terminated), and ``V`` a critic fitted after the trajectory's single policy step
+  (with its own optimiser, so that its steps cannot move the actor through Adam's momentum):
+  ``--value-epochs`` x ceil(n / 64) minibatch steps drawn from the last ``--value-buffer``
+  (2048) transitions and their returns. Fitted to the last trajectory alone, V overfits it
+  and the next trajectory's advantages inherit that error; the buffer took REINFORCE on the
+  Husky (arrival reward, seeds 1-2) from 0.70 / 0.20 to 0.94 / 0.94 success over the last
+  50 episodes. Needed for goal-only rewards: every action before the goal gets credit for it.
 - ``average-reward``: the paper's eq. 2, ``-1/(K-1) sum_k (r_k - b) log pi(a_k|s_k)``, with
   ``b`` an exponential moving average of the per-step reward (``--baseline-ema``). It credits
   an action only with its own immediate reward, so it cannot learn a goal-only reward; on the

@@ -3,7 +3,8 @@
     python examples/reproduce.py --profile quick            # REINFORCE, both terrains, 5 seeds
     python examples/reproduce.py --profile full             # REINFORCE/PPO/SAC, 10 seeds
     python examples/reproduce.py --profile quick --backend ray [--ray-address auto]
-    python examples/report.py --profile quick               # tables, figures, docs/results.md
+    python examples/report.py                               # full: docs/results.md, figures
+    python examples/report.py --profile quick               # docs/quick/results.md
 
 Every run trains with one of the single-file scripts in ``algos/`` at the paper's budget
 (150 episodes x 400 steps on the Husky) and is then evaluated on held-out terrain by

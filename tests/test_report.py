@@ -327,3 +327,15 @@ def test_missing_results_is_a_clear_error(tmp_path, capsys):
     with pytest.raises(SystemExit):
         report.main(["--profile", "nothing", "--results", str(tmp_path)])
     assert "run examples/reproduce.py --profile nothing first" in capsys.readouterr().err
+
+
+def test_readme_brief_is_replaced_between_its_markers(tmp_path: Path) -> None:
+    readme = tmp_path / "README.md"
+    readme.write_text(f"intro\n{report.README_BRIEF_START}\nold brief\n"
+                      f"{report.README_BRIEF_END}\noutro\n")
+    report.replace_readme_brief(readme, "new brief\n")
+    assert readme.read_text() == (f"intro\n{report.README_BRIEF_START}\nnew brief\n"
+                                  f"{report.README_BRIEF_END}\noutro\n")
+    readme.write_text("no markers\n")
+    with pytest.raises(SystemExit, match="needs the lines"):
+        report.replace_readme_brief(readme, "x")
