@@ -41,7 +41,7 @@ Estimators (``--estimator``):
   ``--value-epochs`` x ceil(n / 64) minibatch steps drawn from the last ``--value-buffer``
   (2048) transitions and their returns. Fitted to the last trajectory alone, V overfits it
   and the next trajectory's advantages inherit that error; the buffer took REINFORCE on the
-  Husky (arrival reward, seeds 1-2) from 0.70 / 0.20 to 0.94 / 0.94 success over the last
+  Husky (arrival reward, seeds 1-2) from 0.70 / 0.08 to 0.94 / 0.94 success over the last
   50 episodes. Needed for goal-only rewards: every action before the goal gets credit for it.
 - ``average-reward``: the paper's eq. 2, ``-1/(K-1) sum_k (r_k - b) log pi(a_k|s_k)``, with
   ``b`` an exponential moving average of the per-step reward (``--baseline-ema``). It credits

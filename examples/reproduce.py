@@ -272,6 +272,13 @@ def select(runs: Iterable[Run], only: str | None, algos: list[str] | None = None
             and (algos is None or run.algo in algos)]
 
 
+def pending_runs(runs: Iterable[Run]) -> list[Run]:
+    """The runs not yet done, seed-major: a grid stopped part-way leaves every cell with the
+    same seeds done (the build order within a seed)."""
+    return sorted((run for run in runs if not (run.folder / "done").exists()),
+                  key=lambda run: run.seed)
+
+
 def run_samples(run: Run) -> int:
     """The training samples a run can take at most: its ``--total-episodes`` x T."""
     if run.algo == "ego-graph":
@@ -336,9 +343,7 @@ def main(argv: list[str] | None = None) -> int:
         for run in runs:
             print(run.name)
         return 0
-    # Seed-major order: a grid stopped part-way leaves every cell with the same seeds done.
-    pending = sorted((run for run in runs if not (run.folder / "done").exists()),
-                     key=lambda run: run.seed)
+    pending = pending_runs(runs)
     if args.dry_run:
         print_projection(args.profile, pending, args.workers)
         return 0

@@ -149,3 +149,22 @@ def test_full_profile_is_the_replication_grid():
         **{("reinforce", env): set(range(5)) for env in reproduce.PAPER_REWARD_ENVS},
     }
     assert len(runs) == 4 * (2 * 10 * 2 + 5 * 2 + 5 * 2)
+
+
+def test_algos_and_only_select_cells_and_pending_runs_go_seed_major(tmp_path, capsys):
+    assert reproduce.main(["--profile", "full", "--algos", "ppo", "ego-graph", "--only",
+                           "Husky", "--list", "--results-dir", str(tmp_path)]) == 0
+    names = capsys.readouterr().out.split()
+    assert names and all(name.startswith(("ppo__Husky", "ego-graph__Husky")) for name in names)
+    assert len(names) == 80 + 20
+    with pytest.raises(SystemExit):
+        reproduce.main(["--profile", "full", "--algos", "dqn"])
+    runs = reproduce.build_runs("full", tmp_path)
+    (runs[0].folder).mkdir(parents=True)
+    (runs[0].folder / "done").touch()
+    pending = reproduce.pending_runs(runs)
+    assert runs[0] not in pending and len(pending) == len(runs) - 1
+    seeds = [run.seed for run in pending]
+    assert seeds == sorted(seeds)
+    assert {run.algo for run in pending if run.seed == 0} == {"reinforce", "ppo", "sac",
+                                                              "ego-graph"}
