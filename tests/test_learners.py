@@ -295,3 +295,24 @@ def test_value_buffer_fit_takes_as_many_steps_as_the_trajectory_alone() -> None:
     sizes.clear()
     module.fit_critic(critic, optimizer, torch.ones((6, 1)), np.ones(6), args, rng)
     assert sizes == [4, 2] * 3  # without a buffer: the trajectory's 6 transitions
+
+
+def test_reinforce_policy_minibatches_follow_the_trajectory_length(tmp_path: Path,
+                                                                   monkeypatch) -> None:
+    steps: list[int] = []
+    original = torch.optim.Adam.step
+
+    def counting_step(self, *args, **kwargs):  # type: ignore[no-untyped-def]
+        steps.append(1)
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(torch.optim.Adam, "step", counting_step)
+    # No critic steps (--value-epochs 0), so every Adam step is a policy step.
+    common = dict(env_id=CONSTANT["env_id"], max_episode_steps=20, trajectory="fixed",
+                  fixed_length=8, value_epochs=0, total_episodes=2, skip_no_signal=False)
+    summary = run("reinforce", tmp_path, policy_minibatch_size=3, **common)
+    assert summary["updates"] == 6  # trajectories 8, 8, 4 per episode
+    assert len(steps) == 2 * (3 + 3 + 2)  # ceil(n / 3) steps each
+    steps.clear()
+    run("reinforce", tmp_path, run_name="whole", **common)
+    assert len(steps) == 6  # the default: one step on the whole trajectory
