@@ -144,3 +144,15 @@ def test_random_policy_success_counts_successful_episodes(capsys):
     assert learning_suite.main(["--random-policy", "5", "--envs", "cce/PointGoal-v0"]) == 0
     assert "cce/PointGoal-v0: 0.00 % +- 0.00 of 5 episodes (documented: 0.7 %)" in (
         capsys.readouterr().out)
+
+
+def test_readme_tables_replace_the_block_between_the_markers(tmp_path: Path) -> None:
+    readme = tmp_path / "README.md"
+    readme.write_text(f"intro\n{learning_suite.README_START}\nold\n"
+                      f"{learning_suite.README_END}\noutro\n")
+    learning_suite.replace_readme_tables(readme, "| new |")
+    assert readme.read_text() == (f"intro\n{learning_suite.README_START}\n| new |\n"
+                                  f"{learning_suite.README_END}\noutro\n")
+    readme.write_text("no markers\n")
+    with pytest.raises(SystemExit, match="needs the lines"):
+        learning_suite.replace_readme_tables(readme, "| new |")
