@@ -267,9 +267,10 @@ def run_ray(pending: list[Run], address: str | None, workers: int,
         ray.shutdown()
 
 
-def select(runs: Iterable[Run], only: str | None, algos: list[str] | None = None) -> list[Run]:
+def select(runs: Iterable[Run], only: str | None, algos: list[str] | None = None,
+           seeds: list[int] | None = None) -> list[Run]:
     return [run for run in runs if (only is None or only in run.name)
-            and (algos is None or run.algo in algos)]
+            and (algos is None or run.algo in algos) and (seeds is None or run.seed in seeds)]
 
 
 def pending_runs(runs: Iterable[Run]) -> list[Run]:
@@ -328,6 +329,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--algos", nargs="+", default=None,
                         choices=["reinforce", "ppo", "sac", "ego-graph"],
                         help="run only these algorithms' cells (default: all the profile's)")
+    parser.add_argument("--seeds", nargs="+", type=int, default=None,
+                        help="run only these seeds (default: all the profile's)")
     parser.add_argument("--list", action="store_true", help="print the runs and exit")
     parser.add_argument("--dry-run", action="store_true",
                         help="print the runs still to do and their projected cost per "
@@ -338,7 +341,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.workers < 1:
         parser.error(f"--workers must be >= 1, got {args.workers}")
 
-    runs = select(build_runs(args.profile, args.results_dir), args.only, args.algos)
+    runs = select(build_runs(args.profile, args.results_dir), args.only, args.algos, args.seeds)
     if args.list:
         for run in runs:
             print(run.name)

@@ -159,6 +159,10 @@ def test_algos_and_only_select_cells_and_pending_runs_go_seed_major(tmp_path, ca
     assert len(names) == 80 + 20
     with pytest.raises(SystemExit):
         reproduce.main(["--profile", "full", "--algos", "dqn"])
+    assert reproduce.main(["--profile", "full", "--algos", "sac", "--seeds", "1", "3", "--list",
+                           "--results-dir", str(tmp_path)]) == 0
+    names = capsys.readouterr().out.split()
+    assert len(names) == 2 * 4 * 2 and all(name.endswith(("__s1", "__s3")) for name in names)
     runs = reproduce.build_runs("full", tmp_path)
     (runs[0].folder).mkdir(parents=True)
     (runs[0].folder / "done").touch()
