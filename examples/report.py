@@ -598,6 +598,8 @@ def claim_lines(claim: Claim, estimates: dict[CellKey, dict[str, Estimate]],
             word = "contradicted"
         elif all(w == "supported" for w in words):
             word = "supported"
+        elif all(w in ("supported", "no data yet") for w in words):
+            word = "no data yet"  # what decides it is a baseline still to be run
         else:
             word = "not resolved"
         out.append((word, f"  - {who}: **{word}**: {cce_text} vs " + "; ".join(parts)))
