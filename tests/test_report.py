@@ -234,8 +234,9 @@ def test_elevation_claim_needs_a_policy_that_reaches_goals():
     estimates[("reinforce", "HuskyUneven", "cce", "arrival")]["success_rate"] = (0.5, 0.4,
                                                                                  0.6, 3)
     [(word, line)] = report.claim_lines(claim, estimates, records, plan=None)
-    # Ego-graph has neither runs nor a plan: that comparator has no data, so not resolved.
-    assert word == "not resolved" and "Ego-graph (planner): no data yet (0/? seeds)" in line
+    # Every fixed baseline is beaten, but Ego-graph has neither runs nor a plan: the claim
+    # waits on that comparator's data.
+    assert word == "no data yet" and "Ego-graph (planner): no data yet (0/? seeds)" in line
 
 
 def test_verdict_wording():
