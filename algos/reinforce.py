@@ -42,7 +42,8 @@ Estimators (``--estimator``):
   (2048) transitions and their returns. Fitted to the last trajectory alone, V overfits it
   and the next trajectory's advantages inherit that error; the buffer took REINFORCE on the
   Husky (arrival reward, seeds 1-2) from 0.70 / 0.08 to 0.94 / 0.94 success over the last
-  50 episodes. Needed for goal-only rewards: every action before the goal gets credit for it.
+  50 episodes (``make run``, seed 1, with this build: 0.84). Needed for goal-only rewards:
+  every action before the goal gets credit for it.
 - ``average-reward``: the paper's eq. 2, ``-1/(K-1) sum_k (r_k - b) log pi(a_k|s_k)``, with
   ``b`` an exponential moving average of the per-step reward (``--baseline-ema``). It credits
   an action only with its own immediate reward, so it cannot learn a goal-only reward; on the
