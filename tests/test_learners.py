@@ -164,7 +164,9 @@ def test_ppo_critic_is_not_clipped_on_raw_returns(tmp_path: Path) -> None:
     assert critic_value_after(tmp_path, "clipped", clip_vloss=True) < 0.5 * target
 
 
-def test_ppo_gradient_steps_follow_the_trajectory_length(tmp_path: Path, monkeypatch) -> None:
+@pytest.fixture
+def adam_steps(monkeypatch) -> list[int]:  # type: ignore[no-untyped-def]
+    """A list that grows by one at every Adam step taken while the test runs."""
     steps: list[int] = []
     original = torch.optim.Adam.step
 
@@ -173,6 +175,12 @@ def test_ppo_gradient_steps_follow_the_trajectory_length(tmp_path: Path, monkeyp
         return original(self, *args, **kwargs)
 
     monkeypatch.setattr(torch.optim.Adam, "step", counting_step)
+    return steps
+
+
+def test_ppo_gradient_steps_follow_the_trajectory_length(tmp_path: Path,
+                                                         adam_steps: list[int]) -> None:
+    steps = adam_steps
     summary = run("ppo", tmp_path, env_id=CONSTANT["env_id"], max_episode_steps=20,
                   trajectory="fixed", fixed_length=8, minibatch_size=3, update_epochs=2,
                   total_episodes=2)
@@ -297,16 +305,9 @@ def test_value_buffer_fit_takes_as_many_steps_as_the_trajectory_alone() -> None:
     assert sizes == [4, 2] * 3  # without a buffer: the trajectory's 6 transitions
 
 
-def test_reinforce_policy_minibatches_follow_the_trajectory_length(tmp_path: Path,
-                                                                   monkeypatch) -> None:
-    steps: list[int] = []
-    original = torch.optim.Adam.step
-
-    def counting_step(self, *args, **kwargs):  # type: ignore[no-untyped-def]
-        steps.append(1)
-        return original(self, *args, **kwargs)
-
-    monkeypatch.setattr(torch.optim.Adam, "step", counting_step)
+def test_reinforce_policy_minibatches_follow_the_trajectory_length(
+        tmp_path: Path, adam_steps: list[int]) -> None:
+    steps = adam_steps
     # No critic steps (--value-epochs 0), so every Adam step is a policy step.
     common = dict(env_id=CONSTANT["env_id"], max_episode_steps=20, trajectory="fixed",
                   fixed_length=8, value_epochs=0, total_episodes=2, skip_no_signal=False)
