@@ -572,11 +572,12 @@ def main(args: Args) -> dict[str, Any]:
                 # One pass over the trajectory in minibatches of --policy-minibatch-size:
                 # every sample's gradient is applied once, and the number of policy steps per
                 # sample does not depend on K (Adam's step size does not scale with n).
-                order = shuffle.permutation(n) if args.policy_minibatch_size else np.arange(n)
+                order = shuffle.permutation(n) if args.policy_minibatch_size else None
                 size = args.policy_minibatch_size or n
                 for first in range(0, n, size):
-                    mb = order[first:first + size]
-                    loss = policy_loss(agent, b_obs[mb], b_actions[mb], weights[mb] * n / len(mb),
+                    mb = slice(first, first + size) if order is None else order[first:first + size]
+                    chunk = weights[mb]
+                    loss = policy_loss(agent, b_obs[mb], b_actions[mb], chunk * n / len(chunk),
                                        args)
                     optimizer.zero_grad()
                     loss.backward()
