@@ -1,7 +1,8 @@
 """The paper's experiment grid: algorithms x terrains x trajectory methods x seeds.
 
     python examples/reproduce.py --profile quick            # REINFORCE, both terrains, 5 seeds
-    python examples/reproduce.py --profile full             # REINFORCE/PPO/SAC, 10 seeds
+    python examples/reproduce.py --profile full             # arrival reward: REINFORCE/PPO
+                                                            # 10 seeds, SAC 5; paper-reward control
     python examples/reproduce.py --profile quick --backend ray [--ray-address auto]
     python examples/report.py                               # full: docs/results.md, figures
     python examples/report.py --profile quick               # docs/quick/results.md
