@@ -53,11 +53,26 @@ Estimators (``--estimator``):
 No update on no signal: while every reward the run has seen is the same value (a sparse task
 before its first success), the policy-gradient term is skipped (the critic still fits its
 constant returns): such a trajectory's advantages carry no information about the actions,
-and steps on them are noise that collapses the entropy before the goal is ever found. The
-advantages are divided by a running standard deviation of all advantages so far
-(``--norm-adv running``), never by the trajectory's own: a trajectory of near-zero
-advantages stays near zero instead of being blown up to unit scale, and a one-step
-trajectory (K_c = 1) keeps its gradient.
+and steps on them are noise that collapses the entropy before the goal is ever found.
+
+After the first success, the advantages stay in reward units (``--norm-adv none``) and every
+policy step is held inside a trust region (``--max-kl`` 0.01): where the mean KL between the
+old and the new policy over the trajectory's states exceeds it, the step is shrunk along its
+own direction until it does not (a line search, ``limit_kl``). Why both: Adam takes steps of
+about one learning rate whatever the gradient's scale, so what keeps a step on critic noise
+small is the advantages' own scale, and a division by their running std (the old default,
+``--norm-adv running``) shrinks as the one success recedes among thousands of near-zero
+advantages, blowing the critic's noise up to the success's scale. Without the trust region,
+the first success's step and its momentum then collapse the entropy (2.77 -> 1.5 in 40
+episodes without a second success), and a confident policy's small std makes the same
+parameter step a large change of the policy, which walks it off a narrow path (a goal straight
+ahead, angle 0, needs the y-action near 0 for 23 steps). On ``cce/PointGoal-v0`` (seeds 0-4,
+last 50 of 300 episodes, CCE): with the goal at 45 degrees 0.92 / 0.00 / 0.02 / 1.00 / 0.88
+before, 1.00 / 0.98 / 0.02 / 1.00 / 1.00 now; with the goal at angle 0 (``--env-kwargs
+'{"angle": 0.0}'``) 0.00 / 0.00 / 0.40 / 0.98 / 0.60 before, 0.00 / 0.98 / 0.88 / 0.98 /
+1.00 now; the trust region alone or the unscaled advantages alone did worse. The two failing
+seeds are exploration: one's first success comes at episode 288, the other's only success at
+episode 22. ``--norm-adv trajectory`` (centred and scaled per trajectory) is there to compare.
 
 The paper's Husky settings are one flag set away (``examples/reproduce.py`` passes them)::
 
@@ -166,10 +181,10 @@ class Args:
     """Adam step size (the paper's 1e-4 on the Husky)"""
     gamma: float = 0.99
     """discount of the reward-to-go estimator"""
-    norm_adv: Literal["running", "trajectory", "none"] = "running"
-    """reward-to-go: divide the advantages by the running std of all advantages so far, by
-    the trajectory's own std after centring (blows near-zero advantages up to unit scale),
-    or not at all"""
+    norm_adv: Literal["running", "trajectory", "none"] = "none"
+    """reward-to-go: leave the advantages in reward units (see the module docstring), or
+    divide them by the running std of all advantages so far, or by the trajectory's own std
+    after centring (blows near-zero advantages up to unit scale)"""
     skip_no_signal: bool = True
     """skip the policy step while every reward seen so far is one value (see the docstring)"""
     value_epochs: int = 10
@@ -195,6 +210,10 @@ class Args:
     """entropy bonus coefficient; > 0 gives the 'fixed + max entropy' baseline"""
     max_grad_norm: float = 0.5
     """clip the global gradient norm to this value (0: no clipping)"""
+    max_kl: float = 0.01
+    """trust region of each policy update: where the mean KL(pi_old || pi_new) over the
+    trajectory's states exceeds this, the step is shrunk towards the old parameters until it
+    does not (0: off); see the module docstring"""
     normalize_obs: bool = True
     """normalise observations with running statistics, clipped to [-10, 10]"""
     hidden_sizes: tuple[int, ...] = (64, 64)
@@ -250,8 +269,8 @@ def check_args(args: Args) -> None:
         errors.append(f"--gamma must lie in [0, 1], got {args.gamma}")
     if not 0.0 < args.baseline_ema <= 1.0:
         errors.append(f"--baseline-ema must lie in (0, 1], got {args.baseline_ema}")
-    if min(args.ent_coef, args.max_grad_norm) < 0:
-        errors.append("--ent-coef and --max-grad-norm must be >= 0")
+    if min(args.ent_coef, args.max_grad_norm, args.max_kl) < 0:
+        errors.append("--ent-coef, --max-grad-norm and --max-kl must be >= 0")
     if not LOG_STD_MIN < args.init_log_std < LOG_STD_MAX:
         errors.append(f"--init-log-std must lie in ({LOG_STD_MIN}, {LOG_STD_MAX}), got "
                       f"{args.init_log_std}")
@@ -371,6 +390,14 @@ class Agent(nn.Module):
         return (-0.5 * ((actions - mean) / log_std.exp()) ** 2 - log_std
                 - LOG_SQRT_2PI).sum(-1), log_std
 
+    def kl_from(self, obs: torch.Tensor, old_mean: torch.Tensor, old_log_std: torch.Tensor
+                ) -> torch.Tensor:
+        """Mean over ``obs`` of KL(old || this policy), diagonal Gaussians (unclipped)."""
+        mean, log_std = self(obs)
+        variance_ratio = torch.exp(2 * (old_log_std - log_std))
+        return (log_std - old_log_std + 0.5 * (variance_ratio - 1)
+                + 0.5 * ((mean - old_mean) / log_std.exp()) ** 2).sum(-1).mean()
+
     def entropy_at(self, obs: np.ndarray) -> np.ndarray:
         """Per-state entropy of the *clipped* actions the env receives (the CCE probe)."""
         with torch.no_grad():
@@ -452,6 +479,31 @@ def policy_loss(agent: Agent, obs: torch.Tensor, actions: torch.Tensor, weights:
     log_prob, log_std = agent.log_prob(obs, actions)
     entropy = (log_std + 0.5 * np.log(2 * np.pi * np.e)).sum(-1).mean()
     return -(torch.from_numpy(weights).float() * log_prob).sum() - args.ent_coef * entropy
+
+
+def limit_kl(agent: Agent, parameters: list[nn.Parameter], old_parameters: list[torch.Tensor],
+             obs: torch.Tensor, old_mean: torch.Tensor, old_log_std: torch.Tensor,
+             max_kl: float) -> tuple[float, float]:
+    """Shrink the last update, ``theta = old + beta (theta - old)``, until the mean KL over
+    ``obs`` is at most ``max_kl`` (a backtracking line search: beta from
+    ``sqrt(max_kl / KL)``, as KL is about quadratic in the step, then halved while it is still
+    above, at most ten times, then 0); the KL reached and beta."""
+    with torch.no_grad():
+        kl = agent.kl_from(obs, old_mean, old_log_std).item()
+        if kl <= max_kl:
+            return kl, 1.0
+        new_parameters = [p.detach().clone() for p in parameters]
+        beta = min(1.0, float(np.sqrt(max_kl / kl)))
+        for attempt in range(11):
+            if attempt == 10:  # still too far after ten halvings: keep the old policy
+                beta = 0.0
+            for p, old, new in zip(parameters, old_parameters, new_parameters, strict=True):
+                p.copy_(old + beta * (new - old))
+            kl = agent.kl_from(obs, old_mean, old_log_std).item()
+            if kl <= max_kl:
+                break
+            beta /= 2
+        return kl, beta
 
 
 class ValueBuffer:
@@ -572,6 +624,10 @@ def main(args: Args) -> dict[str, Any]:
                 # One pass over the trajectory in minibatches of --policy-minibatch-size:
                 # every sample's gradient is applied once, and the number of policy steps per
                 # sample does not depend on K (Adam's step size does not scale with n).
+                if args.max_kl > 0 and weights.any():
+                    with torch.no_grad():
+                        old_mean, old_log_std = agent(b_obs)
+                    old_parameters = [p.detach().clone() for p in actor_parameters]
                 order = shuffle.permutation(n) if args.policy_minibatch_size else None
                 size = args.policy_minibatch_size or n
                 for first in range(0, n, size):
@@ -585,6 +641,10 @@ def main(args: Args) -> dict[str, Any]:
                         nn.utils.clip_grad_norm_(actor_parameters, args.max_grad_norm)
                     optimizer.step()
                 stats["policy_loss"] = loss.item()
+                if args.max_kl > 0 and weights.any():
+                    stats["kl"], stats["step_scale"] = limit_kl(
+                        agent, actor_parameters, old_parameters, b_obs, old_mean, old_log_std,
+                        args.max_kl)
                 if critic is not None and critic_optimizer is not None and returns is not None:
                     stats["value_loss"] = fit_critic(critic, critic_optimizer, b_obs, returns,
                                                      args, shuffle, value_buffer)

@@ -119,6 +119,7 @@ class SuiteEnv:
 
 SUITE = {env.env_id: env for env in (
     SuiteEnv("cce/PointGoal-v0", 200, 0.007, cleanrl=True),
+    SuiteEnv("cce/PointGoalAxis-v0", 200, 0.006, cleanrl=True),
     SuiteEnv("cce/LineGoal-v0", 100, 0.011, cleanrl=True),
     SuiteEnv("cce/PointMazeUMaze-v0", 300, 0.003, cleanrl=False),
 )}

@@ -18,6 +18,8 @@ id                              environment                                    t
                                 ``maze="large"``
 ``cce/PointGoal-v0``            :class:`~cce_envs.sparse_goals.PointGoalEnv`   200
                                 (the learning suite, not the paper's)
+``cce/PointGoalAxis-v0``        :class:`~cce_envs.sparse_goals.PointGoalEnv`,  200
+                                ``angle=0`` (the learning suite)
 ``cce/LineGoal-v0``             :class:`~cce_envs.sparse_goals.LineGoalEnv`    100
                                 (the learning suite)
 ``cce/PointMazeUMaze-v0``       :class:`~cce_envs.sparse_goals.PointUMazeEnv`  300
@@ -53,6 +55,8 @@ _ENVS = {
     "cce/PointMazeMedium-v0": ("cce_envs.pointmaze:PointMazeEnv", {"maze": "medium"}, 2000),
     "cce/PointMazeLarge-v0": ("cce_envs.pointmaze:PointMazeEnv", {"maze": "large"}, 10_000),
     "cce/PointGoal-v0": ("cce_envs.sparse_goals:PointGoalEnv", {}, 200),
+    # The goal on the x axis: no saturated action reaches it, the y-action must stay near 0.
+    "cce/PointGoalAxis-v0": ("cce_envs.sparse_goals:PointGoalEnv", {"angle": 0.0}, 200),
     "cce/LineGoal-v0": ("cce_envs.sparse_goals:LineGoalEnv", {}, 100),
     "cce/PointMazeUMaze-v0": ("cce_envs.sparse_goals:PointUMazeEnv", {}, 300),
 }

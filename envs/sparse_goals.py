@@ -13,7 +13,9 @@ measures them again).
 id                        task                                   T     random success
 ========================= ====================================== ===== ==================
 ``cce/PointGoal-v0``      :class:`PointGoalEnv`: 2-D point to a  200   0.7 %
-                          fixed goal 1.3 away
+                          fixed goal 1.3 away, at 45 degrees
+``cce/PointGoalAxis-v0``  the same, the goal on the x axis (no   200   0.6 % (3000
+                          saturated action reaches it)                 episodes)
 ``cce/LineGoal-v0``       :class:`LineGoalEnv`: 1-D point to a   100   1.1 %
                           goal at +-1, side drawn per episode
 ``cce/PointMazeUMaze-v0`` :class:`PointUMazeEnv`: MuJoCo ball    300   0.3 %

@@ -75,7 +75,11 @@ HUSKY_LEARNING_RATE = {"reinforce": "1e-4", "ppo": "5e-4", "sac": "3e-4"}
 # 150 episodes where reward-to-go moved it by 40-100 (README, "Learning evidence").
 PAPER_NETWORK = ["--hidden-sizes", "64", "128", "512", "128", "64", "--activation", "relu"]
 HUSKY_PAPER_FLAGS = {
-    "reinforce": [*PAPER_NETWORK, "--estimator", "reward-to-go", "--entropy-floor", "0"],
+    # The grid's REINFORCE cells began before the script's trust region and unscaled
+    # advantages (now its defaults); they keep the update they began with, so that all seeds of
+    # a cell run one algorithm.
+    "reinforce": [*PAPER_NETWORK, "--estimator", "reward-to-go", "--entropy-floor", "0",
+                  "--norm-adv", "running", "--max-kl", "0"],
     "ppo": [*PAPER_NETWORK, "--entropy-floor", "0"],
     "sac": [*PAPER_NETWORK, "--batch-size", "256", "--q-lr", "3e-4", "--buffer-trajectories",
             "10", "--noise-color", "0", "--entropy-backup"],  # standard SAC (algos/sac.py)

@@ -317,3 +317,31 @@ def test_reinforce_policy_minibatches_follow_the_trajectory_length(
     steps.clear()
     run("reinforce", tmp_path, run_name="whole", **common)
     assert len(steps) == 6  # the default: one step on the whole trajectory
+
+
+# -- REINFORCE's trust region: no update moves the policy by more than --max-kl ------------
+@settings(max_examples=25, deadline=None)
+@given(scale=st.floats(1e-4, 3.0), max_kl=st.floats(1e-3, 0.1), seed=st.integers(0, 2**16))
+def test_reinforce_update_is_shrunk_to_the_kl_limit(scale: float, max_kl: float,
+                                                     seed: int) -> None:
+    module = algo("reinforce")
+    torch.manual_seed(seed)
+    agent = module.Agent(3, 2, module.Args())
+    parameters = [p for name, p in agent.named_parameters() if not name.startswith("critic.")]
+    obs = torch.randn(32, 3)
+    with torch.no_grad():
+        old_mean, old_log_std = agent(obs)
+        old = [p.detach().clone() for p in parameters]
+        step = [scale * torch.randn_like(p) for p in parameters]
+        for p, delta in zip(parameters, step, strict=True):
+            p.add_(delta)
+        kl_of_step = agent.kl_from(obs, old_mean, old_log_std).item()
+    kl, beta = module.limit_kl(agent, parameters, old, obs, old_mean, old_log_std, max_kl)
+    with torch.no_grad():
+        assert kl == pytest.approx(agent.kl_from(obs, old_mean, old_log_std).item())
+    if kl_of_step <= max_kl:  # a small step is kept as it was
+        assert beta == 1.0 and kl == pytest.approx(kl_of_step)
+    else:  # a large one is shrunk along its own direction, to within the limit
+        assert beta < 1.0 and kl <= max_kl
+    for p, start, delta in zip(parameters, old, step, strict=True):
+        assert torch.allclose(p, start + beta * delta, atol=1e-6)

@@ -29,8 +29,8 @@ def selection(**changes) -> Selection:
 
 def test_runs_pass_only_the_documented_flags(tmp_path):
     runs = {run.name: run for run in learning_suite.build_runs(selection(), tmp_path)}
-    # 3 envs x 3 algos x 2 methods, and the side by side on the two envs CleanRL runs on.
-    assert len(runs) == 18 + 4
+    # 4 envs x 3 algos x 2 methods, and the side by side on the three envs CleanRL runs on.
+    assert len(runs) == 24 + 6
     command = runs["reinforce__PointGoal__cce__s0"].commands[0]
     assert command[2:] == ["--env-id", "cce/PointGoal-v0", "--total-episodes", "300",
                            "--max-episode-steps", "200", "--k0", "20", "--alpha", "400",

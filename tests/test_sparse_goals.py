@@ -13,7 +13,8 @@ import cce_envs
 from cce_envs import sparse_goals
 from cce_envs.sparse_goals import LineGoalEnv, PointGoalEnv, PointUMazeEnv
 
-SUITE = {"cce/PointGoal-v0": 200, "cce/LineGoal-v0": 100, "cce/PointMazeUMaze-v0": 300}
+SUITE = {"cce/PointGoal-v0": 200, "cce/PointGoalAxis-v0": 200, "cce/LineGoal-v0": 100,
+         "cce/PointMazeUMaze-v0": 300}
 
 
 def run_episode(env: gym.Env, action: np.ndarray, limit: int = 1000) -> tuple[int, float, dict]:
