@@ -972,7 +972,9 @@ DEVIATIONS = """\
   first success of a sparse task), REINFORCE and PPO skip the policy step and SAC takes no
   gradient step: every episode end is a boundary, and updates on signal-free trajectories
   collapsed the entropy before the goal was found. Advantages are scaled by a running std of
-  the informative ones, never normalised per trajectory.
+  the informative ones, never normalised per trajectory. (REINFORCE's defaults have since
+  become unscaled advantages inside a KL trust region, `--norm-adv none --max-kl 0.01`; the
+  grid's REINFORCE cells keep the update they began with, `--norm-adv running --max-kl 0`.)
 - **PPO.** The rollout is exactly the trajectory between two boundaries ("PPO adaptively
   changes the size of its buffer"); minibatches of 64, so the work per sample does not depend
   on K; GAE bootstraps at cuts and truncations.

@@ -345,3 +345,24 @@ def test_reinforce_update_is_shrunk_to_the_kl_limit(scale: float, max_kl: float,
         assert beta < 1.0 and kl <= max_kl
     for p, start, delta in zip(parameters, old, step, strict=True):
         assert torch.allclose(p, start + beta * delta, atol=1e-6)
+
+
+def test_reinforce_advantages_stay_in_reward_units_by_default() -> None:
+    """A lone success among near-zero advantages keeps its scale (the old running-std
+    division put a weight of ~200 on it, then blew later critic noise up to its scale)."""
+    module = algo("reinforce")
+    args = module.Args()
+    assert args.norm_adv == "none" and args.max_kl == 0.01
+    torch.manual_seed(0)
+    agent = module.Agent(2, 2, args)
+    state = {"reward_baseline": 0.0, "advantages": module.RunningVariance(), "signal": False,
+             "first_reward": 0.0}
+    obs, next_obs = torch.randn(5, 2), torch.randn(1, 2)
+    rewards = np.array([0.0, 0.0, 0.0, 0.0, 1.0])
+    weights, stats, returns = module.sample_weights(agent, obs, next_obs, rewards, True, args,
+                                                    state)
+    with torch.no_grad():
+        values = agent.critic(obs).squeeze(-1).numpy()
+    assert stats["signal"] == 1.0
+    assert np.allclose(returns, args.gamma ** np.arange(4, -1, -1))  # terminated: no bootstrap
+    assert np.allclose(weights, (returns - values) / 5, atol=1e-6)
