@@ -493,16 +493,14 @@ def limit_kl(agent: Agent, parameters: list[nn.Parameter], old_parameters: list[
         if kl <= max_kl:
             return kl, 1.0
         new_parameters = [p.detach().clone() for p in parameters]
-        beta = min(1.0, float(np.sqrt(max_kl / kl)))
-        for attempt in range(11):
-            if attempt == 10:  # still too far after ten halvings: keep the old policy
-                beta = 0.0
+        first = float(np.sqrt(max_kl / kl))
+        # Ten halvings, then 0: still too far after them, the old policy is kept.
+        for beta in [first / 2 ** i for i in range(10)] + [0.0]:
             for p, old, new in zip(parameters, old_parameters, new_parameters, strict=True):
                 p.copy_(old + beta * (new - old))
             kl = agent.kl_from(obs, old_mean, old_log_std).item()
             if kl <= max_kl:
                 break
-            beta /= 2
         return kl, beta
 
 
@@ -624,7 +622,10 @@ def main(args: Args) -> dict[str, Any]:
                 # One pass over the trajectory in minibatches of --policy-minibatch-size:
                 # every sample's gradient is applied once, and the number of policy steps per
                 # sample does not depend on K (Adam's step size does not scale with n).
-                if args.max_kl > 0 and weights.any():
+                # The trust region needs the policy before the step (none is taken on no
+                # signal, where every weight is 0).
+                trust_region = args.max_kl > 0 and bool(weights.any())
+                if trust_region:
                     with torch.no_grad():
                         old_mean, old_log_std = agent(b_obs)
                     old_parameters = [p.detach().clone() for p in actor_parameters]
@@ -641,7 +642,7 @@ def main(args: Args) -> dict[str, Any]:
                         nn.utils.clip_grad_norm_(actor_parameters, args.max_grad_norm)
                     optimizer.step()
                 stats["policy_loss"] = loss.item()
-                if args.max_kl > 0 and weights.any():
+                if trust_region:
                     stats["kl"], stats["step_scale"] = limit_kl(
                         agent, actor_parameters, old_parameters, b_obs, old_mean, old_log_std,
                         args.max_kl)
