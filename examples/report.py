@@ -32,6 +32,7 @@ import argparse
 import json
 import math
 import sys
+import time
 from collections import defaultdict
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
@@ -1100,6 +1101,25 @@ def brief(report: Report, figure_path: str, page_path: str) -> str:
     return "\n".join(lines)
 
 
+def grid_wall_seconds(invocations: list[dict]) -> float:
+    """The wall time the grid has run: the union of its invocations' intervals, so that
+    grids started side by side on one machine are not counted twice."""
+    intervals, unplaced = [], 0.0
+    for invocation in invocations:
+        wall = invocation.get("wall_seconds", 0.0)
+        try:
+            start = time.mktime(time.strptime(invocation["started"], "%Y-%m-%d %H:%M:%S"))
+        except (KeyError, TypeError, ValueError):
+            unplaced += wall  # no start time logged: counted as if it ran alone
+            continue
+        intervals.append((start, start + wall))
+    total, reach = 0.0, -math.inf
+    for start, end in sorted(intervals):
+        total += max(0.0, end - max(start, reach))
+        reach = max(reach, end)
+    return total + unplaced
+
+
 def write_page(report: Report, output: Path, grid_log: Path | None = None) -> Path:
     """docs/results.md, docs/results.json and docs/figures/ from a :class:`Report`."""
     output.mkdir(parents=True, exist_ok=True)
@@ -1110,7 +1130,7 @@ def write_page(report: Report, output: Path, grid_log: Path | None = None) -> Pa
     profile = report.profile
     invocations = (json.loads(grid_log.read_text())["invocations"]
                    if grid_log is not None and grid_log.exists() else [])
-    wall = sum(i.get("wall_seconds", 0.0) for i in invocations)
+    wall = grid_wall_seconds(invocations)
     done_runs, total, per_algo = progress_summary(report.plan, report.records)
     progress = ", ".join(f"{a} {d} of {p}" for a, (d, p) in
                          sorted(per_algo.items(), key=lambda item: algo_rank(item[0])))

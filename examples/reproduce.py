@@ -27,8 +27,10 @@ the same path, e.g. on a shared file system).
 from __future__ import annotations
 
 import argparse
+import fcntl
 import json
 import os
+import socket
 import subprocess
 import sys
 import time
@@ -319,6 +321,27 @@ def print_projection(profile: str, pending: list[Run], workers: int) -> None:
           f"workers, ~{total_hours / 16:.1f} h on 16 (e.g. a Ray cluster, --backend ray)")
 
 
+def update_grid_log(log_path: Path, profile: str, invocation: dict) -> None:
+    """Write ``invocation`` into ``grid.json``, keeping every other invocation's entry.
+
+    The file is re-read under an exclusive lock on every write, so grids started side by side
+    on one machine (say ``--only PointMaze`` next to ``--algos sac``) log both."""
+    with open(log_path, "a+") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        handle.seek(0)
+        text = handle.read()
+        invocations = json.loads(text)["invocations"] if text.strip() else []
+        for index, entry in enumerate(invocations):
+            if entry.get("id") == invocation["id"]:
+                invocations[index] = invocation
+                break
+        else:
+            invocations.append(invocation)
+        handle.seek(0)
+        handle.truncate()
+        handle.write(json.dumps({"profile": profile, "invocations": invocations}, indent=2))
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -363,21 +386,19 @@ def main(argv: list[str] | None = None) -> int:
     # a grid that is resumed, or stopped by hand, stays known.
     log_path = args.results_dir / args.profile / "grid.json"
     log_path.parent.mkdir(parents=True, exist_ok=True)
-    invocations = json.loads(log_path.read_text())["invocations"] if log_path.exists() else []
-    invocation = {"runs": len(runs), "ran": 0, "to_run": len(pending), "failed": failures,
+    invocation = {"id": f"{socket.gethostname()}:{os.getpid()}:{time.time():.3f}",
+                  "runs": len(runs), "ran": 0, "to_run": len(pending), "failed": failures,
                   "wall_seconds": 0.0, "workers": args.workers, "backend": args.backend,
                   "cpus": os.cpu_count(), "finished": None,
                   "command": " ".join(["python", "examples/reproduce.py",
                                        *(sys.argv[1:] if argv is None else argv)]),
                   "started": time.strftime("%Y-%m-%d %H:%M:%S")}
-    invocations.append(invocation)
 
     def write_log(finished: bool = False) -> None:
         invocation["wall_seconds"] = time.time() - started
         if finished:
             invocation["finished"] = time.strftime("%Y-%m-%d %H:%M:%S")
-        log_path.write_text(json.dumps({"profile": args.profile, "invocations": invocations},
-                                       indent=2))
+        update_grid_log(log_path, args.profile, invocation)
 
     write_log()
     with tqdm(total=len(pending), unit="run", dynamic_ncols=True) as bar:

@@ -340,3 +340,13 @@ def test_readme_brief_is_replaced_between_its_markers(tmp_path: Path) -> None:
     readme.write_text("no markers\n")
     with pytest.raises(SystemExit, match="needs the lines"):
         report.replace_readme_brief(readme, "x")
+
+
+def test_grid_wall_time_counts_side_by_side_invocations_once():
+    invocations = [
+        {"started": "2026-12-14 10:00:00", "wall_seconds": 3600.0},
+        {"started": "2026-12-14 10:30:00", "wall_seconds": 3600.0},  # overlaps the first
+        {"started": "2026-12-14 12:00:00", "wall_seconds": 600.0},
+        {"wall_seconds": 60.0},  # no start time logged
+    ]
+    assert report.grid_wall_seconds(invocations) == 5400.0 + 600.0 + 60.0

@@ -172,3 +172,16 @@ def test_algos_and_only_select_cells_and_pending_runs_go_seed_major(tmp_path, ca
     assert seeds == sorted(seeds)
     assert {run.algo for run in pending if run.seed == 0} == {"reinforce", "ppo", "sac",
                                                               "ego-graph"}
+
+
+def test_grids_started_side_by_side_both_stay_in_the_grid_log(tmp_path):
+    log_path = tmp_path / "grid.json"
+    first = {"id": "a", "ran": 0}
+    second = {"id": "b", "ran": 0}
+    reproduce.update_grid_log(log_path, "full", first)
+    reproduce.update_grid_log(log_path, "full", second)
+    first["ran"] = 3  # the first grid finishes a run after the second one started
+    reproduce.update_grid_log(log_path, "full", first)
+    log = json.loads(log_path.read_text())
+    assert log["profile"] == "full"
+    assert log["invocations"] == [{"id": "a", "ran": 3}, {"id": "b", "ran": 0}]
