@@ -20,10 +20,11 @@ with a 95 % percentile-bootstrap confidence interval (seeds resampled: rliable's
 bootstrap for one task, vectorised in numpy; rliable itself took 0.4 s per interval here).
 A claim of the paper is *supported* when CCE's interval and the baseline's do not overlap
 in the paper's direction, *contradicted* when they do not overlap the other way, and *not
-resolved* when they overlap; a cell with fewer than ``MIN_SEEDS`` finished seeds has *no
-data yet*. Learning curves are a trailing mean over ``SMOOTH_EPISODES`` episodes against the
-training samples used (the paper's budget axis), averaged over seeds with a 95 % bootstrap
-band.
+resolved* when they overlap. A claim of no difference is *supported* only when the intervals
+overlap and every difference they allow is within ``COMPARABLE_RETURN_MARGIN``. A cell with
+fewer than ``MIN_SEEDS`` finished seeds has *no data yet*. Learning curves are a trailing
+mean over ``SMOOTH_EPISODES`` episodes against the training samples used (the paper's budget
+axis), averaged over seeds with a 95 % bootstrap band.
 """
 
 from __future__ import annotations
@@ -73,6 +74,9 @@ METHOD_COLOR = {"cce": "tab:orange", "fixed-200": "tab:blue", "fixed-300": "tab:
                 "fixed-280-maxent": "tab:purple"}
 HUSKY_BASELINES = ("fixed-200", "fixed-300", "fixed-300-maxent")
 POINTMAZE_BASELINES = ("fixed-100", "fixed-280", "fixed-280-maxent")
+# PointMaze's training return is the fraction of episodes that reach the goal: a claim that
+# CCE is comparable is supported only if the CIs rule out a gap of more than 20 points.
+COMPARABLE_RETURN_MARGIN = 0.2
 # The paper's Table I (REINFORCE, 100 simulated trials): SR %, PL m, EC.
 PAPER_TABLE = {
     ("HuskyEven", "fixed-300-maxent"): (58, 22.47, None),
@@ -412,15 +416,21 @@ def verdict(cce: Estimate, baseline: Estimate, higher_is_better: bool) -> str:
             f"{'favour' if leaning else 'go against'} CCE")
 
 
-def comparable_verdict(cce: Estimate, baseline: Estimate) -> str:
-    """For a claim of *no* difference: overlap supports it, a separation contradicts it."""
+def comparable_verdict(cce: Estimate, baseline: Estimate, margin: float) -> str:
+    """For a claim of *no* difference: a separation of the CIs contradicts it; overlap
+    supports it only if every difference the two CIs allow is within ``margin`` (two wide
+    intervals overlap without showing that the methods are alike)."""
     if math.isnan(cce[0]) or math.isnan(baseline[0]):
         return "not resolved: no value for one side"
     if cce[1] > baseline[2]:
         return "contradicted: CCE is better and the 95 % CIs do not overlap"
     if cce[2] < baseline[1]:
         return "contradicted: CCE is worse and the 95 % CIs do not overlap"
-    return "supported: the 95 % CIs overlap"
+    widest = max(cce[2] - baseline[1], baseline[2] - cce[1])
+    if widest <= margin:
+        return f"supported: the 95 % CIs overlap and differ by at most {widest:g} <= {margin:g}"
+    return (f"not resolved: the 95 % CIs overlap but allow a difference of {widest:g} "
+            f"> {margin:g}")
 
 
 def sign_verdict(estimate: Estimate) -> str:
@@ -445,6 +455,7 @@ class Claim:
     metric: str
     decimals: int
     kind: str = "better"  # "better", "comparable" (no difference) or "positive" (CCE alone)
+    margin: float = 0.0  # "comparable": the largest difference that still counts as none
     higher_is_better: bool = True
     baselines: tuple[str, ...] = HUSKY_BASELINES
     paper: str = ""
@@ -511,7 +522,8 @@ CLAIMS += [
           baselines=POINTMAZE_BASELINES, paper="curves, 5 trials"),
     Claim("P2", "Fig. PointMaze (fig:pointmaze)", "CCE performs comparably to the baselines on "
           f"PointMaze-Large (return of the last {LAST_EPISODES} episodes)", "PointMazeLarge",
-          "final_return", 3, kind="comparable", baselines=POINTMAZE_BASELINES,
+          "final_return", 3, kind="comparable", margin=COMPARABLE_RETURN_MARGIN,
+          baselines=POINTMAZE_BASELINES,
           paper="curves, 5 trials"),
 ]
 
@@ -591,7 +603,7 @@ def claim_lines(claim: Claim, estimates: dict[CellKey, dict[str, Estimate]],
                 words.append("no data yet")
                 continue
             base = estimates.get(key, {}).get(claim.metric, NO_ESTIMATE)
-            text = (comparable_verdict(cce, base) if claim.kind == "comparable"
+            text = (comparable_verdict(cce, base, claim.margin) if claim.kind == "comparable"
                     else verdict(cce, base, claim.higher_is_better))
             words.append(text.split(":")[0])
             parts.append(f"{label(method)} {fmt(base, claim.decimals)}: {words[-1]}")
@@ -1003,7 +1015,13 @@ DEVIATIONS = """\
   bootstrap CIs, and a verdict only where the CIs separate.
 - **PointMaze.** Episodes are not given in the paper; the grid runs 100 on Medium and 30 on
   Large (T 2000 / 10000), REINFORCE with lr 0.01, a 256-256 policy and reward-to-go (the
-  reward is 1 at the goal only), CCE k0 100, alpha 50000 / 100000, 5 seeds.
+  reward is 1 at the goal only), CCE k0 100, alpha 50000 / 100000, 5 seeds. Everything else
+  is the script's default (these cells ran after issue 8): a state-dependent std, unscaled
+  advantages in a KL trust region of 0.01, normalised observations.
+- **PointMaze's alpha.** The paper's alpha fits a policy whose entropy hardly moves: K_c
+  going from 100 to 280 at alpha 50000 means H_c / H_0 fell from 1 to 0.9964. Ours falls
+  by a tenth or more once the first success is learned from, so K_c passes T (K_c last, in
+  the schedule table) and CCE then makes one update per episode, at the episode's end.
 """
 
 
@@ -1164,7 +1182,10 @@ def write_page(report: Report, output: Path, grid_log: Path | None = None) -> Pa
         f"Per claim, per algorithm and reward: **supported** (CCE's 95 % CI and the baseline's "
         f"do not overlap, in the paper's direction), **contradicted** (they do not overlap the "
         f"other way), **not resolved** (they overlap), **no data yet** (fewer than "
-        f"{MIN_SEEDS} finished seeds in a cell). A claim against several baselines is "
+        f"{MIN_SEEDS} finished seeds in a cell). A claim of no difference (P2) is supported "
+        f"only if the CIs overlap and allow no gap larger than {COMPARABLE_RETURN_MARGIN:g} "
+        "in return (overlapping wide CIs do not show that two methods are alike). "
+        "A claim against several baselines is "
         "supported only if it is supported against each, contradicted if contradicted against "
         "any. The paper's numbers are REINFORCE's; its text says the same holds for PPO and "
         "SAC.",

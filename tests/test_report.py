@@ -248,9 +248,12 @@ def test_verdict_wording():
         "supported")
     assert report.verdict((10.0, 9.0, 11.0, 5), (14.0, 13.0, 15.0, 5), True).startswith(
         "contradicted")
-    assert report.comparable_verdict((0.5, 0.4, 0.6, 5), (0.45, 0.3, 0.5, 5)).startswith(
+    assert report.comparable_verdict((0.5, 0.4, 0.6, 5), (0.45, 0.3, 0.5, 5), 0.3).startswith(
         "supported")
-    assert report.comparable_verdict((0.9, 0.8, 1.0, 5), (0.2, 0.1, 0.3, 5)).startswith(
+    # Two wide CIs overlap without showing that the methods are alike.
+    assert report.comparable_verdict((0.1, 0.0, 0.7, 5), (0.6, 0.1, 0.9, 5), 0.2).startswith(
+        "not resolved: the 95 % CIs overlap but allow a difference of 0.9 > 0.2")
+    assert report.comparable_verdict((0.9, 0.8, 1.0, 5), (0.2, 0.1, 0.3, 5), 0.2).startswith(
         "contradicted: CCE is better")
     assert report.sign_verdict((40.0, 10.0, 80.0, 5)).startswith("supported")
     assert report.sign_verdict((-4.0, -8.0, -1.0, 5)).startswith("contradicted")
