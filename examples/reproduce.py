@@ -91,11 +91,13 @@ POINTMAZE_K0 = "100"
 POINTMAZE_ALPHA = {"cce/PointMazeMedium-v0": "50000", "cce/PointMazeLarge-v0": "100000"}
 # The paper does not state PointMaze's episode count; these fit the quick profile's time.
 POINTMAZE_EPISODES = {"cce/PointMazeMedium-v0": 100, "cce/PointMazeLarge-v0": 30}
-# Training samples per second at the paper's settings on HuskyEven, one thread, measured on
-# this 2-core machine (REINFORCE and PPO: the scripts' own SPS while two other runs shared the
-# cores; SAC: per CPU second, benchmarks/sac_speed.py --husky), for --dry-run's projection.
-# PointMaze runs use REINFORCE's rate (its physics is ~10x cheaper than the Husky's).
-HUSKY_SAMPLES_PER_SECOND = {"reinforce": 550.0, "ppo": 450.0, "sac": 39.4}
+# Training samples per second per run, one thread, measured on this 2-core machine, for
+# --dry-run's projection. Husky, at the paper's settings on HuskyEven: REINFORCE and PPO, the
+# scripts' own SPS while two other runs shared the cores; SAC, per CPU second
+# (benchmarks/sac_speed.py --husky). PointMaze: the median SPS of the grid's 40 PointMaze
+# runs, two at a time (their summary.json).
+SAMPLES_PER_SECOND = {("reinforce", "husky"): 550.0, ("ppo", "husky"): 450.0,
+                      ("sac", "husky"): 39.4, ("reinforce", "pointmaze"): 1450.0}
 # PointMaze: lr 0.01 and a 256-256 Gaussian policy (paper appendix). The reward is 1 at the
 # goal only, so REINFORCE needs the reward-to-go estimator: eq. 2 credits an action with its
 # own immediate reward, which is 0 for every action but the last.
@@ -309,13 +311,14 @@ def print_projection(profile: str, pending: list[Run], workers: int) -> None:
     print(f"profile {profile}: {len(pending)} runs to do (an upper bound: runs that reach "
           "goals use fewer samples; evaluation adds ~20 s a run)")
     total_hours = 0.0
-    for algo in sorted({run.algo for run in pending}):
-        runs = [run for run in pending if run.algo == algo]
+    for algo, group in sorted({(run.algo, run.group) for run in pending}):
+        runs = [run for run in pending if (run.algo, run.group) == (algo, group)]
         samples = sum(run_samples(run) for run in runs)
-        rate = HUSKY_SAMPLES_PER_SECOND.get(algo)
+        rate = SAMPLES_PER_SECOND.get((algo, group))
         hours = samples / rate / 3600 if rate else 0.0
         total_hours += hours
-        print(f"  {algo:10s} {len(runs):4d} runs {samples:>12,d} samples "
+        name = algo if group == "husky" else f"{algo} ({group})"
+        print(f"  {name:21s} {len(runs):4d} runs {samples:>12,d} samples "
               f"~{hours:7.1f} core-hours" + (f" ({rate:g} samples/s)" if rate else ""))
     print(f"  total ~{total_hours:.1f} core-hours: ~{total_hours / workers:.1f} h on {workers} "
           f"workers, ~{total_hours / 16:.1f} h on 16 (e.g. a Ray cluster, --backend ray)")

@@ -127,7 +127,7 @@ def test_dry_run_projects_the_cost_per_algorithm(tmp_path, capsys):
     sac = next(line for line in out.splitlines() if line.strip().startswith("sac"))
     # 40 SAC runs (2 terrains x 4 methods x 5 seeds) x 150 episodes x 400 steps at the
     # measured rate.
-    hours = 40 * 150 * 400 / reproduce.HUSKY_SAMPLES_PER_SECOND["sac"] / 3600
+    hours = 40 * 150 * 400 / reproduce.SAMPLES_PER_SECOND["sac", "husky"] / 3600
     assert "2,400,000 samples" in sac and f"~{hours:7.1f} core-hours" in sac
     assert "on 4 workers" in out
     assert not (tmp_path / "full").exists()  # a dry run writes nothing
