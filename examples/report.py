@@ -304,12 +304,18 @@ def fmt(estimate: Estimate | None, decimals: int) -> str:
 
 
 # -- what the profile plans, and what is missing ----------------------------------------
-def planned_seeds(profile: str, results: Path) -> dict[CellKey, list[int]] | None:
-    """Seeds per cell that ``examples/reproduce.py --profile <profile>`` runs (None when the
-    profile is not one of reproduce.py's)."""
+def reproduce_module():
+    """``examples/reproduce.py`` (the grid this page reports on), imported on first use."""
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     import reproduce
 
+    return reproduce
+
+
+def planned_seeds(profile: str, results: Path) -> dict[CellKey, list[int]] | None:
+    """Seeds per cell that ``examples/reproduce.py --profile <profile>`` runs (None when the
+    profile is not one of reproduce.py's)."""
+    reproduce = reproduce_module()
     if profile not in reproduce.PROFILES:
         return None
     plan: dict[CellKey, list[int]] = defaultdict(list)
@@ -1122,11 +1128,12 @@ def brief(report: Report, figure_path: str, page_path: str) -> str:
 def grid_wall_seconds(invocations: list[dict]) -> float:
     """The wall time the grid has run: the union of its invocations' intervals, so that
     grids started side by side on one machine are not counted twice."""
+    timestamp_format = reproduce_module().TIMESTAMP_FORMAT
     intervals, unplaced = [], 0.0
     for invocation in invocations:
         wall = invocation.get("wall_seconds", 0.0)
         try:
-            start = time.mktime(time.strptime(invocation["started"], "%Y-%m-%d %H:%M:%S"))
+            start = time.mktime(time.strptime(invocation["started"], timestamp_format))
         except (KeyError, TypeError, ValueError):
             unplaced += wall  # no start time logged: counted as if it ran alone
             continue

@@ -98,6 +98,8 @@ POINTMAZE_EPISODES = {"cce/PointMazeMedium-v0": 100, "cce/PointMazeLarge-v0": 30
 # runs, two at a time (their summary.json).
 SAMPLES_PER_SECOND = {("reinforce", "husky"): 550.0, ("ppo", "husky"): 450.0,
                       ("sac", "husky"): 39.4, ("reinforce", "pointmaze"): 1450.0}
+# How grid.json writes an invocation's start and end (report.py reads them back).
+TIMESTAMP_FORMAT = "%Y-%m-%d %H:%M:%S"
 # PointMaze: lr 0.01 and a 256-256 Gaussian policy (paper appendix). The reward is 1 at the
 # goal only, so REINFORCE needs the reward-to-go estimator: eq. 2 credits an action with its
 # own immediate reward, which is 0 for every action but the last.
@@ -395,12 +397,12 @@ def main(argv: list[str] | None = None) -> int:
                   "cpus": os.cpu_count(), "finished": None,
                   "command": " ".join(["python", "examples/reproduce.py",
                                        *(sys.argv[1:] if argv is None else argv)]),
-                  "started": time.strftime("%Y-%m-%d %H:%M:%S")}
+                  "started": time.strftime(TIMESTAMP_FORMAT)}
 
     def write_log(finished: bool = False) -> None:
         invocation["wall_seconds"] = time.time() - started
         if finished:
-            invocation["finished"] = time.strftime("%Y-%m-%d %H:%M:%S")
+            invocation["finished"] = time.strftime(TIMESTAMP_FORMAT)
         update_grid_log(log_path, args.profile, invocation)
 
     write_log()
