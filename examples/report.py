@@ -24,7 +24,8 @@ resolved* when they overlap. A claim of no difference is *supported* only when t
 overlap and every difference they allow is within ``COMPARABLE_RETURN_MARGIN``. A cell with
 fewer than ``MIN_SEEDS`` finished seeds has *no data yet*. Learning curves are a trailing
 mean over ``SMOOTH_EPISODES`` episodes against the training samples used (the paper's budget
-axis), averaged over seeds with a 95 % bootstrap band.
+axis), averaged over seeds with a 95 % bootstrap band; a seed whose episodes ran out on fewer
+samples holds its final value from there on, where the curve is dashed.
 """
 
 from __future__ import annotations
@@ -702,27 +703,34 @@ def schedule_table(estimates: dict[CellKey, dict[str, Estimate]],
 
 # -- figures ----------------------------------------------------------------------------
 def curve_on_samples(runs: list[RunRecord], attribute: str, scale: float = 1.0,
-                     points: int = 120) -> tuple[np.ndarray, np.ndarray] | None:
-    """Each run's smoothed per-episode ``attribute`` on a common samples-used grid, up to
-    the fewest samples any of the runs used (so every point averages every seed)."""
+                     points: int = 120) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """Each run's smoothed per-episode ``attribute`` on a common samples-used grid, up to the
+    most samples any run used, and the samples up to which every run was still training.
+
+    A run whose episodes ran out earlier (successes end episodes early, so the seeds that
+    learn are the thrifty ones) holds its final value beyond its end: dropping it instead
+    would leave only the seeds that did not learn on the right of the curve."""
     usable = [r for r in runs if r.samples_used.size and not np.isnan(getattr(r, attribute)).all()]
     if not usable:
         return None
     start = max(float(r.samples_used[0]) for r in usable)
-    end = min(float(r.samples_used[-1]) for r in usable)
+    end = max(float(r.samples_used[-1]) for r in usable)
+    every_run_until = min(float(r.samples_used[-1]) for r in usable)
     grid = np.linspace(start, max(end, start), points)
     rows = []
     for run in usable:
         values = smoothed(scale * getattr(run, attribute))
         valid = ~np.isnan(values)
-        rows.append(np.interp(grid, run.samples_used[valid], values[valid]))
-    return grid, np.stack(rows)
+        rows.append(np.interp(grid, run.samples_used[valid], values[valid]))  # holds the ends
+    return grid, np.stack(rows), every_run_until
 
 
 def draw_curves(axis, runs: list[RunRecord], attribute: str, scale: float = 1.0,
                 by_samples: bool = True, legend: bool = False, methods: list[str] | None = None
                 ) -> bool:
-    """Mean over seeds per method with a 95 % bootstrap band; False when nothing drawn."""
+    """Mean over seeds per method with a 95 % bootstrap band; False when nothing drawn. On
+    the samples axis the curve is dashed where some seed's training had ended (it holds its
+    final value there)."""
     drawn = False
     for method in rank({r.method for r in runs} if methods is None else methods, METHOD_ORDER):
         mine = [r for r in runs if r.method == method]
@@ -730,7 +738,7 @@ def draw_curves(axis, runs: list[RunRecord], attribute: str, scale: float = 1.0,
             curve = curve_on_samples(mine, attribute, scale)
             if curve is None:
                 continue
-            x, matrix = curve
+            x, matrix, every_run_until = curve
         else:
             mine = [r for r in mine if not np.isnan(getattr(r, attribute)).all()]
             if not mine:
@@ -738,9 +746,17 @@ def draw_curves(axis, runs: list[RunRecord], attribute: str, scale: float = 1.0,
             length = min(getattr(r, attribute).size for r in mine)
             matrix = np.stack([scale * getattr(r, attribute)[:length] for r in mine])
             x = np.arange(1, length + 1)
+            every_run_until = float(x[-1])
         mean, low, high = mean_with_band(matrix)
         color = METHOD_COLOR.get(method)
-        axis.plot(x, mean, color=color, lw=1.5, label=f"{label(method)} (n={len(matrix)})")
+        all_running = x <= every_run_until
+        # The dashed part starts at the last solid point, so the two pieces join.
+        held = ~all_running
+        held[max(int(all_running.sum()) - 1, 0)] = True
+        axis.plot(x[all_running], mean[all_running], color=color, lw=1.5,
+                  label=f"{label(method)} (n={len(matrix)})")
+        if (~all_running).any():
+            axis.plot(x[held], mean[held], color=color, lw=1.0, ls="--")
         axis.fill_between(x, low, high, color=color, alpha=0.15, lw=0)
         drawn = True
     axis.grid(alpha=0.3)
@@ -1214,7 +1230,8 @@ def write_page(report: Report, output: Path, grid_log: Path | None = None) -> Pa
         *figure_block(written, "training_arrival", relative,
                       "Training success rate and return against the samples used, arrival "
                       f"reward (trailing mean over {SMOOTH_EPISODES} episodes; mean over seeds, "
-                      "95 % bootstrap band)"),
+                      "95 % bootstrap band; dashed where a seed's episodes had run out and it "
+                      "holds its final value)"),
         *figure_block(written, "training_paper", relative,
                       "The same under the paper's reward (the control)"),
         *training_table(report.estimates, done, pointmaze=False),
@@ -1233,7 +1250,8 @@ def write_page(report: Report, output: Path, grid_log: Path | None = None) -> Pa
         *training_table(report.estimates, done, pointmaze=True),
         "",
         *figure_block(written, "pointmaze", relative,
-                      "PointMaze training return against the samples used (REINFORCE)"),
+                      "PointMaze training return against the samples used (REINFORCE; dashed "
+                      "where a seed's episodes had run out and it holds its final value)"),
         "## Deviations from the paper",
         "",
         DEVIATIONS,

@@ -312,19 +312,23 @@ def test_statistics():
     assert report.seed_ranges([0, 1, 2, 5, 7, 8]) == "s0-2, s5, s7-8"
 
 
-def test_curves_average_every_seed_up_to_the_fewest_samples():
+def test_curves_run_to_the_most_samples_holding_each_seeds_final_value():
     def run(seed: int, samples: list[float]) -> report.RunRecord:
         record = report.RunRecord(name=str(seed), group="husky", algo="ppo",
                                   terrain="HuskyEven", reward="arrival", method="cce",
                                   seed=seed)
-        record.returns = np.full(len(samples), float(seed))
+        record.returns = np.asarray([float(seed)] * (len(samples) - 1) + [10.0 * seed])
         record.samples_used = np.asarray(samples)
         return record
 
-    grid, matrix = report.curve_on_samples([run(0, [100, 200, 300]), run(1, [50, 150])],
-                                           "returns", points=5)
-    assert grid[0] == 100 and grid[-1] == 150 and matrix.shape == (2, 5)
-    np.testing.assert_allclose(matrix, [[0.0] * 5, [1.0] * 5])
+    # Seed 1 learned (its last episode returned 10) and so used fewer samples than seed 0.
+    grid, matrix, every_run_until = report.curve_on_samples(
+        [run(0, [100, 200, 300]), run(1, [50, 150])], "returns", points=5)
+    assert (grid[0], grid[-1], every_run_until) == (100, 300, 150)
+    np.testing.assert_allclose(grid, [100, 150, 200, 250, 300])
+    np.testing.assert_allclose(matrix[0], [0.0] * 5)
+    # Seed 1's trailing mean at its end is (1 + 10) / 2 = 5.5, held beyond it.
+    np.testing.assert_allclose(matrix[1], [3.25, 5.5, 5.5, 5.5, 5.5])
 
 
 def test_missing_results_is_a_clear_error(tmp_path, capsys):
