@@ -15,8 +15,9 @@ REINFORCE with the paper's PointMaze settings (learning curves only, as in the p
 
 Runs go to ``results/<profile>/runs/<run name>/`` (the training script's summary, scalars,
 args and policy; ``eval.json``; ``log.txt`` with everything the run printed). A finished run
-(its ``done`` file exists) is skipped when the grid is started again; a crashed run is
-reported at the end (``error.txt`` holds its log tail) and does not stop the others.
+(its ``done`` file exists) is skipped when the grid is started again, and one stopped
+part-way is started again from an empty folder; a crashed run is reported at the end
+(``error.txt`` holds its log tail) and does not stop the others.
 
 Backends: ``local`` (default) runs one process per core with concurrent.futures; ``ray``
 sends each run to a Ray cluster as a one-CPU task (``ray.init()`` starts a local cluster
@@ -30,6 +31,7 @@ import argparse
 import fcntl
 import json
 import os
+import shutil
 import socket
 import subprocess
 import sys
@@ -228,9 +230,13 @@ def build_runs(profile_name: str, results: Path = RESULTS) -> list[Run]:
 
 
 def execute(run: Run) -> dict:
-    """Run a grid cell's commands in turn; never raises (the grid goes on)."""
+    """Run a grid cell's commands in turn; never raises (the grid goes on). A run that was
+    stopped part-way starts again from an empty folder, so no TensorBoard file or log of the
+    stopped attempt is mixed into the new one."""
     folder = run.folder
-    folder.mkdir(parents=True, exist_ok=True)
+    if folder.exists():
+        shutil.rmtree(folder)
+    folder.mkdir(parents=True)
     started = time.time()
     environment = os.environ | {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
                                 "PYTHONUNBUFFERED": "1"}

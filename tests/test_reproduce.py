@@ -68,6 +68,16 @@ def test_a_crashed_run_is_reported_and_does_not_stop_the_others(tmp_path):
     assert not (ROOT / "never").exists()  # the crashed run's later commands did not run
 
 
+def test_a_run_stopped_part_way_starts_again_from_an_empty_folder(tmp_path):
+    folder = tmp_path / "stopped"
+    folder.mkdir()
+    (folder / "events.out.tfevents.stale").write_text("the stopped attempt's scalars")
+    run = reproduce.Run("stopped", "husky", "x", "cce/HuskyEven-v0", "cce", 0, folder,
+                        [[sys.executable, "-c", "print('again')"]])
+    assert reproduce.execute(run)["ok"]
+    assert sorted(p.name for p in folder.iterdir()) == ["done", "log.txt", "run.json"]
+
+
 def test_profiles_hold_the_papers_grid():
     quick = reproduce.build_runs("quick", Path("/tmp/unused"))
     husky = [r for r in quick if r.group == "husky" and r.algo == "reinforce"]
