@@ -31,6 +31,7 @@ samples holds its final value from there on, where the curve is dashed.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import sys
@@ -305,6 +306,7 @@ def fmt(estimate: Estimate | None, decimals: int) -> str:
 
 
 # -- what the profile plans, and what is missing ----------------------------------------
+@functools.cache
 def reproduce_module():
     """``examples/reproduce.py`` (the grid this page reports on), imported on first use."""
     sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -739,6 +741,7 @@ def draw_curves(axis, runs: list[RunRecord], attribute: str, scale: float = 1.0,
             if curve is None:
                 continue
             x, matrix, every_run_until = curve
+            solid = int(np.searchsorted(x, every_run_until, side="right"))
         else:
             mine = [r for r in mine if not np.isnan(getattr(r, attribute)).all()]
             if not mine:
@@ -746,17 +749,14 @@ def draw_curves(axis, runs: list[RunRecord], attribute: str, scale: float = 1.0,
             length = min(getattr(r, attribute).size for r in mine)
             matrix = np.stack([scale * getattr(r, attribute)[:length] for r in mine])
             x = np.arange(1, length + 1)
-            every_run_until = float(x[-1])
+            solid = x.size
         mean, low, high = mean_with_band(matrix)
         color = METHOD_COLOR.get(method)
-        all_running = x <= every_run_until
-        # The dashed part starts at the last solid point, so the two pieces join.
-        held = ~all_running
-        held[max(int(all_running.sum()) - 1, 0)] = True
-        axis.plot(x[all_running], mean[all_running], color=color, lw=1.5,
+        axis.plot(x[:solid], mean[:solid], color=color, lw=1.5,
                   label=f"{label(method)} (n={len(matrix)})")
-        if (~all_running).any():
-            axis.plot(x[held], mean[held], color=color, lw=1.0, ls="--")
+        if solid < x.size:  # dashed from the last solid point on, so the two pieces join
+            axis.plot(x[max(solid - 1, 0):], mean[max(solid - 1, 0):], color=color, lw=1.0,
+                      ls="--")
         axis.fill_between(x, low, high, color=color, alpha=0.15, lw=0)
         drawn = True
     axis.grid(alpha=0.3)
