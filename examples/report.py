@@ -149,6 +149,7 @@ class RunRecord:
     budget_saved: float = math.nan
     budget_saved_success: float = math.nan
     budget_saved_failure: float = math.nan
+    max_episode_steps: int | None = None  # T, from the run's arguments
     evaluation: dict | None = None
 
     @property
@@ -170,6 +171,8 @@ def load_training(record: RunRecord, summary: dict) -> None:
     record.budget_saved = float(summary["budget_saved"])
     record.budget_saved_success = float(summary.get("budget_saved_success", math.nan))
     record.budget_saved_failure = float(summary.get("budget_saved_failure", math.nan))
+    steps = summary.get("args", {}).get("max_episode_steps")
+    record.max_episode_steps = None if steps is None else int(steps)
 
 
 def load_runs(runs_dir: Path) -> tuple[list[RunRecord], list[str]]:
@@ -700,6 +703,48 @@ def schedule_table(estimates: dict[CellKey, dict[str, Estimate]],
                      f"{len(done.get(key, []))} | {fmt(row['k_first'], 0)} -> "
                      f"{fmt(row['k_last'], 0)} | {fmt(row['entropy_first'], 3)} -> "
                      f"{fmt(row['entropy_last'], 3)} | {fmt(row['entropy_drop'], 3)} |")
+    return lines
+
+
+def first_episode(flags: np.ndarray) -> int | None:
+    """The 1-based number of the first episode where ``flags`` holds, or None."""
+    hits = np.flatnonzero(flags)
+    return int(hits[0]) + 1 if hits.size else None
+
+
+def episode_range(episodes: list[int]) -> str:
+    """``median [min, max] (n)`` of episode numbers; ``never`` when there are none."""
+    if not episodes:
+        return "never"
+    return (f"{np.median(episodes):g} [{min(episodes)}, {max(episodes)}] "
+            f"({len(episodes)})")
+
+
+def onset_table(records: list[RunRecord]) -> list[str]:
+    """Per CCE cell, when K_c first reaches T (from then on one update per episode, at its
+    end) against when the policy first reaches the goal in training: CCE reads a fall in
+    entropy as confidence, whatever caused it."""
+    cells: dict[CellKey, list[RunRecord]] = defaultdict(list)
+    for record in records:
+        if record.method == "cce" and record.trajectory_lengths.size and record.max_episode_steps:
+            cells[record.key].append(record)
+    if not cells:
+        return ["*(No finished CCE run yet.)*"]
+    lines = ["| env | reward | algorithm | seeds | K_c >= T from episode | first success at "
+             "episode | seeds with K_c >= T before any success |", "|" + "---|" * 7]
+    for key in sorted(cells, key=cell_order):
+        algo, terrain, _, reward = key
+        runs = cells[key]
+        reach = [first_episode(r.trajectory_lengths >= r.max_episode_steps) for r in runs]
+        success = [first_episode(r.successes == 1) for r in runs]
+        # K_c is set at an episode's start, so reaching T in the episode of the first success
+        # still came before it.
+        before = sum(k is not None and (s is None or k <= s)
+                     for k, s in zip(reach, success, strict=True))
+        lines.append(f"| {terrain} | {reward or '-'} | {algo} | {len(runs)} | "
+                     f"{episode_range([k for k in reach if k is not None])} | "
+                     f"{episode_range([s for s in success if s is not None])} | "
+                     f"{before} of {len(runs)} |")
     return lines
 
 
@@ -1244,6 +1289,12 @@ def write_page(report: Report, output: Path, grid_log: Path | None = None) -> Pa
         *figure_block(written, "schedule", relative,
                       "CCE's K_c and every method's policy entropy per episode"),
         *schedule_table(report.estimates, done),
+        "",
+        "When K_c first reaches T (so that CCE updates once per episode, at its end) against "
+        "when the policy first reaches the goal in training; median [min, max] episode over "
+        "the seeds where it happened (how many):",
+        "",
+        *onset_table(report.records),
         "",
         "## PointMaze (paper Fig. PointMaze)",
         "",

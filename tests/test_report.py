@@ -331,6 +331,28 @@ def test_curves_run_to_the_most_samples_holding_each_seeds_final_value():
     np.testing.assert_allclose(matrix[1], [3.25, 5.5, 5.5, 5.5, 5.5])
 
 
+def test_onset_table_says_when_k_c_reaches_t_against_the_first_success():
+    def run(seed: int, lengths: list[float], successes: list[float]) -> report.RunRecord:
+        record = report.RunRecord(name=str(seed), group="husky", algo="sac",
+                                  terrain="HuskyEven", reward="arrival", method="cce",
+                                  seed=seed, max_episode_steps=400)
+        record.trajectory_lengths = np.asarray(lengths)
+        record.successes = np.asarray(successes)
+        return record
+
+    runs = [run(0, [180, 400, 500, 700], [0, 0, 1, 1]),  # K_c = T at episode 2, success 3
+            run(1, [180, 390, 410, 800], [0, 0, 0, 0]),  # K_c > T at 3, never succeeds
+            run(2, [180, 200, 250, 300], [0, 1, 1, 1])]  # succeeds at 2, K_c < T throughout
+    fixed = report.RunRecord(name="f", group="husky", algo="sac", terrain="HuskyEven",
+                             reward="arrival", method="fixed-200", seed=0, max_episode_steps=400)
+    fixed.trajectory_lengths = np.full(4, 200.0)
+    table = report.onset_table([*runs, fixed])
+    assert len(table) == 3  # header, rule, the one CCE cell (the fixed-K run is not CCE's)
+    assert table[2] == ("| HuskyEven | arrival | sac | 3 | 2.5 [2, 3] (2) | 2.5 [2, 3] (2) | "
+                        "2 of 3 |")
+    assert report.onset_table([fixed]) == ["*(No finished CCE run yet.)*"]
+
+
 def test_missing_results_is_a_clear_error(tmp_path, capsys):
     with pytest.raises(SystemExit):
         report.main(["--profile", "nothing", "--results", str(tmp_path)])
