@@ -721,16 +721,16 @@ def episode_range(episodes: list[int]) -> str:
 
 
 def onset_table(records: list[RunRecord]) -> list[str]:
-    """Per CCE cell, when K_c first reaches T (from then on one update per episode, at its
-    end) against when the policy first reaches the goal in training: CCE reads a fall in
-    entropy as confidence, whatever caused it."""
+    """Per CCE cell, when K_c first reaches T (an episode that is one trajectory, updated
+    on at its end) against when the policy first reaches the goal in training: CCE reads a
+    fall in entropy as confidence, whatever caused it."""
     cells: dict[CellKey, list[RunRecord]] = defaultdict(list)
     for record in records:
         if record.method == "cce" and record.trajectory_lengths.size and record.max_episode_steps:
             cells[record.key].append(record)
     if not cells:
         return ["*(No finished CCE run yet.)*"]
-    lines = ["| env | reward | algorithm | seeds | K_c >= T from episode | first success at "
+    lines = ["| env | reward | algorithm | seeds | K_c first >= T at episode | first success at "
              "episode | seeds with K_c >= T before any success |", "|" + "---|" * 7]
     for key in sorted(cells, key=cell_order):
         algo, terrain, _, reward = key
