@@ -276,14 +276,19 @@ TRAIN_METRICS: list[tuple[str, str, Callable[[RunRecord], float], int]] = [
 ]
 
 
-def cell_estimates(records: list[RunRecord]) -> dict[CellKey, dict[str, Estimate]]:
-    """Per cell, every metric as ``(IQM, low, high, seeds)``: the test metrics of
-    ``eval.json`` (SR and flip rate in %) and the training metrics of ``summary.json``."""
+def runs_per_cell(records: Iterable[RunRecord]) -> dict[CellKey, list[RunRecord]]:
+    """The runs grouped by cell, in the order given."""
     cells: dict[CellKey, list[RunRecord]] = defaultdict(list)
     for record in records:
         cells[record.key].append(record)
+    return cells
+
+
+def cell_estimates(records: list[RunRecord]) -> dict[CellKey, dict[str, Estimate]]:
+    """Per cell, every metric as ``(IQM, low, high, seeds)``: the test metrics of
+    ``eval.json`` (SR and flip rate in %) and the training metrics of ``summary.json``."""
     estimates = {}
-    for key, runs in cells.items():
+    for key, runs in runs_per_cell(records).items():
         row: dict[str, Estimate] = {}
         evaluated = [r.evaluation["metrics"] for r in runs if r.evaluation]
         if evaluated:
@@ -724,10 +729,8 @@ def onset_table(records: list[RunRecord]) -> list[str]:
     """Per CCE cell, when K_c first reaches T (an episode that is one trajectory, updated
     on at its end) against when the policy first reaches the goal in training: CCE reads a
     fall in entropy as confidence, whatever caused it."""
-    cells: dict[CellKey, list[RunRecord]] = defaultdict(list)
-    for record in records:
-        if record.method == "cce" and record.trajectory_lengths.size and record.max_episode_steps:
-            cells[record.key].append(record)
+    cells = runs_per_cell(r for r in records if r.method == "cce"
+                          and r.trajectory_lengths.size and r.max_episode_steps)
     if not cells:
         return ["*(No finished CCE run yet.)*"]
     lines = ["| env | reward | algorithm | seeds | K_c first >= T at episode | first success at "
