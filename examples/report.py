@@ -841,6 +841,8 @@ def plot_training(records: list[RunRecord], reward: str, path: Path) -> bool:
             drawn = draw_curves(axis, mine, value, 100.0 if value == "successes" else 1.0,
                                 legend=value == "successes")
             what = "success rate %" if value == "successes" else "return"
+            if value == "successes":  # one 0-100 scale in every row: an all-zero row reads 0 %
+                axis.set_ylim(-3, 103)
             axis.set_title(f"{algo}, {terrain}: {what}", fontsize=9)
             finish_panel(axis, drawn, "training samples used" if row == len(algos) - 1
                          else None)
