@@ -40,6 +40,7 @@ from collections import defaultdict
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -1211,6 +1212,32 @@ def grid_wall_seconds(invocations: list[dict]) -> float:
     return total + unplaced
 
 
+def grid_progress(report: Report, invocations: list[dict[str, Any]]) -> list[str]:
+    """The "Grid progress" section's lines: runs done of planned, wall time, failures, and
+    the commands that continue the grid (or rerun a run, once it is complete)."""
+    done_runs, total, per_algo = progress_summary(report.plan, report.records)
+    progress = ", ".join(f"{a} {d} of {p}" for a, (d, p) in
+                         sorted(per_algo.items(), key=lambda item: algo_rank(item[0])))
+    complete = report.plan is not None and done_runs == total and not report.failed
+    return [
+        (f"- Runs done: {done_runs} of {total} planned ({progress})." if report.plan
+         is not None else f"- Runs done: {done_runs} (profile `{report.profile}` is not one "
+         "of reproduce.py's: planned runs unknown)."),
+        (f"- Grid wall time{'' if complete else ' so far'}: "
+         f"{grid_wall_seconds(invocations) / 3600:.2f} h over {len(invocations)} "
+         "invocation(s)." if invocations else "- Grid wall time: not logged."),
+        (f"- Failed (see their `error.txt`; rerunning the grid retries them): "
+         f"{', '.join(report.failed)}." if report.failed else "- Failed runs: none."),
+        ("- The grid is complete. To rerun a run, delete its folder under "
+         f"`results/{report.profile}/runs/`, then:" if complete else
+         "- To continue (the seeds still missing per cell are listed at the end of this page):"),
+        "",
+        "```bash",
+        *continue_commands(report.profile),
+        "```",
+    ]
+
+
 def write_page(report: Report, output: Path, grid_log: Path | None = None) -> Path:
     """docs/results.md, docs/results.json and docs/figures/ from a :class:`Report`."""
     output.mkdir(parents=True, exist_ok=True)
@@ -1221,10 +1248,6 @@ def write_page(report: Report, output: Path, grid_log: Path | None = None) -> Pa
     profile = report.profile
     invocations = (json.loads(grid_log.read_text())["invocations"]
                    if grid_log is not None and grid_log.exists() else [])
-    wall = grid_wall_seconds(invocations)
-    done_runs, total, per_algo = progress_summary(report.plan, report.records)
-    progress = ", ".join(f"{a} {d} of {p}" for a, (d, p) in
-                         sorted(per_algo.items(), key=lambda item: algo_rank(item[0])))
     figure_path = (relative / FIGURES[MAIN_FIGURE]).as_posix()
     page = [
         f"# Results: the `{profile}` profile",
@@ -1237,18 +1260,7 @@ def write_page(report: Report, output: Path, grid_log: Path | None = None) -> Pa
         "",
         "## Grid progress",
         "",
-        (f"- Runs done: {done_runs} of {total} planned ({progress})." if report.plan
-         is not None else f"- Runs done: {done_runs} (profile `{profile}` is not one of "
-         "reproduce.py's: planned runs unknown)."),
-        (f"- Grid wall time so far: {wall / 3600:.2f} h over {len(invocations)} invocation(s)."
-         if invocations else "- Grid wall time: not logged."),
-        (f"- Failed (see their `error.txt`; rerunning the grid retries them): "
-         f"{', '.join(report.failed)}." if report.failed else "- Failed runs: none."),
-        "- To continue (the seeds still missing per cell are listed at the end of this page):",
-        "",
-        "```bash",
-        *continue_commands(profile),
-        "```",
+        *grid_progress(report, invocations),
         "",
         "## Verdict per claim of the paper",
         "",

@@ -7,6 +7,7 @@ no SAC run at all, two seeds of the paper-reward control and one failed run.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import sys
@@ -170,6 +171,27 @@ def test_missing_runs_are_listed_per_cell_against_the_plan(grid):
         assert row in page
     assert "Failed (see their `error.txt`" in page and "sac__HuskyEvenArrival__cce__s0" in page
     assert "ppo__HuskyEvenArrival__cce__s3" not in page  # still running: neither done nor failed
+
+
+def test_grid_progress_says_complete_only_when_every_planned_run_is_done(grid):
+    results, _, _ = grid
+    partial = report.build_report("full", results)
+    invocations = [{"wall_seconds": 1800.0}]  # no start logged: counted as is
+    lines = report.grid_progress(partial, invocations)
+    assert "- Grid wall time so far: 0.50 h over 1 invocation(s)." in lines
+    assert any(line.startswith("- To continue") for line in lines)
+    # The same runs against a plan of exactly the seeds done, with no failure: complete.
+    done = {}
+    for record in partial.records:
+        done.setdefault(record.key, []).append(record.seed)
+    complete = dataclasses.replace(partial, plan=done, failed=[])
+    lines = report.grid_progress(complete, invocations)
+    assert "- Grid wall time: 0.50 h over 1 invocation(s)." in lines
+    assert any(line.startswith("- The grid is complete.") for line in lines)
+    assert not any(line.startswith("- To continue") for line in lines)
+    # A failed run keeps the grid open: rerunning retries it.
+    lines = report.grid_progress(dataclasses.replace(complete, failed=["x"]), invocations)
+    assert any(line.startswith("- To continue") for line in lines)
 
 
 def test_results_json_keys_and_shape(grid):
