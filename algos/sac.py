@@ -83,7 +83,8 @@ Design (the paper only says SAC "adaptively changes the size of the replay buffe
   actor loss (CleanRL computes and discards them), fused Adam, one ``_foreach_lerp_`` for the
   target update, one gather per minibatch from a single replay array, the temperature stays
   a tensor (no host round trip per step), entropy probes at episode ends only, losses read
-  out once per episode. ``benchmarks/sac_speed.py``: 1.33x CleanRL's script at its settings.
+  out once per episode, ReLU in place. ``benchmarks/sac_speed.py``: 1.34x CleanRL's script
+  at its settings.
   Not done, measured here: the twin critics as one ``baddbmm`` ensemble (no faster forward,
   0.5 ms slower input-gradient backward), ``torch.compile`` (38 s to compile the critic
   loss, 9 % off its step: break-even after ~70,000 steps), bf16 (this CPU has AVX2 only:
@@ -359,7 +360,9 @@ def layer_init(layer: nn.Linear, std: float = float(np.sqrt(2)), bias: float = 0
 
 def mlp(sizes: list[int], activation: str) -> nn.Sequential:
     """Linear layers of the given sizes, each followed by ``activation``."""
-    act = {"relu": nn.ReLU, "tanh": nn.Tanh}[activation]
+    # ReLU in place on the Linear's fresh output (its backward needs only the result): one
+    # activation-sized buffer fewer per layer, the same numbers.
+    act = {"relu": lambda: nn.ReLU(inplace=True), "tanh": nn.Tanh}[activation]
     layers: list[nn.Module] = []
     for fan_in, fan_out in itertools.pairwise(sizes):
         layers += [layer_init(nn.Linear(fan_in, fan_out)), act()]
