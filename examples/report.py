@@ -379,13 +379,18 @@ def continue_commands(profile: str) -> list[str]:
             f"python examples/report.py --profile {profile}   # then regenerate this page"]
 
 
+def table_head(*columns: str) -> list[str]:
+    """A markdown table's header row and its separator, one ``---`` per column."""
+    return ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+
+
 def progress_table(profile: str, plan: dict[CellKey, list[int]] | None,
                    records: list[RunRecord]) -> list[str]:
     """Per cell: seeds done of planned and the missing ones."""
     done = done_seeds(records)
     keys = sorted(set(done) | set(plan or {}), key=cell_order)
-    lines = ["| algorithm | env | reward | method | seeds done / planned | missing |",
-             "|---|---|---|---|---|---|"]
+    lines = table_head("algorithm", "env", "reward", "method", "seeds done / planned",
+                       "missing")
     for key in keys:
         algo, terrain, method, reward = key
         have = sorted(set(done.get(key, [])))
@@ -656,8 +661,8 @@ def verdict_section(estimates: dict[CellKey, dict[str, Estimate]], records: list
 def navigation_table(estimates: dict[CellKey, dict[str, Estimate]],
                      done: dict[CellKey, list[int]]) -> list[str]:
     """Test metrics (paper Table I) per Husky cell with an evaluation."""
-    lines = ["| reward | terrain | algorithm | method | seeds | SR % | PL m | EC | flip % | "
-             "paper (REINFORCE) SR / PL / EC |", "|" + "---|" * 10]
+    lines = table_head("reward", "terrain", "algorithm", "method", "seeds", "SR %", "PL m", "EC",
+                       "flip %", "paper (REINFORCE) SR / PL / EC")
     keys = [k for k in estimates if k[3] is not None and "success_rate" in estimates[k]]
     if not keys:
         return ["*(No evaluated run yet.)*"]
@@ -682,8 +687,8 @@ def training_table(estimates: dict[CellKey, dict[str, Estimate]],
             and k[1].startswith("PointMaze") == pointmaze]
     if not keys:
         return ["*(No finished training run yet.)*"]
-    lines = ["| env | reward | algorithm | method | seeds | "
-             + " | ".join(headers[m] for m in names) + " |", "|" + "---|" * (5 + len(names))]
+    lines = table_head("env", "reward", "algorithm", "method", "seeds",
+                       *(headers[m] for m in names))
     for key in sorted(keys, key=cell_order):
         algo, terrain, method, reward = key
         row = estimates[key]
@@ -700,8 +705,8 @@ def schedule_table(estimates: dict[CellKey, dict[str, Estimate]],
     keys = [k for k in estimates if "k_first" in estimates[k]]
     if not keys:
         return ["*(No finished training run yet.)*"]
-    lines = ["| env | reward | algorithm | method | seeds | K_c first -> last | "
-             "H first -> last | H first - last |", "|" + "---|" * 8]
+    lines = table_head("env", "reward", "algorithm", "method", "seeds", "K_c first -> last",
+                       "H first -> last", "H first - last")
     for key in sorted(keys, key=cell_order):
         algo, terrain, method, reward = key
         row = estimates[key]
@@ -734,8 +739,8 @@ def onset_table(records: list[RunRecord]) -> list[str]:
                           and r.trajectory_lengths.size and r.max_episode_steps)
     if not cells:
         return ["*(No finished CCE run yet.)*"]
-    lines = ["| env | reward | algorithm | seeds | K_c first >= T at episode | first success at "
-             "episode | seeds with K_c >= T before any success |", "|" + "---|" * 7]
+    lines = table_head("env", "reward", "algorithm", "seeds", "K_c first >= T at episode",
+                       "first success at episode", "seeds with K_c >= T before any success")
     for key in sorted(cells, key=cell_order):
         algo, terrain, _, reward = key
         runs = cells[key]
