@@ -82,7 +82,7 @@ The paper's Husky settings are one flag set away (``examples/reproduce.py`` pass
     --estimator average-reward, which cannot learn the arrival reward's goal bonus and at
     lr 1e-4 moved K_c by under 10 steps in 150 episodes, against 24-87 for reward-to-go)
 
-Usage: ``python algos/reinforce.py --help``; outputs: see ``cce_wrappers/checkpoint.py``.
+Usage: ``python algos/reinforce.py --help``; outputs: see ``cce_experiments/formats.py``.
 """
 
 from __future__ import annotations
@@ -107,13 +107,7 @@ import tyro
 from torch.utils.tensorboard import SummaryWriter
 from tqdm import tqdm
 
-from cce_wrappers import (
-    ConfidenceControlledExploration,
-    FixedTrajectoryLength,
-    ReservoirProbeStates,
-    clipped_gaussian_entropy,
-)
-from cce_wrappers.checkpoint import (
+from cce_experiments.formats import (
     EPISODE_KEYS,
     build_summary,
     episode_success,
@@ -122,6 +116,12 @@ from cce_wrappers.checkpoint import (
     summary_line,
     write_summary,
 )
+from cce_wrappers import (
+    ConfidenceControlledExploration,
+    FixedTrajectoryLength,
+    ReservoirProbeStates,
+    clipped_gaussian_entropy,
+)
 
 
 @dataclass
@@ -129,7 +129,7 @@ class Args:
     exp_name: str = "reinforce"
     """the name of this experiment (part of the default run name)"""
     seed: int = 1
-    """seed of python, numpy, torch, the env and its spaces"""
+    """seed of python, numpy, torch, the env and its spaces, in [0, 2**64 - 1]"""
     torch_deterministic: bool = True
     """torch.use_deterministic_algorithms: the same seed gives the same returns (CPU)"""
     threads: int = 1
@@ -137,7 +137,8 @@ class Args:
     progress: bool = True
     """show a progress bar over episodes (only when stderr is a terminal)"""
     run_name: str | None = None
-    """run directory name; default <env>__<exp_name>__<trajectory>__<seed>__<unix time>"""
+    """run directory name, a plain name inside --output-dir (no path separator, not . or
+    ..); default <env>__<exp_name>__<trajectory>__<seed>__<unix time>"""
     output_dir: str = "runs"
     """parent directory of the run directories (TensorBoard, summary.json, policy.pt)"""
     save_model: bool = False
@@ -156,7 +157,8 @@ class Args:
     """T, the step limit of an episode; default: the env's registered limit (the Husky's is
     the paper's 400, PointMaze Medium 2000, Large 10000)"""
     env_kwargs: str = "{}"
-    """JSON object of keyword arguments for gym.make, e.g. '{"goal": "fixed"}'"""
+    """JSON object of keyword arguments for gym.make, e.g. '{"goal": "fixed"}' (checked by
+    making the env once before any work; the step limit is --max-episode-steps)"""
 
     # Trajectory lengths: CCE or a fixed-length baseline
     trajectory: Literal["cce", "fixed"] = "cce"
@@ -244,55 +246,137 @@ def env_name(env_id: str) -> str:
 
 
 def check_args(args: Args) -> None:
-    """All argument validation of the script, in one place."""
-    errors = []
-    if not args.learning_rate > 0:
-        errors.append(f"--learning-rate must be > 0, got {args.learning_rate}")
-    if args.value_learning_rate is not None and not args.value_learning_rate > 0:
-        errors.append(f"--value-learning-rate must be > 0, got {args.value_learning_rate}")
-    if args.k0 < 1:
-        errors.append(f"--k0 must be >= 1, got {args.k0}")
+    """All argument validation of the script, in one place, before any work: every flag
+    (NaN and inf included), the run directory, and the env, built once as ``make_env`` will
+    build it. A bad value costs one ``error:`` line, not a traceback after a trained run."""
+    errors: list[str] = []
+
+    def check(flag: str, ok: bool, allowed: str) -> None:
+        """Record ``--flag must be <allowed>, got <value>`` unless ``ok`` and, for a float,
+        finite: NaN fails no ``<`` test, so it would train the whole budget before
+        ``write_summary`` (allow_nan=False) refused the summary."""
+        value = getattr(args, flag)
+        finite = not isinstance(value, float) or bool(np.isfinite(value))
+        if not (finite and ok):
+            errors.append(f"--{flag.replace('_', '-')} must be "
+                          f"{allowed if finite else 'finite and ' + allowed}, got {value}")
+
+    check("learning_rate", args.learning_rate > 0, "> 0")
+    if args.value_learning_rate is not None:
+        check("value_learning_rate", args.value_learning_rate > 0, "> 0")
+    check("k0", args.k0 >= 1, ">= 1")
+    check("alpha", True, ">= --k0")
     if args.k0 > args.alpha:
         errors.append(f"--k0 ({args.k0}) must be <= --alpha ({args.alpha}): eq. 5 needs "
                       "alpha >= K_0")
-    for flag in ("fixed_length", "total_episodes", "threads",
-                 "summary_window", "minibatch_size"):
-        if getattr(args, flag) < 1:
-            errors.append(f"--{flag.replace('_', '-')} must be >= 1, got {getattr(args, flag)}")
-    if args.policy_minibatch_size < 0:
-        errors.append(f"--policy-minibatch-size must be >= 0, got {args.policy_minibatch_size}")
-    if args.value_buffer < 0:
-        errors.append(f"--value-buffer must be >= 0, got {args.value_buffer}")
-    if args.value_epochs < 0:
-        errors.append(f"--value-epochs must be >= 0, got {args.value_epochs}")
-    if not 0.0 <= args.gamma <= 1.0:
-        errors.append(f"--gamma must lie in [0, 1], got {args.gamma}")
-    if not 0.0 < args.baseline_ema <= 1.0:
-        errors.append(f"--baseline-ema must lie in (0, 1], got {args.baseline_ema}")
-    if min(args.ent_coef, args.max_grad_norm, args.max_kl) < 0:
-        errors.append("--ent-coef, --max-grad-norm and --max-kl must be >= 0")
-    if not LOG_STD_MIN < args.init_log_std < LOG_STD_MAX:
-        errors.append(f"--init-log-std must lie in ({LOG_STD_MIN}, {LOG_STD_MAX}), got "
-                      f"{args.init_log_std}")
-    if not args.hidden_sizes or min(args.hidden_sizes) < 1:
-        errors.append(f"--hidden-sizes must be positive widths, got {args.hidden_sizes}")
+    for flag in ("fixed_length", "total_episodes", "threads", "summary_window",
+                 "minibatch_size"):
+        check(flag, getattr(args, flag) >= 1, ">= 1")
+    for flag in ("policy_minibatch_size", "value_buffer", "value_epochs", "ent_coef",
+                 "max_grad_norm", "max_kl"):
+        check(flag, getattr(args, flag) >= 0, ">= 0")
+    check("gamma", 0.0 <= args.gamma <= 1.0, "in [0, 1]")
+    check("baseline_ema", 0.0 < args.baseline_ema <= 1.0, "in (0, 1]")
+    check("init_log_std", LOG_STD_MIN < args.init_log_std < LOG_STD_MAX,
+          f"in ({LOG_STD_MIN}, {LOG_STD_MAX})")
+    if args.entropy_floor is not None:  # compared with H_0 below, once the env is known
+        check("entropy_floor", True, "< H_0, the initial policy's entropy")
+    check("hidden_sizes", bool(args.hidden_sizes) and min(args.hidden_sizes, default=0) >= 1,
+          "positive widths")
+    # torch.manual_seed takes at most 2**64 - 1; numpy and gymnasium refuse negative seeds.
+    check("seed", 0 <= args.seed <= 2**64 - 1, "in [0, 2**64 - 1]")
+    errors += run_dir_errors(args)
+    env_errors, action_dim = check_env(args)
+    errors += env_errors
+    if action_dim is not None and args.entropy_floor is not None and not errors:
+        # CCE: eq. 5 divides by H_0 - floor, and H_0 is the initial policy's entropy, known
+        # before training (the wrapper would refuse it at the first episode start).
+        h_0 = initial_policy_entropy(args, action_dim)
+        check("entropy_floor", args.trajectory != "cce" or args.entropy_floor < h_0,
+              f"< H_0 = {h_0:.4f}, the initial policy's entropy ({action_dim} action "
+              f"dimensions at --init-log-std {args.init_log_std}; eq. 5 divides by "
+              "H_0 - floor)")
+    if errors:
+        raise ArgsError("; ".join(errors))
+
+
+def run_dir_errors(args: Args) -> list[str]:
+    """The run directory <--output-dir>/<run name> must stay inside --output-dir (a run name
+    with '/' or '..' would write elsewhere) and be creatable there."""
+    errors = []
+    separators = [sep for sep in (os.sep, os.altsep, "\0") if sep]
+    if any(sep in args.exp_name for sep in separators):  # part of the default run name
+        errors.append(f"--exp-name must not contain a path separator, got {args.exp_name!r}")
+    name = args.run_name or None  # main gives "" the default name too
+    if name is not None and (name in (".", "..") or any(sep in name for sep in separators)):
+        errors.append(f"--run-name must be a plain directory name inside --output-dir (not "
+                      f"'.' or '..', no path separator), got {name!r}")
+        name = None
+    output = Path(args.output_dir)
+    existing = next((path for path in (output, *output.parents) if path.exists()), Path("."))
+    if not existing.is_dir():
+        errors.append(f"--output-dir must be a directory or a path where one can be created, "
+                      f"got {args.output_dir!r} ({str(existing)!r} is not a directory)")
+    elif not os.access(existing, os.W_OK | os.X_OK):
+        errors.append(f"--output-dir must be writable, got {args.output_dir!r} "
+                      f"({str(existing)!r} is not)")
+    elif name is not None:
+        run_dir, parent = os.path.realpath(output / name), os.path.realpath(output)
+        if os.path.dirname(run_dir) != parent:  # e.g. a symbolic link to elsewhere
+            errors.append(f"--run-name must stay inside --output-dir {args.output_dir!r}, "
+                          f"got {name!r} (resolves to {run_dir!r})")
+        elif os.path.exists(run_dir) and not os.path.isdir(run_dir):
+            errors.append(f"--run-name must name a directory, got {name!r} ({run_dir!r} is "
+                          "a file)")
+    return errors
+
+
+def check_env(args: Args) -> tuple[list[str], int | None]:
+    """Build the env once, as ``make_env`` does, and close it: a bad --env-id, --env-kwargs
+    (an unknown key, a wrong type or value) or --max-episode-steps is then an error line
+    before any work. Returns the errors and the action dimension (None if no env)."""
     try:
         spec = gym.spec(env_name(args.env_id))
     except (gym.error.Error, ImportError) as error:
-        errors.append(f"unknown --env-id {args.env_id!r}: {error}")
-    else:
-        if args.max_episode_steps is None and spec.max_episode_steps is None:
-            errors.append(f"--env-id {args.env_id!r} registers no step limit: pass "
-                          "--max-episode-steps (T)")
+        return [f"unknown --env-id {args.env_id!r}: {error}"], None
+    errors = []
+    if args.max_episode_steps is None and spec.max_episode_steps is None:
+        errors.append(f"--env-id {args.env_id!r} registers no step limit: pass "
+                      "--max-episode-steps (T)")
     if args.max_episode_steps is not None and args.max_episode_steps < 1:
         errors.append(f"--max-episode-steps must be >= 1, got {args.max_episode_steps}")
     try:
-        if not isinstance(json.loads(args.env_kwargs), dict):
+        kwargs = json.loads(args.env_kwargs)
+        if not isinstance(kwargs, dict):
             raise ValueError("not an object")
     except ValueError as error:
-        errors.append(f"--env-kwargs must be a JSON object, got {args.env_kwargs!r} ({error})")
+        return [*errors, f"--env-kwargs must be a JSON object, got {args.env_kwargs!r} "
+                         f"({error})"], None
+    if "max_episode_steps" in kwargs:  # gym.make's own argument, and T of the budget
+        errors.append(f"--env-kwargs must not set max_episode_steps, got {args.env_kwargs!r}: "
+                      "pass --max-episode-steps")
     if errors:
-        raise ArgsError("; ".join(errors))
+        return errors, None
+    try:
+        env = gym.make(env_name(args.env_id), max_episode_steps=args.max_episode_steps,
+                       **kwargs)
+    except (TypeError, ValueError, KeyError, AssertionError, gym.error.Error) as error:
+        reason = " ".join(f"{type(error).__name__}: {error}".split())  # one line
+        return [f"--env-kwargs {args.env_kwargs!r} must be keyword arguments that "
+                f"--env-id {args.env_id!r} accepts: gym.make raised {reason}"], None
+    space = env.action_space
+    env.close()
+    if not (isinstance(space, gym.spaces.Box) and space.is_bounded()):
+        return [f"--env-id {args.env_id!r} must have a bounded Box action space, got "
+                f"{space}"], None
+    return [], int(np.prod(space.shape))
+
+
+def initial_policy_entropy(args: Args, act_dim: int) -> float:
+    """H_0 as the CCE probe will measure it: the clipped Gaussian's entropy at mean 0 and
+    --init-log-std, where the initial policy starts in every state (its mean head's weights
+    are near 0; mean 0 is where the clipped entropy is largest)."""
+    return float(clipped_gaussian_entropy(np.zeros(act_dim), np.full(act_dim, args.init_log_std)))
 
 
 def cce_entropy_floor(args: Args, act_dim: int) -> float:

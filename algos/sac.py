@@ -90,7 +90,7 @@ Design (the paper only says SAC "adaptively changes the size of the replay buffe
   loss, 9 % off its step: break-even after ~70,000 steps), bf16 (this CPU has AVX2 only:
   no AVX-512, no AMX; bf16 matmul runs at 1.5 GFLOP/s against fp32's 75).
 
-Usage: ``python algos/sac.py --help``; outputs: see ``cce_wrappers/checkpoint.py``.
+Usage: ``python algos/sac.py --help``; outputs: see ``cce_experiments/formats.py``.
 The paper's Husky settings (standard SAC on the paper's network, batch and buffer as this
 script had them before): ``--env-id cce/HuskyEven-v0 --hidden-sizes 64 128 512 128 64
 --batch-size 256 --q-lr 3e-4 --buffer-trajectories 10 --noise-color 0 --entropy-backup``
@@ -120,18 +120,18 @@ import tyro
 from torch.utils.tensorboard import SummaryWriter
 from tqdm import tqdm
 
-from cce_wrappers import (
-    ConfidenceControlledExploration,
-    FixedTrajectoryLength,
-    tanh_gaussian_entropy,
-)
-from cce_wrappers.checkpoint import (
+from cce_experiments.formats import (
     EPISODE_KEYS,
     build_summary,
     episode_success,
     save_policy,
     summary_line,
     write_summary,
+)
+from cce_wrappers import (
+    ConfidenceControlledExploration,
+    FixedTrajectoryLength,
+    tanh_gaussian_entropy,
 )
 
 LOG_STD_MAX = 2.0
@@ -143,7 +143,7 @@ class Args:
     exp_name: str = "sac"
     """the name of this experiment (part of the default run name)"""
     seed: int = 1
-    """seed of python, numpy, torch, the env and its spaces"""
+    """seed of python, numpy, torch, the env and its spaces, in [0, 2**64 - 1]"""
     torch_deterministic: bool = True
     """torch.use_deterministic_algorithms: the same seed gives the same returns (CPU)"""
     threads: int = 1
@@ -151,7 +151,8 @@ class Args:
     progress: bool = True
     """show a progress bar over episodes (only when stderr is a terminal)"""
     run_name: str | None = None
-    """run directory name; default <env>__<exp_name>__<trajectory>__<seed>__<unix time>"""
+    """run directory name, a plain name inside --output-dir (no path separator, not . or
+    ..); default <env>__<exp_name>__<trajectory>__<seed>__<unix time>"""
     output_dir: str = "runs"
     """parent directory of the run directories (TensorBoard, summary.json, policy.pt)"""
     save_model: bool = False
@@ -170,7 +171,8 @@ class Args:
     """T, the step limit of an episode; default: the env's registered limit (the Husky's is
     the paper's 400, PointMaze Medium 2000, Large 10000)"""
     env_kwargs: str = "{}"
-    """JSON object of keyword arguments for gym.make, e.g. '{"goal": "fixed"}'"""
+    """JSON object of keyword arguments for gym.make, e.g. '{"goal": "fixed"}' (checked by
+    making the env once before any work; the step limit is --max-episode-steps)"""
 
     # Trajectory lengths: CCE or a fixed-length baseline
     trajectory: Literal["cce", "fixed"] = "cce"
@@ -249,55 +251,141 @@ def env_name(env_id: str) -> str:
 
 
 def check_args(args: Args) -> None:
-    """All argument validation of the script, in one place."""
-    errors = []
-    if not args.learning_rate > 0:
-        errors.append(f"--learning-rate must be > 0, got {args.learning_rate}")
-    if args.q_lr is not None and not args.q_lr > 0:
-        errors.append(f"--q-lr must be > 0, got {args.q_lr}")
-    if args.k0 < 1:
-        errors.append(f"--k0 must be >= 1, got {args.k0}")
+    """All argument validation of the script, in one place, before any work: every flag
+    (NaN and inf included), the run directory, and the env, built once as ``make_env`` will
+    build it. A bad value costs one ``error:`` line, not a traceback after a trained run."""
+    errors: list[str] = []
+
+    def check(flag: str, ok: bool, allowed: str) -> None:
+        """Record ``--flag must be <allowed>, got <value>`` unless ``ok`` and, for a float,
+        finite: NaN fails no ``<`` test, so it would train the whole budget before
+        ``write_summary`` (allow_nan=False) refused the summary."""
+        value = getattr(args, flag)
+        finite = not isinstance(value, float) or bool(np.isfinite(value))
+        if not (finite and ok):
+            errors.append(f"--{flag.replace('_', '-')} must be "
+                          f"{allowed if finite else 'finite and ' + allowed}, got {value}")
+
+    check("learning_rate", args.learning_rate > 0, "> 0")
+    if args.q_lr is not None:
+        check("q_lr", args.q_lr > 0, "> 0")
+    check("k0", args.k0 >= 1, ">= 1")
+    check("alpha", True, ">= --k0")
     if args.k0 > args.alpha:
         errors.append(f"--k0 ({args.k0}) must be <= --alpha ({args.alpha}): eq. 5 needs "
                       "alpha >= K_0")
-    for flag in ("fixed_length", "total_episodes", "threads",
-                 "summary_window", "batch_size", "policy_frequency",
-                 "target_network_frequency", "probe_states"):
-        if getattr(args, flag) < 1:
-            errors.append(f"--{flag.replace('_', '-')} must be >= 1, got {getattr(args, flag)}")
-    if min(args.buffer_trajectories, args.learning_starts) < 0:
-        errors.append("--buffer-trajectories and --learning-starts must be >= 0")
-    if not args.utd_ratio > 0:
-        errors.append(f"--utd-ratio must be > 0, got {args.utd_ratio}")
+    for flag in ("fixed_length", "total_episodes", "threads", "summary_window",
+                 "batch_size", "policy_frequency", "target_network_frequency", "probe_states"):
+        check(flag, getattr(args, flag) >= 1, ">= 1")
+    for flag in ("buffer_trajectories", "learning_starts", "ent_coef", "sac_alpha"):
+        check(flag, getattr(args, flag) >= 0, ">= 0")
+    check("utd_ratio", args.utd_ratio > 0, "> 0")
     for flag in ("gamma", "tau"):
-        if not 0.0 <= getattr(args, flag) <= 1.0:
-            errors.append(f"--{flag} must lie in [0, 1], got {getattr(args, flag)}")
-    if not LOG_STD_MIN < args.init_log_std < LOG_STD_MAX:
-        errors.append(f"--init-log-std must lie in ({LOG_STD_MIN}, {LOG_STD_MAX}), got "
-                      f"{args.init_log_std}")
-    if args.ent_coef < 0 or args.sac_alpha < 0:
-        errors.append("--ent-coef and --sac-alpha must be >= 0")
-    if not 0.0 <= args.noise_color <= 2.0:
-        errors.append(f"--noise-color must lie in [0, 2], got {args.noise_color}")
-    if not args.hidden_sizes or min(args.hidden_sizes) < 1:
-        errors.append(f"--hidden-sizes must be positive widths, got {args.hidden_sizes}")
+        check(flag, 0.0 <= getattr(args, flag) <= 1.0, "in [0, 1]")
+    check("noise_color", 0.0 <= args.noise_color <= 2.0, "in [0, 2]")
+    check("init_log_std", LOG_STD_MIN < args.init_log_std < LOG_STD_MAX,
+          f"in ({LOG_STD_MIN}, {LOG_STD_MAX})")
+    if args.entropy_floor is not None:  # compared with H_0 below, once the env is known
+        check("entropy_floor", True, "< H_0, the initial policy's entropy")
+    check("hidden_sizes", bool(args.hidden_sizes) and min(args.hidden_sizes, default=0) >= 1,
+          "positive widths")
+    # torch.manual_seed takes at most 2**64 - 1; numpy and gymnasium refuse negative seeds.
+    check("seed", 0 <= args.seed <= 2**64 - 1, "in [0, 2**64 - 1]")
+    errors += run_dir_errors(args)
+    env_errors, action_dim = check_env(args)
+    errors += env_errors
+    if action_dim is not None and args.entropy_floor is not None and not errors:
+        # CCE: eq. 5 divides by H_0 - floor, and H_0 is the initial policy's entropy, known
+        # before training (the wrapper would refuse it at the first episode start).
+        h_0 = initial_policy_entropy(args, action_dim)
+        check("entropy_floor", args.trajectory != "cce" or args.entropy_floor < h_0,
+              f"< H_0 = {h_0:.4f}, the initial policy's entropy ({action_dim} action "
+              f"dimensions at --init-log-std {args.init_log_std}; eq. 5 divides by "
+              "H_0 - floor)")
+    if errors:
+        raise ArgsError("; ".join(errors))
+
+
+def run_dir_errors(args: Args) -> list[str]:
+    """The run directory <--output-dir>/<run name> must stay inside --output-dir (a run name
+    with '/' or '..' would write elsewhere) and be creatable there."""
+    errors = []
+    separators = [sep for sep in (os.sep, os.altsep, "\0") if sep]
+    if any(sep in args.exp_name for sep in separators):  # part of the default run name
+        errors.append(f"--exp-name must not contain a path separator, got {args.exp_name!r}")
+    name = args.run_name or None  # main gives "" the default name too
+    if name is not None and (name in (".", "..") or any(sep in name for sep in separators)):
+        errors.append(f"--run-name must be a plain directory name inside --output-dir (not "
+                      f"'.' or '..', no path separator), got {name!r}")
+        name = None
+    output = Path(args.output_dir)
+    existing = next((path for path in (output, *output.parents) if path.exists()), Path("."))
+    if not existing.is_dir():
+        errors.append(f"--output-dir must be a directory or a path where one can be created, "
+                      f"got {args.output_dir!r} ({str(existing)!r} is not a directory)")
+    elif not os.access(existing, os.W_OK | os.X_OK):
+        errors.append(f"--output-dir must be writable, got {args.output_dir!r} "
+                      f"({str(existing)!r} is not)")
+    elif name is not None:
+        run_dir, parent = os.path.realpath(output / name), os.path.realpath(output)
+        if os.path.dirname(run_dir) != parent:  # e.g. a symbolic link to elsewhere
+            errors.append(f"--run-name must stay inside --output-dir {args.output_dir!r}, "
+                          f"got {name!r} (resolves to {run_dir!r})")
+        elif os.path.exists(run_dir) and not os.path.isdir(run_dir):
+            errors.append(f"--run-name must name a directory, got {name!r} ({run_dir!r} is "
+                          "a file)")
+    return errors
+
+
+def check_env(args: Args) -> tuple[list[str], int | None]:
+    """Build the env once, as ``make_env`` does, and close it: a bad --env-id, --env-kwargs
+    (an unknown key, a wrong type or value) or --max-episode-steps is then an error line
+    before any work. Returns the errors and the action dimension (None if no env)."""
     try:
         spec = gym.spec(env_name(args.env_id))
     except (gym.error.Error, ImportError) as error:
-        errors.append(f"unknown --env-id {args.env_id!r}: {error}")
-    else:
-        if args.max_episode_steps is None and spec.max_episode_steps is None:
-            errors.append(f"--env-id {args.env_id!r} registers no step limit: pass "
-                          "--max-episode-steps (T)")
+        return [f"unknown --env-id {args.env_id!r}: {error}"], None
+    errors = []
+    if args.max_episode_steps is None and spec.max_episode_steps is None:
+        errors.append(f"--env-id {args.env_id!r} registers no step limit: pass "
+                      "--max-episode-steps (T)")
     if args.max_episode_steps is not None and args.max_episode_steps < 1:
         errors.append(f"--max-episode-steps must be >= 1, got {args.max_episode_steps}")
     try:
-        if not isinstance(json.loads(args.env_kwargs), dict):
+        kwargs = json.loads(args.env_kwargs)
+        if not isinstance(kwargs, dict):
             raise ValueError("not an object")
     except ValueError as error:
-        errors.append(f"--env-kwargs must be a JSON object, got {args.env_kwargs!r} ({error})")
+        return [*errors, f"--env-kwargs must be a JSON object, got {args.env_kwargs!r} "
+                         f"({error})"], None
+    if "max_episode_steps" in kwargs:  # gym.make's own argument, and T of the budget
+        errors.append(f"--env-kwargs must not set max_episode_steps, got {args.env_kwargs!r}: "
+                      "pass --max-episode-steps")
     if errors:
-        raise ArgsError("; ".join(errors))
+        return errors, None
+    try:
+        env = gym.make(env_name(args.env_id), max_episode_steps=args.max_episode_steps,
+                       **kwargs)
+    except (TypeError, ValueError, KeyError, AssertionError, gym.error.Error) as error:
+        reason = " ".join(f"{type(error).__name__}: {error}".split())  # one line
+        return [f"--env-kwargs {args.env_kwargs!r} must be keyword arguments that "
+                f"--env-id {args.env_id!r} accepts: gym.make raised {reason}"], None
+    space = env.action_space
+    env.close()
+    if not (isinstance(space, gym.spaces.Box) and space.is_bounded()):
+        return [f"--env-id {args.env_id!r} must have a bounded Box action space, got "
+                f"{space}"], None
+    return [], int(np.prod(space.shape))
+
+
+def initial_policy_entropy(args: Args, act_dim: int) -> float:
+    """H_0 as ``policy_entropy`` will measure it, before the floor: the tanh-Gaussian
+    entropy at mean 0 and --init-log-std, where the initial actor starts in every state (its
+    mean head's weights are near 0; mean 0 is where the squashed entropy is largest). 2**16
+    samples: the probe averages 256 per state over up to --probe-states states, so one
+    state's 256 would be 0.03 nats off."""
+    return float(tanh_gaussian_entropy(np.zeros(act_dim), np.full(act_dim, args.init_log_std),
+                                       num_samples=2**16, seed=0))
 
 
 def cce_entropy_floor(args: Args, act_dim: int) -> float:

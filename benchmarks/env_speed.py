@@ -26,26 +26,13 @@ import gymnasium as gym
 
 import cce_envs
 from cce_envs.husky import SUBSTEPS, WHEEL_TORQUE_LIMIT
+from cce_experiments.speed import env_steps_per_second
 
 
 def _actions(env: gym.Env, steps: int) -> list:
+    # The actions of cce_experiments.speed.env_steps_per_second: the same seed, the same draws.
     env.action_space.seed(0)
     return [env.action_space.sample() for _ in range(steps)]
-
-
-def env_steps_per_second(env_id: str, steps: int) -> float:
-    """Steps/s of ``gym.make(env_id)`` under seeded random actions, resets included."""
-    env = gym.make(env_id)
-    actions = _actions(env, steps)
-    env.reset(seed=0)
-    start = time.process_time()
-    for action in actions:
-        _, _, terminated, truncated, _ = env.step(action)
-        if terminated or truncated:
-            env.reset()
-    elapsed = time.process_time() - start
-    env.close()
-    return steps / elapsed
 
 
 def raw_physics_steps_per_second(env_id: str, steps: int) -> float:

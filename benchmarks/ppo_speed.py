@@ -27,11 +27,9 @@ import sys
 import tempfile
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "benchmarks"))
-
-from learning_suite import PPO_CLEANRL_SETTINGS  # noqa: E402  (the docstring's flag set)
-from sac_speed import thread_env, timed  # noqa: E402
+from cce_experiments import ROOT
+from cce_experiments.speed import thread_env, timed
+from cce_experiments.suite import PPO_CLEANRL_SETTINGS  # the docstring's flag set
 
 ROLLOUT = 2048
 

@@ -31,24 +31,16 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import platform
-import resource
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 from typing import Any
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "benchmarks"))  # env_speed
-
-
-def thread_env(pythonpath: str) -> dict[str, str]:
-    return {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
-            "PYTHONPATH": pythonpath}
+from cce_experiments import ROOT, paper
+from cce_experiments.speed import env_steps_per_second, load_script, thread_env, timed
 
 
 def cleanrl_command(args: argparse.Namespace, workdir: str) -> tuple[list[str], dict[str, str]]:
@@ -75,38 +67,19 @@ def ours_command(args: argparse.Namespace, workdir: str) -> tuple[list[str], dic
     return command, thread_env(str(ROOT))
 
 
-def timed(command: list[str], env: dict[str, str], cwd: str,
-          timeout: float) -> tuple[float, float]:
-    """Wall-clock and CPU seconds (user + sys) of one child process."""
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    start = time.perf_counter()
-    result = subprocess.run(command, env=env, cwd=cwd, capture_output=True, text=True,
-                            timeout=timeout)
-    elapsed = time.perf_counter() - start
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    if result.returncode != 0:
-        raise SystemExit(f"{command[1]} failed ({result.returncode}):\n{result.stderr[-3000:]}")
-    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    return elapsed, cpu
-
-
-PAPER_FLAGS = {"env_id": "cce/HuskyEven-v0", "hidden_sizes": (64, 128, 512, 128, 64),
+PAPER_FLAGS = {"env_id": "cce/HuskyEven-v0", "hidden_sizes": paper.NETWORK,
                "q_lr": 3e-4, "buffer_trajectories": 10, "noise_color": 0.0,
                "entropy_backup": True}  # algos/sac.py's paper flag set, batch size aside
 
 
 def load_sac() -> Any:
-    """Import ``algos/sac.py`` as a module (benchmarks/train_sps.py's loader)."""
-    from train_sps import load_algo
-
-    return load_algo("sac")
+    """Import ``algos/sac.py`` as a module."""
+    return load_script(ROOT / "algos" / "sac.py", "algos_sac")
 
 
 def husky_env_rate(steps: int) -> float:
     """The Husky's own steps per CPU second under random actions (benchmarks/env_speed.py)."""
-    from env_speed import env_steps_per_second  # imports cce_envs, which registers the ids
-
-    return env_steps_per_second("cce/HuskyEven-v0", steps)
+    return env_steps_per_second("cce/HuskyEven-v0", steps)  # paper imports cce_envs: registered
 
 
 def husky_training(episodes: int, workdir: str, batch_size: int) -> dict[str, float]:

@@ -21,17 +21,16 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import importlib.util
 import io
 import json
 import platform
-import sys
 import tempfile
 from pathlib import Path
 from types import ModuleType
 from typing import Any
 
-ROOT = Path(__file__).resolve().parents[1]
+from cce_experiments import ROOT, paper
+from cce_experiments.speed import load_script
 
 PENDULUM_PPO = {  # CleanRL ppo_continuous_action.py defaults, one env
     "hidden_sizes": (64, 64), "activation": "tanh", "learning_rate": 3e-4, "anneal_lr": True,
@@ -41,8 +40,8 @@ PENDULUM_PPO = {  # CleanRL ppo_continuous_action.py defaults, one env
     "policy_std": "parameter", "init_log_std": 0.0,
 }
 # The paper's network and learning rates (examples/reproduce.py passes the same flags).
-HUSKY_PAPER = {"env_id": "cce/HuskyEven-v0", "hidden_sizes": (64, 128, 512, 128, 64),
-               "activation": "relu"}
+HUSKY_PAPER = {"env_id": "cce/HuskyEven-v0", "hidden_sizes": paper.NETWORK,
+               "activation": paper.ACTIVATION}
 PENDULUM_SAC = {  # CleanRL sac_continuous_action.py defaults (but no 5000-step warm-up)
     "hidden_sizes": (256, 256), "activation": "relu", "learning_rate": 3e-4, "q_lr": 1e-3,
     "batch_size": 256, "utd_ratio": 1.0, "buffer_trajectories": 0, "fixed_length": 200,
@@ -52,8 +51,9 @@ PENDULUM_REINFORCE = {"hidden_sizes": (64, 64), "activation": "tanh", "fixed_len
                       "max_episode_steps": 200, "total_episodes": 50}
 CASES: dict[str, dict[str, dict[str, Any]]] = {
     "husky": {
-        "reinforce": {**HUSKY_PAPER, "learning_rate": 1e-4, "total_episodes": 10},
-        "ppo": {**HUSKY_PAPER, "learning_rate": 5e-4, "total_episodes": 10},
+        "reinforce": {**HUSKY_PAPER, "learning_rate": paper.LEARNING_RATE["reinforce"],
+                      "total_episodes": 10},
+        "ppo": {**HUSKY_PAPER, "learning_rate": paper.LEARNING_RATE["ppo"], "total_episodes": 10},
         "sac": {**HUSKY_PAPER, "batch_size": 256, "q_lr": 3e-4, "total_episodes": 3},
     },
     "pendulum": {
@@ -65,12 +65,7 @@ CASES: dict[str, dict[str, dict[str, Any]]] = {
 
 
 def load_algo(name: str) -> ModuleType:
-    spec = importlib.util.spec_from_file_location(f"algos_{name}", ROOT / "algos" / f"{name}.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
+    return load_script(ROOT / "algos" / f"{name}.py", f"algos_{name}")
 
 
 def measure(name: str, settings: dict[str, Any], output_dir: str) -> dict[str, Any]:

@@ -12,7 +12,7 @@ from cce_wrappers.entropy import (
     gaussian_entropy,
     tanh_gaussian_entropy,
 )
-from cce_wrappers.outcomes import episode_success
+from cce_wrappers.outcomes import budget_saved_by_success, episode_success
 from cce_wrappers.probes import (
     FixedProbeStates,
     GridProbeStates,
@@ -39,6 +39,7 @@ __all__ = [
     "ProbeStates",
     "ReservoirProbeStates",
     "TrajectoryBoundaryWrapper",
+    "budget_saved_by_success",
     "categorical_entropy",
     "clipped_gaussian_entropy",
     "diagonal_gaussian_entropy",

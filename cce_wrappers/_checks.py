@@ -34,10 +34,27 @@ def require_length(name: str, value: Any) -> int:
     return int(value)
 
 
+def real_number(value: Any) -> float | None:
+    """``value`` as a float if it is one real number, else None.
+
+    One real number: a python or numpy int or float, or a 0-d array or tensor of one. Not a
+    bool, not a string (numpy would parse ``"2.5"``), not an array of any other shape.
+    """
+    if isinstance(value, numbers.Real) and not isinstance(value, bool):
+        return float(value)
+    if hasattr(value, "detach") or isinstance(value, np.ndarray):
+        array = value.detach().cpu().numpy() if hasattr(value, "detach") else value
+        if array.shape == () and array.dtype.kind in "iuf":
+            return float(array)
+    return None
+
+
 def require_finite(name: str, value: Any) -> float:
     """A finite real scalar (python/numpy number, 0-d or 1-element array or tensor)."""
-    if isinstance(value, bool):
-        raise TypeError(f"{name} must be a finite real number, got {value!r} (bool)")
+    if isinstance(value, bool | str | bytes):
+        raise TypeError(
+            f"{name} must be a finite real number, got {value!r} ({type(value).__name__})"
+        )
     try:
         array = as_numpy(value)
     except (TypeError, ValueError) as error:

@@ -152,3 +152,34 @@ class ReservoirProbeStates:
         if self._buffer is None:
             raise ValueError("the reservoir is empty: no observation has been seen yet")
         return self._buffer[: self._filled]
+
+    #: Observation spaces whose observations are numeric arrays of one shape: what a
+    #: reservoir can stack.
+    ARRAY_SPACES = (spaces.Box, spaces.Discrete, spaces.MultiBinary, spaces.MultiDiscrete)
+
+    @classmethod
+    def check_space(cls, space: spaces.Space) -> None:
+        """Raise ``TypeError`` unless ``space``'s observations stack into a numeric array.
+
+        A ``Dict``, ``Tuple`` (or ``Text``, ``Graph``, ...) observation would reach the probe
+        as a ``dtype=object`` array. Such spaces are refused rather than flattened: a
+        flattened layout is one the policy (and so the probe) never sees.
+
+        Example:
+            >>> from gymnasium import spaces
+            >>> ReservoirProbeStates.check_space(spaces.Box(-1.0, 1.0, shape=(3,)))
+            >>> ReservoirProbeStates.check_space(spaces.Dict({"a": spaces.Discrete(2)}))
+            Traceback (most recent call last):
+            ...
+            TypeError: a reservoir of probe states stacks observations into one numeric ...
+        """
+        if not isinstance(space, cls.ARRAY_SPACES):
+            allowed = ", ".join(allowed.__name__ for allowed in cls.ARRAY_SPACES)
+            raise TypeError(
+                "a reservoir of probe states stacks observations into one numeric array, but "
+                f"the observation space is {space!r}: its observations would reach the probe "
+                f"as a dtype=object array. Allowed: {allowed} observation spaces. Flatten "
+                "inside the wrapper (ConfidenceControlledExploration(gymnasium.wrappers."
+                "FlattenObservation(env), ...), so that the policy and the probe both see "
+                "flat arrays), or pass states= an array (or a ProbeStates) your probe reads"
+            )

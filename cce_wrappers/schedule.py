@@ -1,16 +1,24 @@
 """The entropy -> trajectory-length schedule of CCE (paper eq. 5), with the traps it skips.
 
-``K_c = round(mapping(ratio, k0, alpha))`` with ``ratio = (H_c - floor) / (H_0 - floor)``,
-clipped to ``[k_min, k_max]``. ``round`` is Python's: halves go to the even integer, as in
-``numpy.round`` (``16.5 -> 16``, ``17.5 -> 18``). The default mapping is the paper's linear one,
-``alpha - ratio * (alpha - k0)``, so with the default floor of 0 this is exactly eq. 5.
+``K_c = round(mapping(ratio, k0, alpha))`` with ``ratio = (H_c - floor) / (H_0 - floor)``
+clipped to ``[0, 1]``, then clipped to ``[k_min, k_max]``. ``round`` is Python's: halves go to
+the even integer, as in ``numpy.round`` (``16.5 -> 16``, ``17.5 -> 18``). The default mapping
+is the paper's linear one, ``alpha - ratio * (alpha - k0)``, so with the default floor of 0
+this is exactly eq. 5 for every ``H_c`` in ``[0, H_0]``, and ``K_c`` always lies in
+``[k0, round(alpha)]``.
 
 Why the extra parameters:
 - differential entropy can be <= 0, where ``H_c / H_0`` means nothing: ``H_0`` must lie
   above ``entropy_floor`` (raise it, e.g. to the entropy at a log-std clamp, for policies
   whose entropy starts negative);
-- an ``H_c`` above ``H_0`` drives eq. 5 below 1 step: ``k_min`` (default 1) clips it;
-- NaN/inf entropy raises, it never becomes a silent K.
+- the ratio is clipped to ``[0, 1]``: an ``H_c`` above ``H_0`` (a policy whose log-std is
+  unbounded, such as SAC's, can grow more uncertain than it started) gives ``k0``, not a
+  length below it (eq. 5 reaches 1 step and below at ``H_c >= H_0 * alpha / (alpha - k0)``),
+  and an ``H_c`` below the floor gives ``alpha``, not a length past it without limit
+  (``H_c = -1e6`` with ``k0=50, alpha=100`` gave 50,000,100 before the clip);
+- ``k_min``/``k_max`` (default ``[1, no limit]``) bound what a custom mapping returns;
+- NaN/inf entropy raises, it never becomes a silent K; so does a mapping that returns
+  anything but one real number.
 """
 
 from __future__ import annotations
@@ -19,19 +27,22 @@ from collections.abc import Callable
 
 import numpy as np
 
-from cce_wrappers._checks import require_finite, require_length
+from cce_wrappers._checks import real_number, require_finite, require_length
 
 #: A mapping ``(entropy_ratio, k0, alpha) -> length``, monotonically non-increasing in the
-#: ratio. The ratio is 1 at the initial entropy and 0 at the entropy floor.
+#: ratio, returning one real number. The ratio is 1 at the initial entropy and 0 at the
+#: entropy floor; :class:`EntropyToLength` clips it to ``[0, 1]`` before the call.
 EntropyMapping = Callable[[float, int, float], float]
 
-# Ratios on which a user-given mapping is checked to be monotone: from the floor (0) to
-# well past the initial entropy (entropy can rise above H_0 early in training).
-_MONOTONICITY_CHECK_RATIOS = np.linspace(0.0, 4.0, 401)
+# Ratios on which a user-given mapping is checked to be monotone: all it is ever given.
+_MONOTONICITY_CHECK_RATIOS = np.linspace(0.0, 1.0, 101)
 
 
 def linear_mapping(entropy_ratio: float, k0: int, alpha: float) -> float:
     """The paper's eq. 5: ``alpha - ratio * (alpha - k0)``.
+
+    :class:`EntropyToLength` passes the ratio clipped to ``[0, 1]``, so the length lies in
+    ``[k0, alpha]``: ``k0`` at (and above) ``H_0``, ``alpha`` at (and below) the floor.
 
     Example:
         >>> linear_mapping(1.0, 180, 3200)  # at H_0 the length is k0
@@ -45,10 +56,15 @@ def linear_mapping(entropy_ratio: float, k0: int, alpha: float) -> float:
 class EntropyToLength:
     """Maps a policy entropy to a trajectory length; the first entropy seen becomes ``H_0``.
 
+    The entropy ratio ``(H_c - floor) / (H_0 - floor)`` is clipped to ``[0, 1]`` before the
+    mapping: with the default linear mapping the length always lies in ``[k0, round(alpha)]``
+    (``k0`` for any ``H_c >= H_0``, ``alpha`` for any ``H_c <= floor``).
+
     Args:
         k0: the initial length, used while the entropy equals ``H_0`` (paper's ``K_0``).
         alpha: sensitivity, ``alpha >= k0``; the length reached at the floor (paper's alpha).
-        mapping: any monotonically non-increasing ``(ratio, k0, alpha) -> length``.
+        mapping: any monotonically non-increasing ``(ratio, k0, alpha) -> length`` that
+            returns one real number, for ratios in ``[0, 1]``; checked on a grid of them.
         k_min, k_max: clip range for the rounded length (``k_max=None``: no upper clip).
         entropy_floor: the entropy measured from; ``H_0`` must exceed it.
         initial_entropy: ``H_0``; ``None`` takes the first entropy passed to :meth:`length`.
@@ -59,6 +75,8 @@ class EntropyToLength:
         180
         >>> schedule.length(0.96 * 2.5)
         301
+        >>> schedule.length(5.0), schedule.length(-1e6)  # the ratio is clipped to [0, 1]
+        (180, 3200)
     """
 
     def __init__(
@@ -113,12 +131,24 @@ class EntropyToLength:
             )
         self._initial_entropy = initial_entropy
 
+    def _mapped(self, ratio: float) -> float:
+        """``mapping(ratio, k0, alpha)`` as a float; raises unless it is one real number."""
+        value = self.mapping(ratio, self.k0, self.alpha)
+        number = real_number(value)
+        if number is None:
+            name = getattr(self.mapping, "__name__", None) or repr(self.mapping)
+            raise TypeError(
+                f"mapping {name} must return one real number of steps (a python or numpy "
+                f"int or float, or a 0-d array), but {name}({ratio!r}, k0={self.k0!r}, "
+                f"alpha={self.alpha!r}) returned {value!r} ({type(value).__name__})"
+            )
+        return number
+
     def _check_monotone(self, mapping: EntropyMapping) -> None:
-        lengths = np.array([mapping(float(r), self.k0, self.alpha)
-                            for r in _MONOTONICITY_CHECK_RATIOS])
+        lengths = np.array([self._mapped(float(r)) for r in _MONOTONICITY_CHECK_RATIOS])
         if not np.all(np.isfinite(lengths)):
             raise ValueError("mapping returned a non-finite length on the check grid of "
-                             "entropy ratios [0, 4]")
+                             "entropy ratios [0, 1]")
         rises = np.flatnonzero(np.diff(lengths) > 1e-9 * max(1.0, float(np.abs(lengths).max())))
         if rises.size:
             i = int(rises[0])
@@ -130,18 +160,21 @@ class EntropyToLength:
             )
 
     def entropy_ratio(self, entropy: float) -> float:
-        """``(H_c - floor) / (H_0 - floor)``; needs ``H_0``."""
+        """``(H_c - floor) / (H_0 - floor)``, not clipped; needs ``H_0``."""
         if self._initial_entropy is None:
             raise ValueError("the initial entropy H_0 is not known yet: pass initial_entropy "
                              "or call length() once")
         return (entropy - self.entropy_floor) / (self._initial_entropy - self.entropy_floor)
 
     def length(self, entropy: float) -> int:
-        """The trajectory length for policy entropy ``entropy`` (sets ``H_0`` the first time)."""
+        """The trajectory length for policy entropy ``entropy`` (sets ``H_0`` the first time).
+
+        The mapping gets :meth:`entropy_ratio` clipped to ``[0, 1]``.
+        """
         entropy = require_finite("entropy", entropy)
         if self._initial_entropy is None:
             self._set_initial_entropy(entropy, "the first reported entropy")
-        raw = float(self.mapping(self.entropy_ratio(entropy), self.k0, self.alpha))
+        raw = self._mapped(min(max(self.entropy_ratio(entropy), 0.0), 1.0))
         if not np.isfinite(raw):
             raise ValueError(f"mapping returned a non-finite length {raw!r} for entropy "
                              f"{entropy!r}")

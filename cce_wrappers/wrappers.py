@@ -36,8 +36,19 @@ class TrajectoryBoundaryWrapper(gym.Wrapper):
     - ``"policy_entropy"`` (``float``): the entropy that chose that K; absent until the
       learner first reports one (a NaN placeholder would break ``check_env``: nan != nan).
 
-    ``reset`` adds ``"trajectory_length"`` (and ``"policy_entropy"``) too. The wrapper also
-    keeps the sample accounting of the paper: :attr:`samples_used`,
+    **When the length is chosen.** A trajectory's length is fixed at its first step, from the
+    latest entropy: the one after the learner's last update. ``reset`` chooses it (and puts
+    it in its info as ``"trajectory_length"``, with ``"policy_entropy"``) from the entropy
+    known then; an entropy that arrives after ``reset`` but before the first step revises it:
+    a :meth:`report_entropy` then re-chooses the current length, and a probe
+    (:meth:`set_entropy_probe`) is evaluated again at the first step. This is what a learner
+    needs under autoreset, where an episode is reset inside the step that ends it, before the
+    update that step triggers (gymnasium's ``SAME_STEP``, Stable-Baselines3), or before the
+    updates of other sub-envs (``NEXT_STEP``). So ``reset``'s info carries the length known
+    at reset, possibly revised before the first step; the step infos always carry the one in
+    force. Once the first step is taken the length stays fixed until the trajectory ends.
+
+    The wrapper also keeps the sample accounting of the paper: :attr:`samples_used`,
     :attr:`episodes_started`, :attr:`trajectories_completed` and :attr:`budget_saved`, split
     into :attr:`budget_saved_by_success` and :attr:`budget_saved_by_failure`.
 
@@ -78,20 +89,37 @@ class TrajectoryBoundaryWrapper(gym.Wrapper):
         self._episode_offset = 0  # samples_used when the episode started
         self._deadline = self._horizon  # samples_used at the episode's T-th step
         # samples_used at the current trajectory's last step: min(start + K, deadline); set
-        # at every trajectory start (reset or boundary), after the hooks that choose K.
+        # at every trajectory start (reset or boundary) and whenever K is chosen again.
         self._boundary_at = self._deadline
         self._trajectory_length = 1
         self._policy_entropy: float | None = None
         # Probe states see every observation passed on (set by the pull protocol).
         self._probe_states: ProbeStates | None = None
         self._probe: EntropyProbe | None = None
+        # True from a trajectory's start until its first step: its length may still change.
+        self._length_open = False
+        # Evaluate the probe again at that first step (it was evaluated at the start).
+        self._measure_at_first_step = False
+        # Does every trajectory (not only every episode) start with a new choice of length?
+        self._choose_at_every_trajectory = False
 
-    # -- hooks for subclasses -------------------------------------------------------------
-    def _start_episode(self, observation: Any) -> None:
-        """Called by ``reset`` before it returns: may set the length for the new episode."""
+    # -- hook for subclasses --------------------------------------------------------------
+    def _apply_entropy(self) -> None:
+        """Put the latest recorded entropy (and the length it chose) in force."""
 
-    def _end_trajectory(self, episode_over: bool) -> None:
-        """Called after a boundary step: may set the length for the next trajectory."""
+    # -- choosing the length ----------------------------------------------------------------
+    def _open_trajectory(self) -> None:
+        """A trajectory starts: choose its length now; it may change until its first step."""
+        self._length_open = True
+        self._measure_at_first_step = self._probe is not None
+        self._choose_length()
+
+    def _choose_length(self) -> None:
+        """The length (and entropy) of the current trajectory, from the latest entropy."""
+        if self._probe is not None:
+            self._record_entropy(self.measure_entropy())
+        self._apply_entropy()
+        self._boundary_at = min(self.samples_used + self._trajectory_length, self._deadline)
 
     # -- gymnasium API ----------------------------------------------------------------------
     def reset(
@@ -104,17 +132,20 @@ class TrajectoryBoundaryWrapper(gym.Wrapper):
         self._deadline = self.samples_used + self._horizon
         if self._probe_states is not None:
             self._probe_states.observe(observation)
-        self._start_episode(observation)
-        self._boundary_at = min(self.samples_used + self._trajectory_length, self._deadline)
+        self._open_trajectory()
         info["trajectory_length"] = self._trajectory_length
         if self._policy_entropy is not None:
             info["policy_entropy"] = self._policy_entropy
         return observation, info
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
-        observation, reward, terminated, truncated, info = self.env.step(action)
         # The hot path of every learner: kept to a few attribute reads and dict writes
         # (benchmarks/wrapper_overhead.py).
+        if self._length_open:  # the trajectory's first step: its length is fixed now
+            self._length_open = False
+            if self._measure_at_first_step:  # the policy may have changed since the start
+                self._choose_length()
+        observation, reward, terminated, truncated, info = self.env.step(action)
         samples = self.samples_used + 1
         self.samples_used = samples
         info["trajectory_length"] = self._trajectory_length
@@ -125,9 +156,11 @@ class TrajectoryBoundaryWrapper(gym.Wrapper):
         if samples >= self._boundary_at or terminated or truncated:
             info["trajectory_boundary"] = True
             self.trajectories_completed += 1
-            self._end_trajectory(self._episode_bookkeeping(samples, terminated or truncated,
-                                                           info))
-            self._boundary_at = min(samples + self._trajectory_length, self._deadline)
+            episode_over = self._episode_bookkeeping(samples, terminated or truncated, info)
+            if self._choose_at_every_trajectory and not episode_over:
+                self._open_trajectory()
+            else:  # at an episode end the next reset chooses
+                self._boundary_at = min(samples + self._trajectory_length, self._deadline)
         else:
             info["trajectory_boundary"] = False
         return observation, reward, terminated, truncated, info
@@ -208,10 +241,13 @@ class TrajectoryBoundaryWrapper(gym.Wrapper):
     def report_entropy(self, entropy: float) -> int:
         """Push protocol: record the policy's entropy ``H_c``; returns the next length.
 
-        For CCE the first report becomes ``H_0`` unless ``initial_entropy`` was given, and the
-        length in force does not change until the next episode start (or trajectory start
-        with ``update_length_at="trajectory"``); a fixed length only records the value.
-        Vector envs: ``envs.unwrapped.call("report_entropy", h)``.
+        For CCE the first report becomes ``H_0`` unless ``initial_entropy`` was given. The
+        length returned is that of the next trajectory to take its first step: a report made
+        after ``reset`` but before the episode's first step sets the length of that episode
+        (the step infos carry it); a report made later sets the next episode's (or the next
+        trajectory's, with ``update_length_at="trajectory"``). A fixed length only records
+        the value, by the same timing. Vector envs: ``envs.unwrapped.call("report_entropy",
+        h)``.
         """
         if self._probe is not None:
             raise RuntimeError(
@@ -219,7 +255,10 @@ class TrajectoryBoundaryWrapper(gym.Wrapper):
                 "set_entropy_probe(); a pushed value would be overwritten at the next "
                 "measurement. Call set_entropy_probe(None) to go back to reporting."
             )
-        return self._record_entropy(entropy)
+        length = self._record_entropy(entropy)
+        if self._length_open:  # no step taken yet: this trajectory follows the report
+            self._choose_length()
+        return length
 
     def set_entropy_probe(
         self,
@@ -228,8 +267,19 @@ class TrajectoryBoundaryWrapper(gym.Wrapper):
     ) -> None:
         """Pull protocol: the wrapper measures entropy itself at every episode start.
 
-        CCE chooses the next length from the measurement; a fixed length only records it
+        CCE chooses the length from the measurement; a fixed length only records it
         (``info["policy_entropy"]``), so that CCE and its baselines log the same quantity.
+        The probe is evaluated at ``reset`` (for its info) and again at the episode's first
+        step, which fixes the length, so that an update in between counts (autoreset resets
+        an episode before the update of the step that ended it). A probe set (or replaced)
+        after ``reset`` measures from the next episode start on.
+
+        A reservoir stacks observations into one numeric array: it needs a ``Box``,
+        ``Discrete``, ``MultiBinary`` or ``MultiDiscrete`` observation space, and a ``Dict``,
+        ``Tuple`` or other structured space raises ``TypeError`` here (they are not
+        flattened behind the probe's back: the probe would get a layout the policy never
+        sees). Flatten inside the wrapper, ``ConfidenceControlledExploration(
+        gymnasium.wrappers.FlattenObservation(env), ...)``, or pass states your probe reads.
 
         Args:
             probe: ``fn(observations) -> per-state entropies`` (numpy or CPU torch, shape
@@ -240,6 +290,7 @@ class TrajectoryBoundaryWrapper(gym.Wrapper):
                 ``Box`` observation space), an array of states, or any
                 :class:`~cce_wrappers.probes.ProbeStates`.
         """
+        self._measure_at_first_step = False
         if probe is None:
             self._probe, self._probe_states = None, None
             return
@@ -255,6 +306,8 @@ class TrajectoryBoundaryWrapper(gym.Wrapper):
                                  f"ProbeStates, got {states!r}")
         elif not isinstance(states, ProbeStates):
             states = FixedProbeStates(states)
+        if isinstance(states, ReservoirProbeStates):
+            states.check_space(self.observation_space)
         self._probe, self._probe_states = probe, states
 
     def measure_entropy(self) -> float:
@@ -319,19 +372,31 @@ class ConfidenceControlledExploration(TrajectoryBoundaryWrapper, gym.utils.Recor
     """Trajectory lengths chosen from policy entropy (CCE, paper Algorithm 1 and eq. 5).
 
     At every episode start the length becomes
-    ``K_c = round(alpha - (H_c - floor) / (H_0 - floor) * (alpha - k0))`` (clipped to
+    ``K_c = round(alpha - r * (alpha - k0))`` with the entropy ratio
+    ``r = (H_c - floor) / (H_0 - floor)`` clipped to ``[0, 1]`` (then clipped to
     ``[k_min, k_max]``), where ``H_c`` is the latest entropy: reported by the learner with
     :meth:`report_entropy` (push), or measured by the wrapper through a probe set with
-    :meth:`set_entropy_probe` (pull). ``K_c`` stays fixed for the episode, as in Algorithm 1;
-    ``update_length_at="trajectory"`` applies a new length at the next trajectory instead.
+    :meth:`set_entropy_probe` (pull). "Latest" means the last entropy before the episode's
+    first step, so an update made after ``reset`` (autoreset) still counts; see
+    :class:`TrajectoryBoundaryWrapper`. ``K_c`` stays fixed for the episode, as in
+    Algorithm 1; ``update_length_at="trajectory"`` chooses a new length at every trajectory
+    instead, by the same rule.
+
+    **K_c never leaves [k0, alpha].** Because the ratio is clipped, an entropy above ``H_0``
+    (SAC's unbounded log-std can grow more uncertain than it started) gives ``k0``, not a
+    shorter length, and an entropy below the floor gives ``alpha``, not a length past it
+    (eq. 5 unclipped made ``report_entropy(-1e6)`` with ``k0=50, alpha=100`` a K of
+    50,000,100). With the default linear mapping ``k0 <= K_c <= round(alpha)`` for every
+    finite entropy.
 
     Args:
         env: the environment to wrap.
         k0: initial trajectory length ``K_0`` (integer >= 1).
         alpha: sensitivity ``alpha >= k0``; the length at the entropy floor.
         initial_entropy: ``H_0``; by default the first reported (or measured) entropy.
-        mapping: any monotonically non-increasing ``(ratio, k0, alpha) -> length``;
-            checked on a grid of ratios. Default: the paper's linear eq. 5.
+        mapping: any monotonically non-increasing ``(ratio, k0, alpha) -> length`` returning
+            one real number; it gets ratios in ``[0, 1]`` and is checked on a grid of them.
+            Default: the paper's linear eq. 5.
         k_min, k_max: clip range of the length (default ``[1, no limit]``).
         entropy_floor: entropy measured from (default 0); ``H_0`` must lie above it.
         update_length_at: ``"episode"`` (Algorithm 1) or ``"trajectory"``.
@@ -346,14 +411,20 @@ class ConfidenceControlledExploration(TrajectoryBoundaryWrapper, gym.utils.Recor
         50
         >>> env.report_entropy(2.0)  # the first report is H_0: the length stays k0
         50
-        >>> env.report_entropy(1.0)  # half the entropy: longer trajectories, next episode
-        275
         >>> _, _, _, _, info = env.step(env.action_space.sample())
         >>> info["trajectory_length"], info["trajectory_boundary"]
         (50, False)
+        >>> env.report_entropy(1.0)  # half the entropy: longer trajectories, next episode
+        275
         >>> _, info = env.reset()
         >>> info["trajectory_length"], info["policy_entropy"]
         (275, 1.0)
+        >>> env.report_entropy(0.0)  # before the episode's first step: this episode's K
+        500
+        >>> env.step(env.action_space.sample())[4]["trajectory_length"]
+        500
+        >>> env.report_entropy(-1e6), env.report_entropy(5.0)  # the ratio is clipped to [0, 1]
+        (500, 50)
     """
 
     def __init__(
@@ -380,6 +451,7 @@ class ConfidenceControlledExploration(TrajectoryBoundaryWrapper, gym.utils.Recor
             raise ValueError(f"update_length_at must be 'episode' or 'trajectory', got "
                              f"{update_length_at!r}")
         self.update_length_at = update_length_at
+        self._choose_at_every_trajectory = update_length_at == "trajectory"
         self.schedule = EntropyToLength(
             k0, alpha, mapping=mapping, k_min=k_min, k_max=k_max,
             entropy_floor=entropy_floor, initial_entropy=initial_entropy,
@@ -390,7 +462,9 @@ class ConfidenceControlledExploration(TrajectoryBoundaryWrapper, gym.utils.Recor
 
     @property
     def next_trajectory_length(self) -> int:
-        """The length the next episode (or trajectory, see ``update_length_at``) will use."""
+        """The length the next episode (or trajectory, see ``update_length_at``) will use.
+
+        Between ``reset`` and the episode's first step that is the current episode's."""
         return self._next_length
 
     def _record_entropy(self, entropy: float) -> int:
@@ -399,27 +473,18 @@ class ConfidenceControlledExploration(TrajectoryBoundaryWrapper, gym.utils.Recor
         self._next_entropy = entropy
         return self._next_length
 
-    def _apply_next_length(self) -> None:
-        if self._probe is not None:
-            self._record_entropy(self.measure_entropy())
+    def _apply_entropy(self) -> None:
         self._trajectory_length = self._next_length
         self._policy_entropy = self._next_entropy
-
-    def _start_episode(self, observation: Any) -> None:
-        self._apply_next_length()
-
-    def _end_trajectory(self, episode_over: bool) -> None:
-        # At an episode end the next reset applies the length anyway.
-        if self.update_length_at == "trajectory" and not episode_over:
-            self._apply_next_length()
 
 
 class FixedTrajectoryLength(TrajectoryBoundaryWrapper, gym.utils.RecordConstructorArgs):
     """A constant trajectory length ``k``: the fixed-K baselines, on the same code path.
 
     Entropy reports are accepted so that one learner serves CCE and the baselines: they
-    are validated (NaN/inf still raise) and recorded in ``info["policy_entropy"]`` from the
-    next episode on, but they never change the length.
+    are validated (NaN/inf still raise) and recorded in ``info["policy_entropy"]`` with the
+    timing CCE would give them (from the next episode on; from this one if it has taken no
+    step yet), but they never change the length.
 
     Example:
         >>> import gymnasium as gym
@@ -430,6 +495,8 @@ class FixedTrajectoryLength(TrajectoryBoundaryWrapper, gym.utils.RecordConstruct
         [False, True, False, True]
         >>> env.report_entropy(1.5)
         2
+        >>> env.reset()[1]
+        {'trajectory_length': 2, 'policy_entropy': 1.5}
     """
 
     def __init__(self, env: gym.Env, k: int, *, max_episode_steps: int | None = None) -> None:
@@ -443,7 +510,5 @@ class FixedTrajectoryLength(TrajectoryBoundaryWrapper, gym.utils.RecordConstruct
         self._next_entropy = require_finite("entropy", entropy)
         return self._trajectory_length
 
-    def _start_episode(self, observation: Any) -> None:
-        if self._probe is not None:
-            self._record_entropy(self.measure_entropy())
+    def _apply_entropy(self) -> None:
         self._policy_entropy = self._next_entropy

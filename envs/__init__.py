@@ -26,7 +26,11 @@ id                              environment                                    t
                                 (the learning suite)
 =============================== ============================================== ===========
 
-The time limits are the paper's T (the learning suite's envs are not the paper's).
+The time limits are the paper's T (the learning suite's envs are not the paper's). The Husky
+ids count their arrival bonus to the time limit they are made with:
+``gym.make("cce/HuskyEvenArrival-v0", max_episode_steps=50)`` counts to 50 (their specs list
+:class:`~cce_envs.husky.TimeLimitHorizon`, which ``gym.make`` applies outside the
+``TimeLimit``).
 ``gym.make("cce_envs:cce/HuskyEven-v0")`` imports this package first, so no explicit import
 is needed. Importing it loads neither PyBullet nor MuJoCo: the entry points are strings.
 
@@ -37,7 +41,7 @@ Example:
     400
 """
 
-from gymnasium.envs.registration import register, registry
+from gymnasium.envs.registration import WrapperSpec, register, registry
 
 from cce_envs.terrain import TEST_TERRAIN_SEEDS, TRAIN_TERRAIN_SEEDS, is_test_terrain_seed
 
@@ -63,6 +67,16 @@ _ENVS = {
 ENV_IDS = tuple(_ENVS)
 """The ids registered by this package."""
 
+# The Husky learns its time limit from this wrapper, which gym.make applies right outside the
+# TimeLimit: the env is built before the TimeLimit, and its own spec says max_episode_steps=None,
+# so without it reward="arrival" would count its bonus to 400 whatever max_episode_steps is.
+_HORIZON_FROM_TIME_LIMIT = WrapperSpec(
+    name="TimeLimitHorizon", entry_point="cce_envs.husky:TimeLimitHorizon", kwargs={}
+)
+
 for _id, (_entry_point, _kwargs, _steps) in _ENVS.items():
     if _id not in registry:  # re-importing (e.g. importlib.reload) must not warn
-        register(id=_id, entry_point=_entry_point, kwargs=_kwargs, max_episode_steps=_steps)
+        _wrappers = (_HORIZON_FROM_TIME_LIMIT,) if _entry_point.startswith("cce_envs.husky:") \
+            else ()
+        register(id=_id, entry_point=_entry_point, kwargs=_kwargs, max_episode_steps=_steps,
+                 additional_wrappers=_wrappers)

@@ -68,7 +68,7 @@ with silenced_c_output(stderr=True):  # pybullet prints its build time on import
     import pybullet
     from pybullet_utils.bullet_client import BulletClient
 
-__all__ = ["HuskyNavigationEnv"]
+__all__ = ["HuskyNavigationEnv", "TimeLimitHorizon"]
 
 HUSKY_URDF = os.path.join(pybullet_data.getDataPath(), "husky", "husky.urdf")
 WHEEL_JOINTS = ("front_left_wheel", "rear_left_wheel", "front_right_wheel", "rear_right_wheel")
@@ -248,8 +248,12 @@ class HuskyNavigationEnv(gym.Env[np.ndarray, np.ndarray]):
     >= 1.31, with no guarantee that no state pays more. ``info``
     carries ``"arrival_bonus"`` (float, 0.0 except at success) at every step of this variant.
     Flip-over and leaving the region end the episode as in the paper, forfeiting the rest.
-    The bonus counts to ``horizon`` (default the paper's T = 400): keep it equal to the
-    time limit (``gym.make(id, max_episode_steps=n, horizon=n)``); a step past it raises.
+    The bonus counts to ``horizon``, the episode's time limit T: under ``gym.make`` the env
+    learns it from the ``TimeLimit`` it runs under (``gym.make(id, max_episode_steps=n)``
+    counts to ``n``; see :class:`TimeLimitHorizon`), and a ``horizon`` kwarg that disagrees
+    with that limit raises ``ValueError`` at ``gym.make``. Constructed directly (no
+    ``TimeLimit`` to learn from) or made with ``max_episode_steps=-1``, it counts to the
+    ``horizon`` kwarg, by default the paper's T = 400, and a step past it raises.
     The paper's range ``r in [0, r_max]`` (its Sec. III) does not hold for the uneven reward
     either way (``r_elev`` makes it as low as -1); the variant keeps that term unchanged.
 
@@ -264,7 +268,8 @@ class HuskyNavigationEnv(gym.Env[np.ndarray, np.ndarray]):
     distance driven, summed over control steps) and ``elevation_cost`` (the paper's
     ``||grad z_r||``, discretised as the Euclidean norm of the chassis' height changes between
     consecutive 0.1 s control steps, in m). At the last step of an episode these are the
-    episode's SR / PL / EC values.
+    episode's SR / PL / EC values. ``"is_success"`` repeats ``navigation["success"]`` under
+    the key ``cce_wrappers.episode_success`` reads (the gymnasium-robotics convention).
 
     **Tasks**: a reset draws the start (uniform in the central 50 m x 50 m, random heading)
     and a goal at a distance uniform in ``goal_distance`` in a random direction, both away
@@ -306,7 +311,8 @@ class HuskyNavigationEnv(gym.Env[np.ndarray, np.ndarray]):
         reward: ``"paper"`` (default, exactly the paper's) or ``"arrival"`` (adds the arrival
             bonus above).
         horizon: the ``T`` the arrival bonus counts the remaining steps to (``"arrival"``
-            only; keep it equal to the time limit).
+            only); ``None`` (default): the time limit of ``gym.make``, else the paper's 400.
+            Given, it must equal the time limit.
         render_mode: ``None`` or ``"rgb_array"`` (320x240 chase view, PyBullet's software
             renderer).
 
@@ -342,7 +348,7 @@ class HuskyNavigationEnv(gym.Env[np.ndarray, np.ndarray]):
         render_mode: str | None = None,
         *,
         reward: str = "paper",
-        horizon: int = PAPER_HORIZON,
+        horizon: int | None = None,
     ) -> None:
         if terrain not in TERRAINS:
             raise ValueError(f"terrain must be one of {TERRAINS}, got {terrain!r}")
@@ -385,11 +391,16 @@ class HuskyNavigationEnv(gym.Env[np.ndarray, np.ndarray]):
         self.sigma = _check_number("sigma", sigma)
         if reward not in REWARDS:
             raise ValueError(f"reward must be one of {REWARDS}, got {reward!r}")
-        if isinstance(horizon, bool) or not isinstance(horizon, int | np.integer) or horizon < 1:
+        if horizon is not None and (isinstance(horizon, bool)
+                                    or not isinstance(horizon, int | np.integer) or horizon < 1):
             raise ValueError(f"horizon must be an int >= 1 (the time limit T), got {horizon!r}")
         self.reward_mode = reward
         self._arrival = reward == "arrival"
-        self.horizon = int(horizon)
+        # Whether the caller chose the horizon: then a different time limit is a mistake to
+        # refuse, not a value to adopt (see bind_time_limit).
+        self._horizon_given = horizon is not None
+        #: ``T``, the step the arrival bonus counts to (see the class docstring).
+        self.horizon = PAPER_HORIZON if horizon is None else int(horizon)
         #: ``r_max``: the per-step reward on the goal, facing it, level (the reward's maximum).
         self.goal_reward = max_distance_reward(self.beta, self.sigma) + heading_reward(0.0)
         self._steps = 0
@@ -433,6 +444,23 @@ class HuskyNavigationEnv(gym.Env[np.ndarray, np.ndarray]):
         if self._client is None:
             raise RuntimeError("the environment is closed")
         return self._client
+
+    def bind_time_limit(self, max_episode_steps: int) -> None:
+        """Count the arrival bonus to the time limit this env runs under.
+
+        Called by :class:`TimeLimitHorizon` when ``gym.make`` builds the env. Raises
+        ``ValueError`` if a ``horizon`` was passed and differs: the bonus would be paid for
+        steps the episode cannot have (or the episode would outlive the horizon).
+        """
+        limit = int(max_episode_steps)
+        if self._horizon_given and self.horizon != limit:
+            raise ValueError(
+                f"horizon={self.horizon} disagrees with the time limit "
+                f"max_episode_steps={limit}: the arrival bonus counts the steps left to the "
+                "time limit; leave horizon unset (it follows max_episode_steps) or pass the "
+                "same value"
+            )
+        self.horizon = limit
 
     def robot_pose(self) -> tuple[tuple[float, float, float], tuple[float, float, float, float]]:
         """Chassis centre of mass ``(x, y, z)`` in m and orientation quaternion ``(x, y, z, w)``."""
@@ -530,8 +558,9 @@ class HuskyNavigationEnv(gym.Env[np.ndarray, np.ndarray]):
                 raise RuntimeError(
                     f"step {self._steps} of an episode with horizon={self.horizon}: "
                     "reward='arrival' counts its bonus in steps left to the horizon, so the "
-                    "horizon must equal the time limit: gym.make(id, max_episode_steps=n, "
-                    "horizon=n)"
+                    "horizon must equal the time limit: use gym.make(id, max_episode_steps=n) "
+                    "(the env then counts to n), or pass horizon=n to an env constructed "
+                    "directly and wrap it in TimeLimit(env, n)"
                 )
             bonus = (self.horizon - self._steps) * self.goal_reward if success else 0.0
             reward += bonus
@@ -618,6 +647,7 @@ class HuskyNavigationEnv(gym.Env[np.ndarray, np.ndarray]):
         self, x: float, y: float, z: float, success: bool, flipped: bool, out_of_bounds: bool
     ) -> dict[str, Any]:
         return {
+            "is_success": bool(success),  # the key cce_wrappers.episode_success reads
             "position": (x, y, z),
             "navigation": {
                 "success": bool(success),
@@ -758,6 +788,33 @@ class HuskyNavigationEnv(gym.Env[np.ndarray, np.ndarray]):
             client.resetBasePositionAndOrientation(
                 self._goal_marker, (gx, gy, float(hmap.height_at(gx, gy)) + 0.4), (0, 0, 0, 1)
             )
+
+
+class TimeLimitHorizon(gym.Wrapper[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+                       gym.utils.RecordConstructorArgs):
+    """Tell a :class:`HuskyNavigationEnv` the time limit it runs under; otherwise a no-op.
+
+    Gymnasium builds the env before its ``TimeLimit`` and gives the env itself a spec with
+    ``max_episode_steps=None``, so the env cannot see ``gym.make(id, max_episode_steps=n)``;
+    the arrival bonus, which counts the steps left to T, then counted to 400 whatever ``n``
+    was. The Husky ids list this wrapper in their spec's ``additional_wrappers``, which
+    ``gym.make`` applies right outside the ``TimeLimit`` (and again on ``gym.make(env.spec)``):
+    it reads the limit from ``env.spec.max_episode_steps`` and passes it to
+    :meth:`HuskyNavigationEnv.bind_time_limit`. Without a time limit
+    (``max_episode_steps=-1``) it changes nothing.
+    """
+
+    def __init__(self, env: gym.Env[np.ndarray, np.ndarray]) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self)
+        gym.Wrapper.__init__(self, env)
+        limit = env.spec.max_episode_steps if env.spec is not None else None
+        husky = env.unwrapped
+        if limit is not None and isinstance(husky, HuskyNavigationEnv):
+            try:
+                husky.bind_time_limit(limit)
+            except ValueError:
+                env.close()  # gym.make returns nothing to close: free the Bullet client
+                raise
 
 
 def _matrix_to_quaternion(rotation: np.ndarray) -> tuple[float, float, float, float]:

@@ -92,7 +92,8 @@ class PointMazeEnv(gym.Env[np.ndarray, np.ndarray]):
     * **Reward**: 1 within ``SUCCESS_RADIUS`` (0.45) of the goal, else 0.
     * **Termination**: on reaching the goal; truncation by the registered time limit (the
       paper's T: 2000 steps for Medium, 10000 for Large).
-    * **Info** at every step: ``"success"`` (bool), ``"position"`` ``(x, y)`` and
+    * **Info** at every step: ``"success"`` and ``"is_success"`` (the same bool; the second
+      is the key ``cce_wrappers.episode_success`` reads), ``"position"`` ``(x, y)`` and
       ``"navigation"`` ``{"success": bool, "path_length": float}`` - the distance travelled
       so far, in maze units; at the last step these are the episode's values.
 
@@ -156,6 +157,7 @@ class PointMazeEnv(gym.Env[np.ndarray, np.ndarray]):
         self._position = (float(state[0]), float(state[1]))
         info = {
             "success": success,
+            "is_success": success,  # the key cce_wrappers.episode_success reads
             "position": self._position,
             "navigation": {"success": success, "path_length": self._path_length},
         }

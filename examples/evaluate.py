@@ -14,7 +14,6 @@ successful trials (PL), elevation cost (EC) and flip rate.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -23,7 +22,7 @@ from tqdm import tqdm
 
 from cce_envs.ego_graph import EgoGraphPlanner
 from cce_envs.evaluation import HUSKY_IDS, as_json, evaluate, markdown_table, summarize
-from cce_wrappers.checkpoint import load_policy
+from cce_experiments.formats import load_policy, write_evaluation
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -80,11 +79,9 @@ def main(argv: list[str] | None = None) -> int:
                            terrain_seed=args.terrain_seed)
     summary = summarize(results)
     table = markdown_table(label, summary)
-    (output / "eval.json").write_text(json.dumps(
-        {"env_id": env_id, "policy": label, "seed": args.seed,
-         "terrain_seed": args.terrain_seed, "metrics": summary,
-         "wall_time_s": time.time() - started, "episodes": as_json(results)},
-        separators=(",", ":")))  # compact: grids commit one per run
+    write_evaluation(output, env_id=env_id, policy=label, seed=args.seed,
+                     terrain_seed=args.terrain_seed, metrics=summary,
+                     wall_time_s=time.time() - started, episodes=as_json(results))
     (output / "eval.md").write_text(f"Evaluation on {env_id}, seed {args.seed}\n\n{table}\n")
     print(table)
     return 0

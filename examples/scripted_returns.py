@@ -18,45 +18,10 @@ from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Callable
 
-import gymnasium as gym
 import numpy as np
 
-import cce_envs  # noqa: F401  (registers the ids)
-
-Policy = Callable[[np.ndarray], list[float]]
-
-
-def steer(obs: np.ndarray) -> float:
-    return float(np.clip(2.0 * obs[1], -1.0, 1.0))
-
-
-POLICIES: dict[str, Policy] = {
-    "drive": lambda obs: [1.0, steer(obs)],
-    "park": lambda obs: [1.0 if obs[0] > 0.5 else 0.0, steer(obs)],
-    "turn": lambda obs: [0.0, steer(obs)],
-}
-
-
-def episode_return(env: gym.Env, policy: Policy, seed: int) -> tuple[float, bool]:
-    """Undiscounted return of one episode and whether it reached the goal."""
-    obs, _ = env.reset(seed=seed)
-    total, done, info = 0.0, False, {}
-    while not done:
-        obs, reward, terminated, truncated, info = env.step(policy(obs))
-        total += float(reward)
-        done = terminated or truncated
-    return total, bool(info["navigation"]["success"])
-
-
-def measure(terrain: str, reward: str, episodes: int) -> dict[str, list[tuple[float, bool]]]:
-    env = gym.make(f"cce/Husky{terrain.capitalize()}-v0", reward=reward)
-    try:
-        return {name: [episode_return(env, policy, seed) for seed in range(episodes)]
-                for name, policy in POLICIES.items()}
-    finally:
-        env.close()
+from cce_experiments.scripted import POLICIES, measure
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -25,7 +25,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from cce_wrappers.checkpoint import (
+from cce_experiments.formats import (
     EPISODE_KEYS,
     POLICY_FORMAT,
     SUMMARY_FORMAT,
@@ -211,10 +211,10 @@ def test_summary_format(tmp_path: Path) -> None:
     assert summary["args"]["seed"] == summary["seed"] == 1
 
 
-def test_episode_success_reads_every_convention() -> None:
-    assert episode_success({"navigation": {"success": np.bool_(True)}}) is True
+def test_episode_success_reads_the_one_documented_key() -> None:
+    assert episode_success({"is_success": np.bool_(True)}) is True
     assert episode_success({"is_success": False}) is False
-    assert episode_success({"success": 1.0}) is True
+    assert episode_success({"success": 1.0, "navigation": {"success": True}}) is None
     assert episode_success({"episode": {}}) is None
 
 

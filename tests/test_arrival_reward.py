@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import math
-import sys
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -13,9 +11,7 @@ from gymnasium.utils.env_checker import check_env
 
 import cce_envs
 from cce_envs.husky import HuskyNavigationEnv
-
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "examples"))
-from scripted_returns import POLICIES, episode_return
+from cce_experiments.scripted import POLICIES, episode_return
 
 
 def paper_r_dist(d: np.ndarray, beta: float = 1.0, sigma: float = 0.2) -> np.ndarray:
@@ -103,12 +99,17 @@ def test_bad_reward_and_horizon_raise():
 
 
 def test_a_time_limit_longer_than_the_horizon_is_refused():
-    env = gym.make("cce/HuskyEven-v0", reward="arrival", horizon=5, max_episode_steps=10)
+    # Under gym.make the horizon follows the time limit (tests/test_arrival_horizon.py); an
+    # env constructed directly counts to its horizon kwarg and refuses to step past it.
+    with pytest.raises(ValueError, match=r"horizon=5 disagrees with the time limit "
+                                         r"max_episode_steps=10"):
+        gym.make("cce/HuskyEven-v0", reward="arrival", horizon=5, max_episode_steps=10)
+    env = HuskyNavigationEnv(reward="arrival", horizon=5)
     env.reset(seed=0)
     for _ in range(5):
         env.step([0.0, 0.0])
     with pytest.raises(RuntimeError, match=r"step 6 of an episode with horizon=5: .* "
-                                           r"gym.make\(id, max_episode_steps=n, horizon=n\)"):
+                                           r"gym.make\(id, max_episode_steps=n\)"):
         env.step([0.0, 0.0])
     env.close()
 

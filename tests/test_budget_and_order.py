@@ -14,6 +14,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cce_envs import evaluation
+from cce_experiments.formats import build_summary
+from cce_experiments.formats import episode_success as reexported_episode_success
 from cce_wrappers import (
     ConfidenceControlledExploration,
     FixedTrajectoryLength,
@@ -22,8 +24,6 @@ from cce_wrappers import (
     trajectory_boundaries,
     wrappers,
 )
-from cce_wrappers.checkpoint import build_summary
-from cce_wrappers.checkpoint import episode_success as reexported_episode_success
 from cce_wrappers.outcomes import episode_success
 from tests.scheduled_env import ScheduledEpisodeEnv
 
@@ -69,7 +69,7 @@ def test_docstring_examples_run(module):
 
 def test_episode_success_has_one_definition():
     assert reexported_episode_success is episode_success
-    assert episode_success({"navigation": {"success": False}, "is_success": True}) is False
+    assert episode_success({"navigation": {"success": False}, "is_success": True}) is True
 
 
 episodes = st.lists(
@@ -135,7 +135,7 @@ def test_summary_reports_the_split_from_the_episode_lists():
                    "policy_entropy": [None, None, None], "samples_used": [4, 6, 16]}
     summary = build_summary(
         algo="reinforce", args={"env_id": "x", "trajectory": "fixed", "seed": 0,
-                                "run_name": "r"},
+                                "run_name": "r", "max_episode_steps": 10},
         per_episode=per_episode, samples_used=16, budget=30, updates=6, trajectories=6,
         wall_time_s=1.0, initial_entropy=None, entropy_floor=None)
     assert summary["budget_saved"] == pytest.approx(14 / 30)

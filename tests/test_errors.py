@@ -94,10 +94,12 @@ def test_first_entropy_at_or_below_the_floor_is_an_error():
 
 
 def test_custom_mapping_returning_nan_later_is_an_error():
+    # The mapping only ever sees ratios in [0, 1] (clipped): the NaN sits between two points
+    # of the construction check's grid, so that only the call at 0.555 meets it.
     schedule = EntropyToLength(10, 100, mapping=lambda r, k0, a: a - r * (a - k0)
-                               if r < 5 else math.nan, initial_entropy=1.0)
+                               if not 0.551 < r < 0.559 else math.nan, initial_entropy=1.0)
     with pytest.raises(ValueError, match=r"mapping returned a non-finite length nan"):
-        schedule.length(6.0)
+        schedule.length(0.555)
 
 
 @pytest.mark.parametrize(
@@ -184,3 +186,81 @@ def test_budget_saved_without_a_step_limit_is_an_error():
 def test_bad_entropy_helper_input(call, message):
     with pytest.raises(ValueError, match=message):
         call()
+
+
+# -- issue 22, item 8: what a reservoir probe and a mapping may be given --------------------
+class _SpaceEnv(gym.Env):
+    """An env with a given observation space (its observations are samples of it)."""
+
+    metadata = {"render_modes": []}
+    action_space = gym.spaces.Box(-1.0, 1.0, shape=(1,))
+
+    def __init__(self, observation_space: gym.spaces.Space) -> None:
+        self.observation_space = observation_space
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return self.observation_space.sample(), {}
+
+    def step(self, action):
+        return self.observation_space.sample(), 0.0, False, False, {}
+
+
+@pytest.mark.parametrize("space", [
+    gym.spaces.Dict({"position": gym.spaces.Box(-1.0, 1.0, shape=(2,)),
+                     "goal": gym.spaces.Box(-1.0, 1.0, shape=(2,))}),
+    gym.spaces.Tuple((gym.spaces.Box(-1.0, 1.0, shape=(2,)), gym.spaces.Discrete(3))),
+    gym.spaces.Text(5),
+])
+@pytest.mark.parametrize("states", ["reservoir", ReservoirProbeStates(seed=1)])
+def test_a_reservoir_on_an_observation_space_it_cannot_stack_is_refused(space, states):
+    """A Dict observation used to reach the probe as a dtype=object array."""
+    env = ConfidenceControlledExploration(_SpaceEnv(space), k0=2, alpha=9)
+    with pytest.raises(TypeError, match=(
+            rf"a reservoir of probe states stacks observations into one numeric array, but "
+            rf"the observation space is {type(space).__name__}.*Allowed: Box, Discrete, "
+            rf"MultiBinary, MultiDiscrete.*FlattenObservation")):
+        env.set_entropy_probe(lambda obs: np.ones(len(obs)), states=states)
+
+
+@pytest.mark.parametrize("space", [gym.spaces.Discrete(4), gym.spaces.MultiBinary(3),
+                                   gym.spaces.MultiDiscrete([2, 3])])
+def test_a_reservoir_on_other_array_spaces_reaches_the_probe_as_numbers(space):
+    env = ConfidenceControlledExploration(_SpaceEnv(space), k0=2, alpha=9)
+    batches = []
+    env.set_entropy_probe(lambda obs: batches.append(obs) or np.ones(len(obs)))
+    env.reset(seed=0)
+    env.step(env.action_space.sample())
+    assert batches[0].dtype.kind in "iu" and batches[0].shape == (1, *space.shape)
+
+
+@pytest.mark.parametrize(("returned", "shown"), [
+    ("long", r"'long' \(str\)"), ("100", r"'100' \(str\)"), (None, r"None \(NoneType\)"),
+    (np.array([50.0, 60.0]), r"array\(\[50., 60.\]\) \(ndarray\)"), (True, r"True \(bool\)"),
+])
+def test_a_mapping_returning_a_non_number_is_refused_at_construction(returned, shown):
+    def shouting(ratio, k0, alpha):
+        return returned
+
+    with pytest.raises(TypeError, match=(
+            rf"mapping .*shouting must return one real number of steps \(a python or numpy "
+            rf"int or float, or a 0-d array\), but shouting\(0.0, k0=10, alpha=100.0\) "
+            rf"returned {shown}")):
+        cce(mapping=shouting)
+
+
+def test_a_mapping_returning_a_non_number_later_is_refused_when_it_happens():
+    def patchy(ratio, k0, alpha):  # a number on the construction check's grid, not between
+        return "?" if 0.551 < ratio < 0.559 else alpha - ratio * (alpha - k0)
+
+    schedule = EntropyToLength(10, 100, mapping=patchy, initial_entropy=1.0)
+    assert schedule.length(0.5) == 55
+    with pytest.raises(TypeError, match=r"patchy\(0.555, k0=10, alpha=100.0\) returned '\?' "
+                                        r"\(str\)"):
+        schedule.length(0.555)
+
+
+def test_a_numeric_string_is_not_an_entropy():
+    with pytest.raises(TypeError, match=r"entropy must be a finite real number, got '2.5' "
+                                        r"\(str\)"):
+        cce().report_entropy("2.5")

@@ -5,30 +5,29 @@ from __future__ import annotations
 
 import ast
 import json
-import sys
 from pathlib import Path
 
 import pytest
 
+from cce_experiments import suite
+from cce_experiments.formats import SUMMARY_FORMAT
+from cce_experiments.suite import SUITE, Selection
+from tests.scripts import script
+
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / "benchmarks"))
-
-import learning_suite  # noqa: E402
-from learning_suite import SUITE, Selection  # noqa: E402
-
-from cce_wrappers.checkpoint import SUMMARY_FORMAT  # noqa: E402
+learning_suite = script("benchmarks/learning_suite.py")
 
 
 def selection(**changes) -> Selection:
-    fields = {"envs": tuple(SUITE), "algos": learning_suite.ALGOS,
-              "methods": learning_suite.METHODS, "seeds": (0,), "episodes": None,
-              "cleanrl": True, "cleanrl_dir": learning_suite.CLEANRL_DIR,
-              "cleanrl_python": learning_suite.CLEANRL_PYTHON}
+    fields = {"envs": tuple(SUITE), "algos": suite.ALGOS,
+              "methods": suite.METHODS, "seeds": (0,), "episodes": None,
+              "cleanrl": True, "cleanrl_dir": suite.CLEANRL_DIR,
+              "cleanrl_python": suite.CLEANRL_PYTHON}
     return Selection(**(fields | changes))
 
 
 def test_runs_pass_only_the_documented_flags(tmp_path):
-    runs = {run.name: run for run in learning_suite.build_runs(selection(), tmp_path)}
+    runs = {run.name: run for run in suite.build_runs(selection(), tmp_path)}
     # 4 envs x 3 algos x 2 methods, and the side by side on the three envs CleanRL runs on.
     assert len(runs) == 24 + 6
     command = runs["reinforce__PointGoal__cce__s0"].commands[0]
@@ -41,7 +40,7 @@ def test_runs_pass_only_the_documented_flags(tmp_path):
     assert fixed[-4:] == ["--trajectory", "fixed", "--fixed-length", "300"]
     assert "--total-episodes" in fixed and fixed[fixed.index("--total-episodes") + 1] == "200"
     ours = runs["ppo__LineGoal__cleanrl-settings__s0"].commands[0]
-    assert ours[-len(learning_suite.PPO_CLEANRL_SETTINGS):] == learning_suite.PPO_CLEANRL_SETTINGS
+    assert ours[-len(suite.PPO_CLEANRL_SETTINGS):] == suite.PPO_CLEANRL_SETTINGS
     peer = runs["cleanrl-ppo__LineGoal__cleanrl-settings__s0"].commands[0]
     assert peer[-7:] == ["--env-id", "cce/LineGoal-v0", "--seed", "0",
                          "--total-timesteps", "60000", "--no-cuda"]
@@ -87,19 +86,19 @@ def test_tiny_suite_end_to_end_resumes_and_reports(tmp_path, capsys):
 
 
 def test_cleanrl_stdout_becomes_a_summary(tmp_path):
-    run = learning_suite.cleanrl_run(SUITE["cce/PointGoal-v0"], 3, selection(), tmp_path)
+    run = suite.cleanrl_run(SUITE["cce/PointGoal-v0"], 3, selection(), tmp_path)
     run.folder.mkdir(parents=True)
     (run.folder / "log.txt").write_text(
         "$ python -c ...\nglobal_step=200, episodic_return=[0.]\nSPS: 700\n"
         "global_step=230, episodic_return=[1.]\nglobal_step=250, episodic_return=[1.]\n")
     (run.folder / "run.json").write_text(json.dumps({"seconds": 10.0}))
-    summary = learning_suite.summarize_cleanrl(run, SUITE["cce/PointGoal-v0"], 6000)
+    summary = suite.summarize_cleanrl(run, SUITE["cce/PointGoal-v0"], 6000)
     assert summary["algo"] == "cleanrl-ppo" and summary["seed"] == 3
     assert summary["per_episode"]["length"] == [200, 30, 20]
     assert summary["per_episode"]["success"] == [False, True, True]
     assert summary["per_episode"]["samples_used"] == [200, 230, 250]
     assert summary["samples_used"] == 4096  # two whole 2048-step rollouts of 6000 steps
-    assert learning_suite.success_rates(summary) == (2 / 3, 2 / 3)
+    assert suite.success_rates(summary) == (2 / 3, 2 / 3)
 
 
 def test_cleanrl_is_skipped_with_a_message_without_its_venv(tmp_path, capsys):
@@ -118,29 +117,30 @@ def test_ppo_cleanrl_settings_are_those_of_the_ppo_docstring():
     block = docstring.split("CleanRL's ppo_continuous_action settings")[1].split("::")[1]
     flags = " ".join(line for line in block.split("\n\n")[1].splitlines()
                      if line.strip().startswith("--"))
-    assert flags.split() == learning_suite.PPO_CLEANRL_SETTINGS
+    assert flags.split() == suite.PPO_CLEANRL_SETTINGS
 
 
 def test_report_puts_our_ppo_and_cleanrls_side_by_side(tmp_path):
-    runs = learning_suite.build_runs(selection(envs=("cce/PointGoal-v0",), algos=("ppo",),
+    runs = suite.build_runs(selection(envs=("cce/PointGoal-v0",), algos=("ppo",),
                                                methods=("cleanrl-settings",), seeds=(0, 1)),
                                      tmp_path)
     successes = {"ppo": [True] * 60, "cleanrl-ppo": [False] * 20 + [True] * 40}
     for run in runs:
         run.folder.mkdir(parents=True)
-        summary = {"per_episode": {"success": successes[run.algo]}, "samples_used": 1000}
+        summary = {"format": SUMMARY_FORMAT, "per_episode": {"success": successes[run.algo]},
+                   "samples_used": 1000}
         (run.folder / "summary.json").write_text(json.dumps(summary))
-    report = learning_suite.build_report(runs, tmp_path)
+    report = suite.build_report(runs, tmp_path)
     [pair] = report["side_by_side"]
     assert pair["ours"]["iqm"] == 1.0 and pair["cleanrl"]["iqm"] == 0.8
     assert pair["difference"] == pytest.approx(0.2) and pair["meets_bar"] is True
-    page = learning_suite.markdown(report)
+    page = suite.markdown(report)
     assert "| PointGoal | 100 [100, 100] | 80 [80, 80] | 1000 | 1000 | yes |" in page
 
 
 def test_random_policy_success_counts_successful_episodes(capsys):
     # LineGoal at T = 100: about 1 % of the initial policy's episodes reach the goal.
-    assert learning_suite.random_policy_success("cce/LineGoal-v0", 20) <= 0.2
+    assert suite.random_policy_success("cce/LineGoal-v0", 20) <= 0.2
     assert learning_suite.main(["--random-policy", "5", "--envs", "cce/PointGoal-v0"]) == 0
     assert "cce/PointGoal-v0: 0.00 % +- 0.00 of 5 episodes (documented: 0.7 %)" in (
         capsys.readouterr().out)
@@ -148,11 +148,11 @@ def test_random_policy_success_counts_successful_episodes(capsys):
 
 def test_readme_tables_replace_the_block_between_the_markers(tmp_path: Path) -> None:
     readme = tmp_path / "README.md"
-    readme.write_text(f"intro\n{learning_suite.README_START}\nold\n"
-                      f"{learning_suite.README_END}\noutro\n")
-    learning_suite.replace_readme_tables(readme, "| new |")
-    assert readme.read_text() == (f"intro\n{learning_suite.README_START}\n| new |\n"
-                                  f"{learning_suite.README_END}\noutro\n")
+    readme.write_text(f"intro\n{suite.README_START}\nold\n"
+                      f"{suite.README_END}\noutro\n")
+    suite.replace_readme_tables(readme, "| new |")
+    assert readme.read_text() == (f"intro\n{suite.README_START}\n| new |\n"
+                                  f"{suite.README_END}\noutro\n")
     readme.write_text("no markers\n")
     with pytest.raises(SystemExit, match="needs the lines"):
-        learning_suite.replace_readme_tables(readme, "| new |")
+        suite.replace_readme_tables(readme, "| new |")

@@ -10,20 +10,21 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from cce_envs.terrain import TEST_TERRAIN_SEEDS
+from cce_experiments import figures, stats, tables, verdicts
+from cce_experiments import page as results_page
+from cce_experiments.formats import SUMMARY_FORMAT
+from cce_experiments.grid import build_runs
+from cce_experiments.records import RunRecord
+from tests.scripts import script
+
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / "examples"))
-
-import report  # noqa: E402
-import reproduce  # noqa: E402
-
-from cce_envs.terrain import TEST_TERRAIN_SEEDS  # noqa: E402
-from cce_wrappers.checkpoint import SUMMARY_FORMAT  # noqa: E402
+report = script("examples/report.py")
 
 HUSKY_METHODS = ["fixed-200", "fixed-300", "fixed-300-maxent", "cce"]
 POINTMAZE_METHODS = ["fixed-100", "fixed-280", "fixed-280-maxent", "cce"]
@@ -158,7 +159,7 @@ def test_page_sections_commands_and_deviations(grid):
 def test_missing_runs_are_listed_per_cell_against_the_plan(grid):
     results, _, finished = grid
     page = page_of(grid)
-    planned = len(reproduce.build_runs("full", results))
+    planned = len(build_runs("full", results))
     assert f"- Runs done: {finished} of {planned} planned" in page
     for row in ("| reinforce | HuskyEven | arrival | CCE | 4 / 10 | s4-9 |",
                 "| ppo | HuskyEven | arrival | CCE | 3 / 10 | s3-9 |",
@@ -175,9 +176,9 @@ def test_missing_runs_are_listed_per_cell_against_the_plan(grid):
 
 def test_grid_progress_says_complete_only_when_every_planned_run_is_done(grid):
     results, _, _ = grid
-    partial = report.build_report("full", results)
+    partial = results_page.build_report("full", results)
     invocations = [{"wall_seconds": 1800.0}]  # no start logged: counted as is
-    lines = report.grid_progress(partial, invocations)
+    lines = results_page.grid_progress(partial, invocations)
     assert "- Grid wall time so far: 0.50 h over 1 invocation(s)." in lines
     assert any(line.startswith("- To continue") for line in lines)
     # The same runs against a plan of exactly the seeds done, with no failure: complete.
@@ -185,12 +186,12 @@ def test_grid_progress_says_complete_only_when_every_planned_run_is_done(grid):
     for record in partial.records:
         done.setdefault(record.key, []).append(record.seed)
     complete = dataclasses.replace(partial, plan=done, failed=[])
-    lines = report.grid_progress(complete, invocations)
+    lines = results_page.grid_progress(complete, invocations)
     assert "- Grid wall time: 0.50 h over 1 invocation(s)." in lines
     assert any(line.startswith("- The grid is complete.") for line in lines)
     assert not any(line.startswith("- To continue") for line in lines)
     # A failed run keeps the grid open: rerunning retries it.
-    lines = report.grid_progress(dataclasses.replace(complete, failed=["x"]), invocations)
+    lines = results_page.grid_progress(dataclasses.replace(complete, failed=["x"]), invocations)
     assert any(line.startswith("- To continue") for line in lines)
 
 
@@ -243,46 +244,46 @@ def test_verdicts_for_a_win_a_loss_an_overlap_and_no_data(grid):
 
 def test_elevation_claim_needs_a_policy_that_reaches_goals():
     methods = ["cce", "fixed-200", "fixed-300", "fixed-300-maxent"]
-    records = [report.RunRecord(name=f"{m}{s}", group="husky", algo="reinforce",
+    records = [RunRecord(name=f"{m}{s}", group="husky", algo="reinforce",
                                 terrain="HuskyUneven", reward="arrival", method=m, seed=s)
                for m in methods for s in range(3)]
     estimates = {("reinforce", "HuskyUneven", m, "arrival"): {
         "success_rate": (0.0, 0.0, 0.0, 3),
         "elevation_cost": (0.1, 0.1, 0.1, 3) if m == "cce" else (0.5, 0.4, 0.6, 3)}
         for m in methods}
-    claim = next(c for c in report.CLAIMS if c.ident == "T4")
-    [(word, line)] = report.claim_lines(claim, estimates, records, plan=None)
+    claim = next(c for c in verdicts.CLAIMS if c.ident == "T4")
+    [(word, line)] = verdicts.claim_lines(claim, estimates, records, plan=None)
     assert word == "not resolved" and "reached no goal" in line
     estimates[("reinforce", "HuskyUneven", "cce", "arrival")]["success_rate"] = (0.5, 0.4,
                                                                                  0.6, 3)
-    [(word, line)] = report.claim_lines(claim, estimates, records, plan=None)
+    [(word, line)] = verdicts.claim_lines(claim, estimates, records, plan=None)
     # Every fixed baseline is beaten, but Ego-graph has neither runs nor a plan: the claim
     # waits on that comparator's data.
     assert word == "no data yet" and "Ego-graph (planner): no data yet (0/? seeds)" in line
 
 
 def test_verdict_wording():
-    assert report.verdict((0.0, 0.0, 0.0, 5), (0.0, 0.0, 0.0, 5), True).startswith(
+    assert verdicts.verdict((0.0, 0.0, 0.0, 5), (0.0, 0.0, 0.0, 5), True).startswith(
         "not resolved: the CIs overlap and the IQMs are equal")
-    assert report.verdict((0.6, 0.5, 0.7, 5), (0.4, 0.3, 0.55, 5), True).startswith(
+    assert verdicts.verdict((0.6, 0.5, 0.7, 5), (0.4, 0.3, 0.55, 5), True).startswith(
         "not resolved: the CIs overlap; the IQMs favour CCE")
-    assert report.verdict((10.0, 9.0, 11.0, 5), (14.0, 13.0, 15.0, 5), False).startswith(
+    assert verdicts.verdict((10.0, 9.0, 11.0, 5), (14.0, 13.0, 15.0, 5), False).startswith(
         "supported")
-    assert report.verdict((10.0, 9.0, 11.0, 5), (14.0, 13.0, 15.0, 5), True).startswith(
+    assert verdicts.verdict((10.0, 9.0, 11.0, 5), (14.0, 13.0, 15.0, 5), True).startswith(
         "contradicted")
-    assert report.comparable_verdict((0.5, 0.4, 0.6, 5), (0.45, 0.3, 0.5, 5), 0.3).startswith(
+    assert verdicts.comparable_verdict((0.5, 0.4, 0.6, 5), (0.45, 0.3, 0.5, 5), 0.3).startswith(
         "supported")
     # Two wide CIs overlap without showing that the methods are alike.
-    assert report.comparable_verdict((0.1, 0.0, 0.7, 5), (0.6, 0.1, 0.9, 5), 0.2).startswith(
+    assert verdicts.comparable_verdict((0.1, 0.0, 0.7, 5), (0.6, 0.1, 0.9, 5), 0.2).startswith(
         "not resolved: the 95 % CIs overlap but allow a difference of 0.9 > 0.2")
-    assert report.comparable_verdict((0.9, 0.8, 1.0, 5), (0.2, 0.1, 0.3, 5), 0.2).startswith(
+    assert verdicts.comparable_verdict((0.9, 0.8, 1.0, 5), (0.2, 0.1, 0.3, 5), 0.2).startswith(
         "contradicted: CCE is better")
-    assert report.sign_verdict((40.0, 10.0, 80.0, 5)).startswith("supported")
-    assert report.sign_verdict((-4.0, -8.0, -1.0, 5)).startswith("contradicted")
-    assert report.sign_verdict((1.0, -1.0, 3.0, 5)).startswith("not resolved")
+    assert verdicts.sign_verdict((40.0, 10.0, 80.0, 5)).startswith("supported")
+    assert verdicts.sign_verdict((-4.0, -8.0, -1.0, 5)).startswith("contradicted")
+    assert verdicts.sign_verdict((1.0, -1.0, 3.0, 5)).startswith("not resolved")
 
 
-@pytest.mark.parametrize("figure", sorted(report.FIGURES.values()))
+@pytest.mark.parametrize("figure", sorted(figures.FIGURES.values()))
 def test_every_figure_is_drawn_linked_and_small(grid, figure):
     path = grid[1] / "figures" / figure
     assert 10_000 < path.stat().st_size < 400_000
@@ -324,19 +325,19 @@ def test_another_profile_still_reports(tmp_path):
 
 
 def test_statistics():
-    point, low, high, n = report.iqm_with_ci([0.0, 1.0, 2.0, 3.0, 100.0, 4.0, 5.0, 6.0])
+    point, low, high, n = stats.iqm_with_ci([0.0, 1.0, 2.0, 3.0, 100.0, 4.0, 5.0, 6.0])
     assert (n, point) == (8, pytest.approx(3.5))  # the middle half: 2, 3, 4, 5
     assert low <= point <= high < 100
-    assert report.iqm_with_ci([math.nan, None, 2.0]) == (2.0, 2.0, 2.0, 1)
-    assert report.iqm_with_ci([]) == report.NO_ESTIMATE
-    np.testing.assert_allclose(report.smoothed(np.array([0.0, 2.0, 4.0, math.nan]), 2),
+    assert stats.iqm_with_ci([math.nan, None, 2.0]) == (2.0, 2.0, 2.0, 1)
+    assert stats.iqm_with_ci([]) == stats.NO_ESTIMATE
+    np.testing.assert_allclose(stats.smoothed(np.array([0.0, 2.0, 4.0, math.nan]), 2),
                                [0.0, 1.0, 3.0, 4.0])
-    assert report.seed_ranges([0, 1, 2, 5, 7, 8]) == "s0-2, s5, s7-8"
+    assert tables.seed_ranges([0, 1, 2, 5, 7, 8]) == "s0-2, s5, s7-8"
 
 
 def test_curves_run_to_the_most_samples_holding_each_seeds_final_value():
-    def run(seed: int, samples: list[float]) -> report.RunRecord:
-        record = report.RunRecord(name=str(seed), group="husky", algo="ppo",
+    def run(seed: int, samples: list[float]) -> RunRecord:
+        record = RunRecord(name=str(seed), group="husky", algo="ppo",
                                   terrain="HuskyEven", reward="arrival", method="cce",
                                   seed=seed)
         record.returns = np.asarray([float(seed)] * (len(samples) - 1) + [10.0 * seed])
@@ -344,7 +345,7 @@ def test_curves_run_to_the_most_samples_holding_each_seeds_final_value():
         return record
 
     # Seed 1 learned (its last episode returned 10) and so used fewer samples than seed 0.
-    grid, matrix, every_run_until = report.curve_on_samples(
+    grid, matrix, every_run_until = figures.curve_on_samples(
         [run(0, [100, 200, 300]), run(1, [50, 150])], "returns", points=5)
     assert (grid[0], grid[-1], every_run_until) == (100, 300, 150)
     np.testing.assert_allclose(grid, [100, 150, 200, 250, 300])
@@ -354,8 +355,8 @@ def test_curves_run_to_the_most_samples_holding_each_seeds_final_value():
 
 
 def test_onset_table_says_when_k_c_reaches_t_against_the_first_success():
-    def run(seed: int, lengths: list[float], successes: list[float]) -> report.RunRecord:
-        record = report.RunRecord(name=str(seed), group="husky", algo="sac",
+    def run(seed: int, lengths: list[float], successes: list[float]) -> RunRecord:
+        record = RunRecord(name=str(seed), group="husky", algo="sac",
                                   terrain="HuskyEven", reward="arrival", method="cce",
                                   seed=seed, max_episode_steps=400)
         record.trajectory_lengths = np.asarray(lengths)
@@ -365,14 +366,14 @@ def test_onset_table_says_when_k_c_reaches_t_against_the_first_success():
     runs = [run(0, [180, 400, 500, 700], [0, 0, 1, 1]),  # K_c = T at episode 2, success 3
             run(1, [180, 390, 410, 800], [0, 0, 0, 0]),  # K_c > T at 3, never succeeds
             run(2, [180, 200, 250, 300], [0, 1, 1, 1])]  # succeeds at 2, K_c < T throughout
-    fixed = report.RunRecord(name="f", group="husky", algo="sac", terrain="HuskyEven",
+    fixed = RunRecord(name="f", group="husky", algo="sac", terrain="HuskyEven",
                              reward="arrival", method="fixed-200", seed=0, max_episode_steps=400)
     fixed.trajectory_lengths = np.full(4, 200.0)
-    table = report.onset_table([*runs, fixed])
+    table = tables.onset_table([*runs, fixed])
     assert len(table) == 3  # header, rule, the one CCE cell (the fixed-K run is not CCE's)
     assert table[2] == ("| HuskyEven | arrival | sac | 3 | 2.5 [2, 3] (2) | 2.5 [2, 3] (2) | "
                         "2 of 3 |")
-    assert report.onset_table([fixed]) == ["*(No finished CCE run yet.)*"]
+    assert tables.onset_table([fixed]) == ["*(No finished CCE run yet.)*"]
 
 
 def test_missing_results_is_a_clear_error(tmp_path, capsys):
@@ -383,14 +384,14 @@ def test_missing_results_is_a_clear_error(tmp_path, capsys):
 
 def test_readme_brief_is_replaced_between_its_markers(tmp_path: Path) -> None:
     readme = tmp_path / "README.md"
-    readme.write_text(f"intro\n{report.README_BRIEF_START}\nold brief\n"
-                      f"{report.README_BRIEF_END}\noutro\n")
-    report.replace_readme_brief(readme, "new brief\n")
-    assert readme.read_text() == (f"intro\n{report.README_BRIEF_START}\nnew brief\n"
-                                  f"{report.README_BRIEF_END}\noutro\n")
+    readme.write_text(f"intro\n{results_page.README_BRIEF_START}\nold brief\n"
+                      f"{results_page.README_BRIEF_END}\noutro\n")
+    results_page.replace_readme_brief(readme, "new brief\n")
+    assert readme.read_text() == (f"intro\n{results_page.README_BRIEF_START}\nnew brief\n"
+                                  f"{results_page.README_BRIEF_END}\noutro\n")
     readme.write_text("no markers\n")
     with pytest.raises(SystemExit, match="needs the lines"):
-        report.replace_readme_brief(readme, "x")
+        results_page.replace_readme_brief(readme, "x")
 
 
 def test_grid_wall_time_counts_side_by_side_invocations_once():
@@ -400,4 +401,4 @@ def test_grid_wall_time_counts_side_by_side_invocations_once():
         {"started": "2026-12-14 12:00:00", "wall_seconds": 600.0},
         {"wall_seconds": 60.0},  # no start time logged
     ]
-    assert report.grid_wall_seconds(invocations) == 5400.0 + 600.0 + 60.0
+    assert results_page.grid_wall_seconds(invocations) == 5400.0 + 600.0 + 60.0

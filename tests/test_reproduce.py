@@ -10,10 +10,14 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / "examples"))
+from cce_experiments import grid as experiment_grid
+from cce_experiments import paper
+from cce_experiments.formats import update_grid_log
+from cce_experiments.grid import flag
+from tests.scripts import script
 
-import reproduce  # noqa: E402
+ROOT = Path(__file__).resolve().parent.parent
+reproduce = script("examples/reproduce.py")
 
 
 def grid(*arguments: str) -> subprocess.CompletedProcess:
@@ -53,14 +57,14 @@ def test_ray_backend_runs_the_grid_on_a_local_two_worker_cluster(tmp_path):
 
 
 def test_a_crashed_run_is_reported_and_does_not_stop_the_others(tmp_path):
-    ok = reproduce.Run("ok", "husky", "x", "cce/HuskyEven-v0", "cce", 0, tmp_path / "ok",
+    ok = experiment_grid.Run("ok", "husky", "x", "cce/HuskyEven-v0", "cce", 0, tmp_path / "ok",
                        [[sys.executable, "-c", "print('fine')"]])
-    crash = reproduce.Run("crash", "husky", "x", "cce/HuskyEven-v0", "cce", 0,
+    crash = experiment_grid.Run("crash", "husky", "x", "cce/HuskyEven-v0", "cce", 0,
                           tmp_path / "crash",
                           [[sys.executable, "-c", "raise SystemExit('boom')"],
                            [sys.executable, "-c", "open('never', 'w')"]])
     results = []
-    reproduce.run_local([crash, ok], workers=2, report=results.append)
+    experiment_grid.run_local([crash, ok], workers=2, report=results.append)
     assert sorted((r["name"], r["ok"]) for r in results) == [("crash", False), ("ok", True)]
     assert "boom" in (tmp_path / "crash" / "error.txt").read_text()
     assert not (tmp_path / "crash" / "done").exists()
@@ -72,14 +76,14 @@ def test_a_run_stopped_part_way_starts_again_from_an_empty_folder(tmp_path):
     folder = tmp_path / "stopped"
     folder.mkdir()
     (folder / "events.out.tfevents.stale").write_text("the stopped attempt's scalars")
-    run = reproduce.Run("stopped", "husky", "x", "cce/HuskyEven-v0", "cce", 0, folder,
+    run = experiment_grid.Run("stopped", "husky", "x", "cce/HuskyEven-v0", "cce", 0, folder,
                         [[sys.executable, "-c", "print('again')"]])
-    assert reproduce.execute(run)["ok"]
+    assert experiment_grid.execute(run)["ok"]
     assert sorted(p.name for p in folder.iterdir()) == ["done", "log.txt", "run.json"]
 
 
 def test_profiles_hold_the_papers_grid():
-    quick = reproduce.build_runs("quick", Path("/tmp/unused"))
+    quick = experiment_grid.build_runs("quick", Path("/tmp/unused"))
     husky = [r for r in quick if r.group == "husky" and r.algo == "reinforce"]
     assert len(husky) == 2 * 4 * 5  # terrains x methods x seeds
     assert {r.method for r in husky} == {"fixed-200", "fixed-300", "fixed-300-maxent", "cce"}
@@ -89,11 +93,11 @@ def test_profiles_hold_the_papers_grid():
     assert train[train.index("--total-episodes") + 1] == "150"
     assert len([r for r in quick if r.group == "pointmaze"]) == 2 * 4 * 5
     assert len([r for r in quick if r.algo == "ego-graph"]) == 2 * 5
-    diagnostic = reproduce.build_runs("diagnostic", Path("/tmp/unused"))
+    diagnostic = experiment_grid.build_runs("diagnostic", Path("/tmp/unused"))
     assert {r.method for r in diagnostic} == {"fixed-300", "cce"}
     assert all(r.commands[0][r.commands[0].index("--learning-rate") + 1] == "1e-3"
                for r in diagnostic)
-    full = reproduce.build_runs("full", Path("/tmp/unused"))
+    full = experiment_grid.build_runs("full", Path("/tmp/unused"))
     assert {r.algo for r in full if r.group == "husky"} == {"reinforce", "ppo", "sac",
                                                             "ego-graph"}
 
@@ -111,7 +115,7 @@ def flag_value(command: list[str], flag: str) -> str:
 
 def test_grid_passes_the_papers_settings_explicitly():
     """The scripts' defaults are generic; the grid must not rely on them for the paper's."""
-    runs = reproduce.build_runs("full")
+    runs = experiment_grid.build_runs("full")
     for run in runs:
         if run.algo == "ego-graph":
             continue
@@ -120,7 +124,7 @@ def test_grid_passes_the_papers_settings_explicitly():
             assert flag_value(train, "--activation") == "relu"
             widths = train[train.index("--hidden-sizes") + 1:][:5]
             assert widths == ["64", "128", "512", "128", "64"]
-            assert flag_value(train, "--learning-rate") == reproduce.HUSKY_LEARNING_RATE[run.algo]
+            assert flag_value(train, "--learning-rate") == flag(paper.LEARNING_RATE[run.algo])
             if run.algo == "reinforce":
                 assert flag_value(train, "--estimator") == "reward-to-go"
             if run.method == "cce" and run.algo != "sac":
@@ -137,7 +141,7 @@ def test_dry_run_projects_the_cost_per_algorithm(tmp_path, capsys):
     sac = next(line for line in out.splitlines() if line.strip().startswith("sac"))
     # 40 SAC runs (2 terrains x 4 methods x 5 seeds) x 150 episodes x 400 steps at the
     # measured rate.
-    hours = 40 * 150 * 400 / reproduce.SAMPLES_PER_SECOND["sac", "husky"] / 3600
+    hours = 40 * 150 * 400 / experiment_grid.SAMPLES_PER_SECOND["sac", "husky"] / 3600
     assert "2,400,000 samples" in sac and f"~{hours:7.1f} core-hours" in sac
     assert "on 4 workers" in out
     assert not (tmp_path / "full").exists()  # a dry run writes nothing
@@ -146,17 +150,17 @@ def test_dry_run_projects_the_cost_per_algorithm(tmp_path, capsys):
 def test_full_profile_is_the_replication_grid():
     """Arrival reward for every algorithm (10 seeds, SAC 5), REINFORCE under the paper's
     reward as the control (5 seeds), each with the paper's four trajectory methods."""
-    runs = [run for run in reproduce.build_runs("full") if run.group == "husky"
+    runs = [run for run in experiment_grid.build_runs("full") if run.group == "husky"
             and run.algo != "ego-graph"]
     cells: dict[tuple[str, str], set[int]] = {}
     for run in runs:
         cells.setdefault((run.algo, run.env_id), set()).add(run.seed)
-        assert run.method in reproduce.HUSKY_METHODS
+        assert run.method in experiment_grid.HUSKY_METHODS
     assert cells == {
         **{(algo, env): set(range(10)) for algo in ("reinforce", "ppo")
-           for env in reproduce.ARRIVAL_ENVS},
-        **{("sac", env): set(range(5)) for env in reproduce.ARRIVAL_ENVS},
-        **{("reinforce", env): set(range(5)) for env in reproduce.PAPER_REWARD_ENVS},
+           for env in experiment_grid.ARRIVAL_ENVS},
+        **{("sac", env): set(range(5)) for env in experiment_grid.ARRIVAL_ENVS},
+        **{("reinforce", env): set(range(5)) for env in experiment_grid.PAPER_REWARD_ENVS},
     }
     assert len(runs) == 4 * (2 * 10 * 2 + 5 * 2 + 5 * 2)
 
@@ -173,10 +177,10 @@ def test_algos_and_only_select_cells_and_pending_runs_go_seed_major(tmp_path, ca
                            "--results-dir", str(tmp_path)]) == 0
     names = capsys.readouterr().out.split()
     assert len(names) == 2 * 4 * 2 and all(name.endswith(("__s1", "__s3")) for name in names)
-    runs = reproduce.build_runs("full", tmp_path)
+    runs = experiment_grid.build_runs("full", tmp_path)
     (runs[0].folder).mkdir(parents=True)
     (runs[0].folder / "done").touch()
-    pending = reproduce.pending_runs(runs)
+    pending = experiment_grid.pending_runs(runs)
     assert runs[0] not in pending and len(pending) == len(runs) - 1
     seeds = [run.seed for run in pending]
     assert seeds == sorted(seeds)
@@ -188,10 +192,10 @@ def test_grids_started_side_by_side_both_stay_in_the_grid_log(tmp_path):
     log_path = tmp_path / "grid.json"
     first = {"id": "a", "ran": 0}
     second = {"id": "b", "ran": 0}
-    reproduce.update_grid_log(log_path, "full", first)
-    reproduce.update_grid_log(log_path, "full", second)
+    update_grid_log(log_path, "full", first)
+    update_grid_log(log_path, "full", second)
     first["ran"] = 3  # the first grid finishes a run after the second one started
-    reproduce.update_grid_log(log_path, "full", first)
+    update_grid_log(log_path, "full", first)
     log = json.loads(log_path.read_text())
     assert log["profile"] == "full"
     assert log["invocations"] == [{"id": "a", "ran": 3}, {"id": "b", "ran": 0}]

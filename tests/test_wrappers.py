@@ -23,8 +23,9 @@ from tests.scheduled_env import ScheduledEpisodeEnv
 
 
 def paper_length(entropy: float, initial_entropy: float, k0: int, alpha: float) -> int:
-    """Eq. 5 as printed, clipped below at 1."""
-    return max(1, round(alpha - (entropy / initial_entropy) * (alpha - k0)))
+    """Eq. 5 as printed, with the entropy ratio clipped to [0, 1] (K in [k0, alpha])."""
+    ratio = min(max(entropy / initial_entropy, 0.0), 1.0)
+    return round(alpha - ratio * (alpha - k0))
 
 
 def algorithm_1_boundaries(
@@ -70,7 +71,8 @@ episode_plan = st.lists(
 )
 def test_boundaries_match_algorithm_1(k0, alpha_gap, horizon, plan):
     """Every K_c-th step of a trajectory and every episode end are flagged; K_c is set by
-    the last entropy reported before the episode starts, never mid-episode."""
+    the last entropy reported before the episode's first step (before its reset, or after
+    it: a report at step 0), never later in the episode."""
     alpha = k0 + alpha_gap
     termination_steps = [p[0] for p in plan]
     env = ConfidenceControlledExploration(
@@ -86,7 +88,7 @@ def test_boundaries_match_algorithm_1(k0, alpha_gap, horizon, plan):
         env.report_entropy(entropy)
         expected_lengths.append(paper_length(entropy, initial_entropy, k0, alpha))
         _, info = env.reset()
-        assert info["trajectory_length"] == expected_lengths[-1]
+        assert info["trajectory_length"] == expected_lengths[-1]  # the K known at reset
         natural_end = min(terminate_at, horizon)
         actual_steps.append(min(natural_end, reset_at))
         ended.append(reset_at >= natural_end)
@@ -94,7 +96,12 @@ def test_boundaries_match_algorithm_1(k0, alpha_gap, horizon, plan):
         for t in range(1, actual_steps[-1] + 1):
             for report_step, report in mid_episode_reports:
                 if report_step == t - 1:
-                    env.report_entropy(report)  # must not change this episode's K
+                    reported = env.report_entropy(report)
+                    if t == 1:  # after reset, before the first step: sets this episode's K
+                        expected_lengths[-1] = paper_length(report, initial_entropy, k0,
+                                                            alpha)
+                        assert reported == env.trajectory_length == expected_lengths[-1]
+                    # later it must not change this episode's K
             _, _, terminated, truncated, info = env.step(env.action_space.sample())
             assert info["trajectory_length"] == expected_lengths[-1]
             assert type(info["trajectory_boundary"]) is bool
@@ -187,10 +194,39 @@ def test_zero_entropy_gives_alpha():
     assert EntropyToLength(180, 3200, initial_entropy=1.0).length(0.0) == 3200
 
 
-def test_entropy_above_initial_is_clipped_at_k_min():
+def test_entropy_outside_floor_to_initial_is_clipped_to_k0_and_alpha():
+    # Issue 21: eq. 5 unclipped gave -1330 here (then k_min, 1), and K = 50,000,100 for
+    # H_c = -1e6 with k0 50, alpha 100; SAC's unbounded log-std took K_c below k0. The ratio
+    # is clipped to [0, 1] now, so K_c stays in [k0, alpha].
     schedule = EntropyToLength(180, 3200, initial_entropy=1.0)
-    assert schedule.length(1.5) == 1  # eq. 5 gives -1330
-    assert EntropyToLength(180, 3200, initial_entropy=1.0, k_min=50).length(1.5) == 50
+    assert schedule.length(1.5) == 180
+    assert EntropyToLength(50, 100, initial_entropy=2.0).length(-1e6) == 100
+    assert schedule.entropy_ratio(1.5) == 1.5  # the ratio itself is reported unclipped
+
+
+def test_k_min_and_k_max_still_bound_a_custom_mapping():
+    def steep(ratio: float, k0: int, alpha: float) -> float:
+        return 10 * alpha * (1 - ratio)
+
+    schedule = EntropyToLength(100, 500, mapping=steep, initial_entropy=1.0, k_min=1,
+                               k_max=2000)
+    assert schedule.length(1.0) == 1 and schedule.length(0.0) == 2000
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    k0=st.integers(1, 1000),
+    alpha_gap=st.floats(0.0, 1e4),
+    floor=st.floats(-10.0, 10.0),
+    initial_above_floor=st.floats(1e-6, 100.0),
+    entropy=st.floats(allow_nan=False, allow_infinity=False),
+)
+def test_length_never_leaves_k0_to_alpha(k0, alpha_gap, floor, initial_above_floor, entropy):
+    """For any finite entropy, k0 <= K_c <= alpha (alpha rounded: K is an integer)."""
+    alpha = k0 + alpha_gap
+    schedule = EntropyToLength(k0, alpha, entropy_floor=floor,
+                               initial_entropy=floor + initial_above_floor)
+    assert k0 <= schedule.length(entropy) <= round(alpha)
 
 
 def test_k_max_clips_long_trajectories():
@@ -233,6 +269,73 @@ def test_pull_protocol_measures_at_every_episode_start():
     assert [b.shape for b in probed_batches] == [(4, 2)] * 3
 
 
+@settings(max_examples=100, deadline=None)
+@given(
+    k0=st.integers(1, 10),
+    alpha_gap=st.integers(0, 200),
+    update_length_at=st.sampled_from(["episode", "trajectory"]),
+    pull=st.booleans(),
+    # Per trajectory start: entropies the learner reaches by updates made after the start
+    # (autoreset: after reset, before the first step); then one made after the first step.
+    plan=st.lists(st.tuples(st.lists(st.floats(0.05, 3.0), max_size=2), st.floats(0.05, 3.0)),
+                  min_size=1, max_size=12),
+)
+def test_the_length_in_force_follows_the_entropy_after_the_last_update(
+        k0, alpha_gap, update_length_at, pull, plan):
+    """Issue 21: an entropy that arrives after a trajectory's start but before its first
+    step sets that trajectory's K (push: the report; pull: the probe, evaluated again at the
+    first step); one that arrives after the first step never changes it."""
+    alpha = k0 + alpha_gap
+    env = ConfidenceControlledExploration(
+        gym.make("ScheduledEpisode-v0", max_episode_steps=10_000), k0=k0, alpha=alpha,
+        update_length_at=update_length_at)
+    policy = {"entropy": 1.0}  # the learner's policy, as the probe reads it
+    if pull:
+        env.set_entropy_probe(lambda obs: np.full(len(obs), policy["entropy"]))
+
+    def update(entropy: float) -> None:
+        policy["entropy"] = entropy
+        if not pull:
+            env.report_entropy(entropy)
+
+    update(1.0)  # H_0
+    env.reset(seed=0)
+    for before_first_step, after_first_step in plan:
+        for entropy in before_first_step:
+            update(entropy)
+        expected = paper_length(policy["entropy"], 1.0, k0, alpha)
+        info = env.step(env.action_space.sample())[4]
+        assert info["trajectory_length"] == expected
+        assert info["policy_entropy"] == pytest.approx(policy["entropy"])
+        update(after_first_step)  # after the first step: the next trajectory's business
+        steps = 1
+        while not info["trajectory_boundary"]:
+            info = env.step(env.action_space.sample())[4]
+            assert info["trajectory_length"] == expected
+            steps += 1
+        assert steps == expected
+        if update_length_at == "episode":
+            env.reset()
+
+
+def test_reset_info_carries_the_length_known_at_reset_and_steps_the_one_in_force():
+    env = ConfidenceControlledExploration(gym.make("ScheduledEpisode-v0"), k0=10, alpha=110)
+    policy = {"entropy": 2.0}
+    probed = []
+    env.set_entropy_probe(lambda obs: probed.append(len(obs)) or np.full(len(obs),
+                                                                          policy["entropy"]))
+    assert env.reset(seed=0)[1] == {"trajectory_length": 10, "policy_entropy": 2.0}
+    policy["entropy"] = 1.0  # an update between reset and the first step (autoreset)
+    assert env.trajectory_length == 10  # the probe is read at the first step, not before
+    info = env.step(env.action_space.sample())[4]
+    assert (info["trajectory_length"], info["policy_entropy"]) == (60, 1.0)
+    policy["entropy"] = 0.5  # after the first step: no effect on this episode
+    assert [env.step(env.action_space.sample())[4]["trajectory_length"]
+            for _ in range(5)] == [60] * 5
+    assert probed == [1, 1]  # once at reset, once at the first step
+    assert env.reset()[1]["trajectory_length"] == 85
+
+
 def test_reservoir_probe_sees_the_observations_passed_on():
     env = ConfidenceControlledExploration(gym.make("ScheduledEpisode-v0"), k0=5, alpha=50)
     seen = []
@@ -242,7 +345,8 @@ def test_reservoir_probe_sees_the_observations_passed_on():
         env.step(env.action_space.sample())
     env.reset()
     assert seen[0].tolist() == [[0.0, 0.0]]  # the first reset observation
-    assert sorted(seen[1][:, 0].tolist()) == [0, 0, 1, 2, 3, 4, 5, 6, 7]
+    assert seen[1].tolist() == [[0.0, 0.0]]  # again at the first step, before it is taken
+    assert sorted(seen[2][:, 0].tolist()) == [0, 0, 1, 2, 3, 4, 5, 6, 7]
 
 
 def test_grid_probe_spans_the_observation_box():
@@ -260,10 +364,14 @@ def test_grid_probe_spans_the_observation_box():
 def test_fixed_length_ignores_entropy_for_the_length_but_records_it():
     env = FixedTrajectoryLength(gym.make("ScheduledEpisode-v0"), k=3)
     env.reset(seed=0)
-    assert env.report_entropy(0.1) == 3
     assert "policy_entropy" not in env.step(env.action_space.sample())[4]
+    assert env.report_entropy(0.1) == 3
+    assert "policy_entropy" not in env.step(env.action_space.sample())[4]  # next episode's
     _, info = env.reset()
     assert info == {"trajectory_length": 3, "policy_entropy": 0.1}
+    env.report_entropy(0.2)  # before the first step: this episode's, as CCE's K would be
+    assert env.step(env.action_space.sample())[4]["policy_entropy"] == 0.2
+    env.reset()
     flags = [env.step(env.action_space.sample())[4]["trajectory_boundary"] for _ in range(7)]
     assert flags == [False, False, True, False, False, True, False]
 
@@ -296,12 +404,16 @@ def test_the_unwrapped_env_and_the_spaces_are_untouched():
 @pytest.mark.filterwarnings("ignore::UserWarning")
 @pytest.mark.parametrize("env_id", ["Pendulum-v1", "MountainCarContinuous-v0", "CartPole-v1",
                                     "ScheduledEpisode-v0"])
-@pytest.mark.parametrize("reported", [False, True])
-def test_check_env_passes_on_wrapped_envs(env_id, reported):
+@pytest.mark.parametrize("entropy", ["none", "pushed", "probed"])
+def test_check_env_passes_on_wrapped_envs(env_id, entropy):
     for env in (ConfidenceControlledExploration(gym.make(env_id).unwrapped, k0=2, alpha=20),
                 FixedTrajectoryLength(gym.make(env_id).unwrapped, k=2)):
-        if reported:
+        if entropy == "pushed":
             env.report_entropy(1.0)
+        elif entropy == "probed":  # evaluated at every reset and every first step
+            # Constant: a reservoir's mean depends on all it has seen, which reset(seed)
+            # does not rewind, so a state-dependent probe would differ between seeded runs.
+            env.set_entropy_probe(lambda obs: np.ones(len(obs)))
         check_env(env, skip_render_check=True)
 
 

@@ -1,18 +1,31 @@
-"""What a training run of ``algos/`` leaves behind, and how to read it back.
+"""The files a run leaves behind: one writer and one reader per format.
 
-Every run of ``algos/reinforce.py``, ``algos/ppo.py`` or ``algos/sac.py`` writes a run
-directory ``<output_dir>/<run_name>/`` holding:
+A training run of ``algos/reinforce.py``, ``algos/ppo.py`` or ``algos/sac.py`` writes a run
+directory ``<output_dir>/<run_name>/`` holding TensorBoard event files, ``summary.json``
+(always) and, with ``--save-model``, ``policy.pt`` and ``args.json``; ``examples/evaluate.py``
+adds ``eval.json``; the grid (:mod:`cce_experiments.grid`) adds ``run.json`` and ``done`` (or
+``error.txt``) per run and ``grid.json`` per grid. This module is the one place these formats
+are defined:
 
-- TensorBoard event files;
-- ``summary.json`` (always), the format below;
-- with ``--save-model``: ``policy.pt`` and ``args.json``.
+============== ============================ ===================================================
+file           writer                       reader
+============== ============================ ===================================================
+policy.pt,     :func:`save_policy`          :func:`load_policy`
+args.json
+summary.json   :func:`write_summary`        :func:`load_summary` (:func:`has_summary`)
+               (of :func:`build_summary`)
+eval.json      :func:`write_evaluation`     :func:`load_evaluation` (:func:`has_evaluation`)
+run.json       :func:`write_run_record`     :func:`load_run_record`
+done           :func:`mark_done`            :func:`is_done`
+error.txt      :func:`write_error`,         :func:`has_error`
+               :func:`clear_error`
+grid.json      :func:`update_grid_log`      :func:`load_grid_log`
+============== ============================ ===================================================
 
-This module is the one place both formats are defined: the scripts write through
-:func:`save_policy` and :func:`write_summary`; an evaluation harness or the experiment grid
-reads through :func:`load_policy` and :func:`load_summary`, without the training scripts'
-classes or globals. It imports only the standard library and numpy at module level: torch
-is imported inside the functions that need it, so ``cce_wrappers`` still imports with
-gymnasium and numpy alone.
+An evaluation harness or the report reads through the readers, without the training scripts'
+classes or globals. The module imports the standard library and numpy at module level: torch
+is imported inside the functions that need it (the policy's), so that the report, which reads
+summaries only, runs without it.
 
 ``policy.pt`` (format ``cce-rl/policy-v1``)
     A ``torch.save``'d dict of tensors, strings, numbers and lists only, so it loads with
@@ -45,9 +58,10 @@ gymnasium and numpy alone.
     ``run_name``; ``episodes`` (E run); ``samples_used``; ``budget`` (E * T);
     ``budget_saved`` (``1 - samples_used / budget``); ``budget_saved_success`` and
     ``budget_saved_failure`` (the part of ``budget_saved`` that successful episodes saved,
-    ``sum(T - length) / budget`` over them with ``T = budget / episodes``, and the rest:
-    flip-overs, leaving the region, any other early end, and every early end of an env that
-    reports no success; they sum to ``budget_saved``); ``updates`` (policy updates performed);
+    :func:`cce_wrappers.budget_saved_by_success` with the run's T, ``args["max_episode_steps"]``
+    - the wrappers' own accounting - and the rest: flip-overs, leaving the region, any other
+    early end, and every early end of an env that reports no success; they sum to
+    ``budget_saved``); ``updates`` (policy updates performed);
     ``trajectories`` (boundary flags the wrapper raised: equals ``updates``);
     ``initial_entropy`` (H_0, the first entropy reported) and ``entropy_floor`` (the floor
     the CCE mapping measures from; eq. 5 is ``K_c = round(alpha - (H_c - floor) /
@@ -61,14 +75,33 @@ gymnasium and numpy alone.
     ``null`` before the first report), ``samples_used`` (cumulative, after the episode).
     Learning curves are drawn from ``per_episode`` without parsing TensorBoard.
 
-Episode success (:func:`~cce_wrappers.outcomes.episode_success`, re-exported here) is read
-from the info of an episode's last step: ``info["navigation"]["success"]`` (the Husky envs),
-else ``info["is_success"]``, else ``info["success"]`` (PointMaze); ``None`` when none is
-present.
+Episode success (:func:`cce_wrappers.episode_success`, re-exported here for the scripts) is
+``info["is_success"]`` at an episode's last step, ``None`` when the env reports none.
+
+``eval.json`` (written compact: a grid commits one per run)
+    ``env_id``; ``policy`` (a label); ``seed`` (selects the test trials); ``terrain_seed``
+    (``null``: a held-out terrain per trial); ``metrics`` (:func:`cce_envs.evaluation.summarize`:
+    ``episodes``, ``success_rate``, ``path_length``, ``elevation_cost``, ``flip_rate``, ...);
+    ``wall_time_s``; ``episodes`` (every trial, :func:`cce_envs.evaluation.as_json`).
+
+``run.json``
+    The grid's :class:`~cce_experiments.grid.Run` as a dict (``name``, ``group``, ``algo``,
+    ``env_id``, ``method``, ``seed``, ``folder`` as a string, ``commands``) and ``seconds``
+    (wall time of the run's commands).
+
+``done``, ``error.txt``
+    ``done`` (empty) marks a finished run; a run that failed has ``error.txt`` (exit code and
+    the last lines of its log) and no ``done``.
+
+``grid.json``
+    ``{"profile": str, "invocations": [...]}``, one entry per invocation of the grid (its
+    ``id``, ``started``/``finished`` as :data:`TIMESTAMP_FORMAT`, ``wall_seconds``, ``runs``,
+    ``ran``, ``to_run``, ``failed``, ``workers``, ``backend``, ``cpus``, ``command``).
 """
 
 from __future__ import annotations
 
+import fcntl
 import json
 import os
 from collections.abc import Mapping, Sequence
@@ -77,20 +110,34 @@ from typing import Any
 
 import numpy as np
 
-from cce_wrappers.outcomes import episode_success
+from cce_wrappers import budget_saved_by_success, episode_success
 
 __all__ = [
     "EPISODE_KEYS",
     "POLICY_FORMAT",
     "SUMMARY_FORMAT",
+    "TIMESTAMP_FORMAT",
     "Policy",
     "build_summary",
+    "clear_error",
     "episode_success",
+    "has_error",
+    "has_evaluation",
+    "has_summary",
+    "is_done",
+    "load_evaluation",
+    "load_grid_log",
     "load_policy",
+    "load_run_record",
     "load_summary",
+    "mark_done",
     "observation_normalization",
     "save_policy",
     "summary_line",
+    "update_grid_log",
+    "write_error",
+    "write_evaluation",
+    "write_run_record",
     "write_summary",
 ]
 
@@ -314,19 +361,6 @@ def _mean(values: Sequence[float]) -> float | None:
     return float(np.mean(values)) if len(values) else None
 
 
-def _budget_saved_by_outcome(per_episode: Mapping[str, Sequence[Any]], budget: int,
-                             success: bool) -> float:
-    """``sum(T - length) / budget`` over the episodes that succeeded (``success=True``) or did
-    not (``False``: a failure, or no success reported), ``T = budget / episodes``."""
-    episodes = len(per_episode["length"])
-    if not budget or not episodes:
-        return 0.0
-    horizon = budget / episodes
-    return sum(horizon - int(length) for length, outcome
-               in zip(per_episode["length"], per_episode["success"], strict=True)
-               if bool(outcome) == success) / budget
-
-
 def build_summary(
     *,
     algo: str,
@@ -344,7 +378,8 @@ def build_summary(
     """Assemble the ``summary.json`` dict (format in the module docstring).
 
     ``per_episode`` must hold the lists named in :data:`EPISODE_KEYS`, all of one length;
-    ``args`` must contain ``env_id``, ``trajectory``, ``seed`` and ``run_name``.
+    ``args`` must contain ``env_id``, ``trajectory``, ``seed``, ``run_name`` and
+    ``max_episode_steps`` (T, which splits the saved budget by outcome).
     """
     missing = [key for key in EPISODE_KEYS if key not in per_episode]
     if missing:
@@ -357,6 +392,12 @@ def build_summary(
     last_successes = [s for s in per_episode["success"][-last_n:] if s is not None]
     budget_saved = 1.0 - samples_used / budget if budget else 0.0
     args_json = json.loads(json.dumps(dict(args), default=str))
+    if args_json.get("max_episode_steps") is None:
+        raise ValueError("args must contain max_episode_steps (T): the saved budget is split "
+                         "by outcome with it")
+    by_success = budget_saved_by_success(per_episode["length"], per_episode["success"],
+                                         horizon=int(args_json["max_episode_steps"]),
+                                         budget=budget)
     return {
         "format": SUMMARY_FORMAT,
         "algo": algo,
@@ -368,8 +409,8 @@ def build_summary(
         "samples_used": int(samples_used),
         "budget": int(budget),
         "budget_saved": budget_saved,
-        "budget_saved_success": _budget_saved_by_outcome(per_episode, budget, success=True),
-        "budget_saved_failure": _budget_saved_by_outcome(per_episode, budget, success=False),
+        "budget_saved_success": by_success,
+        "budget_saved_failure": budget_saved - by_success,
         "updates": int(updates),
         "trajectories": int(trajectories),
         "initial_entropy": None if initial_entropy is None else float(initial_entropy),
@@ -422,3 +463,109 @@ def load_summary(path: str | os.PathLike[str]) -> dict[str, Any]:
         raise ValueError(f"{path} is not a {SUMMARY_FORMAT} file: "
                          f"format={summary.get('format')!r}")
     return summary
+
+
+def has_summary(run_dir: str | os.PathLike[str]) -> bool:
+    """Whether ``<run_dir>/summary.json`` exists (the learning suite's "finished")."""
+    return (Path(run_dir) / "summary.json").exists()
+
+
+# -- evaluations ------------------------------------------------------------------------------
+def write_evaluation(
+    folder: str | os.PathLike[str],
+    *,
+    env_id: str,
+    policy: str,
+    seed: int,
+    terrain_seed: int | None,
+    metrics: Mapping[str, Any],
+    wall_time_s: float,
+    episodes: Sequence[Mapping[str, Any]],
+) -> Path:
+    """Write ``<folder>/eval.json`` (format in the module docstring); returns its path."""
+    path = Path(folder) / "eval.json"
+    path.write_text(json.dumps(
+        {"env_id": env_id, "policy": policy, "seed": seed, "terrain_seed": terrain_seed,
+         "metrics": metrics, "wall_time_s": wall_time_s, "episodes": episodes},
+        separators=(",", ":")))  # compact: grids commit one per run
+    return path
+
+
+def has_evaluation(folder: str | os.PathLike[str]) -> bool:
+    return (Path(folder) / "eval.json").exists()
+
+
+def load_evaluation(folder: str | os.PathLike[str]) -> dict[str, Any]:
+    """Read ``<folder>/eval.json``."""
+    return json.loads((Path(folder) / "eval.json").read_text())
+
+
+# -- the grid's per-run files -----------------------------------------------------------------
+def write_run_record(folder: str | os.PathLike[str], run: Mapping[str, Any],
+                     seconds: float) -> Path:
+    """Write ``<folder>/run.json``: ``run`` (a grid run as a dict) and its wall ``seconds``."""
+    path = Path(folder) / "run.json"
+    path.write_text(json.dumps(
+        {key: str(value) if key == "folder" else value for key, value in run.items()}
+        | {"seconds": seconds}, indent=2))
+    return path
+
+
+def load_run_record(folder: str | os.PathLike[str]) -> dict[str, Any]:
+    """Read ``<folder>/run.json``."""
+    return json.loads((Path(folder) / "run.json").read_text())
+
+
+def mark_done(folder: str | os.PathLike[str]) -> None:
+    """Mark the run in ``folder`` finished (the grid skips it from then on)."""
+    (Path(folder) / "done").touch()
+
+
+def is_done(folder: str | os.PathLike[str]) -> bool:
+    return (Path(folder) / "done").exists()
+
+
+def write_error(folder: str | os.PathLike[str], text: str) -> None:
+    """Record why the run in ``folder`` failed (``error.txt``)."""
+    (Path(folder) / "error.txt").write_text(text)
+
+
+def clear_error(folder: str | os.PathLike[str]) -> None:
+    (Path(folder) / "error.txt").unlink(missing_ok=True)
+
+
+def has_error(folder: str | os.PathLike[str]) -> bool:
+    return (Path(folder) / "error.txt").exists()
+
+
+# -- the grid log -----------------------------------------------------------------------------
+#: How grid.json writes an invocation's start and end.
+TIMESTAMP_FORMAT = "%Y-%m-%d %H:%M:%S"
+
+
+def update_grid_log(log_path: Path, profile: str, invocation: dict) -> None:
+    """Write ``invocation`` into ``grid.json``, keeping every other invocation's entry.
+
+    The file is re-read under an exclusive lock on every write, so grids started side by side
+    on one machine (say ``--only PointMaze`` next to ``--algos sac``) log both."""
+    with open(log_path, "a+") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        handle.seek(0)
+        text = handle.read()
+        invocations = json.loads(text)["invocations"] if text.strip() else []
+        for index, entry in enumerate(invocations):
+            if entry.get("id") == invocation["id"]:
+                invocations[index] = invocation
+                break
+        else:
+            invocations.append(invocation)
+        handle.seek(0)
+        handle.truncate()
+        handle.write(json.dumps({"profile": profile, "invocations": invocations}, indent=2))
+
+
+def load_grid_log(log_path: Path | None) -> list[dict[str, Any]]:
+    """The invocations ``grid.json`` lists; none when there is no log."""
+    if log_path is None or not log_path.exists():
+        return []
+    return json.loads(log_path.read_text())["invocations"]

@@ -1,0 +1,315 @@
+"""The results figures (``docs/figures/``), drawn with matplotlib's Agg backend.
+
+Learning curves are a trailing mean over ``SMOOTH_EPISODES`` episodes against the training
+samples used (the paper's budget axis), averaged over seeds with a 95 % bootstrap band; a seed
+whose episodes ran out on fewer samples holds its final value from there on, where the curve
+is dashed. Importing this module selects the Agg backend (files, no display): the only module
+of the package that touches matplotlib's state.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from cce_experiments.records import (
+    ALGO_ORDER,
+    METHOD_ORDER,
+    REWARD_LABEL,
+    CellKey,
+    RunRecord,
+    cell_order,
+    label,
+    rank,
+)
+from cce_experiments.stats import SMOOTH_EPISODES, Estimate, mean_with_band, smoothed
+
+DPI = 100
+
+
+METHOD_COLOR = {"cce": "tab:orange", "fixed-200": "tab:blue", "fixed-300": "tab:green",
+                "fixed-300-maxent": "tab:purple", "ego-graph": "tab:gray",
+                "fixed-100": "tab:blue", "fixed-280": "tab:green",
+                "fixed-280-maxent": "tab:purple"}
+
+# Every figure file this script writes; one not drawn this time is deleted (no stale figure).
+FIGURES = {
+    "training_arrival": "training_arrival.png",
+    "training_paper": "training_paper_reward.png",
+    "budget": "budget_saved.png",
+    "schedule": "cce_schedule.png",
+    "paths_HuskyEven": "paths_HuskyEven.png",
+    "paths_HuskyUneven": "paths_HuskyUneven.png",
+    "pointmaze": "pointmaze.png",
+}
+
+OLD_FIGURES = ("learning_curves.png", "trajectory_length.png", "policy_entropy.png",
+               "pointmaze_learning_curves.png")
+
+MAIN_FIGURE = "training_arrival"
+
+# -- figures ----------------------------------------------------------------------------
+def curve_on_samples(runs: list[RunRecord], attribute: str, scale: float = 1.0,
+                     points: int = 120) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """Each run's smoothed per-episode ``attribute`` on a common samples-used grid, up to the
+    most samples any run used, and the samples up to which every run was still training.
+
+    A run whose episodes ran out earlier (successes end episodes early, so the seeds that
+    learn are the thrifty ones) holds its final value beyond its end: dropping it instead
+    would leave only the seeds that did not learn on the right of the curve."""
+    usable = [r for r in runs if r.samples_used.size and not np.isnan(getattr(r, attribute)).all()]
+    if not usable:
+        return None
+    start = max(float(r.samples_used[0]) for r in usable)
+    end = max(float(r.samples_used[-1]) for r in usable)
+    every_run_until = min(float(r.samples_used[-1]) for r in usable)
+    grid = np.linspace(start, max(end, start), points)
+    rows = []
+    for run in usable:
+        values = smoothed(scale * getattr(run, attribute))
+        valid = ~np.isnan(values)
+        rows.append(np.interp(grid, run.samples_used[valid], values[valid]))  # holds the ends
+    return grid, np.stack(rows), every_run_until
+
+
+def draw_curves(axis, runs: list[RunRecord], attribute: str, scale: float = 1.0,
+                by_samples: bool = True, legend: bool = False, methods: list[str] | None = None
+                ) -> bool:
+    """Mean over seeds per method with a 95 % bootstrap band; False when nothing drawn. On
+    the samples axis the curve is dashed where some seed's training had ended (it holds its
+    final value there)."""
+    drawn = False
+    for method in rank({r.method for r in runs} if methods is None else methods, METHOD_ORDER):
+        mine = [r for r in runs if r.method == method]
+        if by_samples:
+            curve = curve_on_samples(mine, attribute, scale)
+            if curve is None:
+                continue
+            x, matrix, every_run_until = curve
+            solid = int(np.searchsorted(x, every_run_until, side="right"))
+        else:
+            mine = [r for r in mine if not np.isnan(getattr(r, attribute)).all()]
+            if not mine:
+                continue
+            length = min(getattr(r, attribute).size for r in mine)
+            matrix = np.stack([scale * getattr(r, attribute)[:length] for r in mine])
+            x = np.arange(1, length + 1)
+            solid = x.size
+        mean, low, high = mean_with_band(matrix)
+        color = METHOD_COLOR.get(method)
+        axis.plot(x[:solid], mean[:solid], color=color, lw=1.5,
+                  label=f"{label(method)} (n={len(matrix)})")
+        if solid < x.size:  # dashed from the last solid point on, so the two pieces join
+            axis.plot(x[max(solid - 1, 0):], mean[max(solid - 1, 0):], color=color, lw=1.0,
+                      ls="--")
+        axis.fill_between(x, low, high, color=color, alpha=0.15, lw=0)
+        drawn = True
+    axis.grid(alpha=0.3)
+    if legend and drawn:
+        axis.legend(fontsize=7, loc="best")
+    return drawn
+
+
+def finish_panel(axis: plt.Axes, drawn: bool, xlabel: str | None) -> None:
+    """A grid figure's panel: say so where no run is finished; x label on the bottom row."""
+    if not drawn:
+        axis.text(0.5, 0.5, "no finished run yet", ha="center", va="center",
+                  transform=axis.transAxes, color="gray")
+    if xlabel is not None:
+        axis.set_xlabel(xlabel)
+    axis.tick_params(labelsize=7)
+
+
+def plot_training(records: list[RunRecord], reward: str, path: Path) -> bool:
+    """Success rate and return over training, against samples used: one row per
+    algorithm, for each terrain a success-rate and a return panel."""
+    runs = [r for r in records if r.reward == reward and r.returns.size]
+    algos = rank({r.algo for r in runs}, ALGO_ORDER)
+    terrains = sorted({r.terrain for r in runs})
+    if not runs:
+        return False
+    columns = [(t, value) for t in terrains for value in ("successes", "returns")]
+    figure, axes = plt.subplots(len(algos), len(columns), squeeze=False,
+                                figsize=(3.6 * len(columns), 2.7 * len(algos) + 0.6))
+    for row, algo in enumerate(algos):
+        for column, (terrain, value) in enumerate(columns):
+            axis = axes[row, column]
+            mine = [r for r in runs if (r.algo, r.terrain) == (algo, terrain)]
+            drawn = draw_curves(axis, mine, value, 100.0 if value == "successes" else 1.0,
+                                legend=value == "successes")
+            what = "success rate %" if value == "successes" else "return"
+            if value == "successes":  # one 0-100 scale in every row: an all-zero row reads 0 %
+                axis.set_ylim(-3, 103)
+            axis.set_title(f"{algo}, {terrain}: {what}", fontsize=9)
+            finish_panel(axis, drawn, "training samples used" if row == len(algos) - 1
+                         else None)
+    figure.suptitle(f"Training on the Husky, {REWARD_LABEL[reward]}: trailing mean over "
+                    f"{SMOOTH_EPISODES} episodes, mean over seeds, 95 % bootstrap band",
+                    fontsize=10)
+    figure.tight_layout()
+    figure.savefig(path, dpi=DPI)
+    plt.close(figure)
+    return True
+
+
+def plot_schedule(records: list[RunRecord], path: Path) -> bool:
+    """CCE's K_c per episode and every method's policy entropy, per algorithm and reward."""
+    runs = [r for r in records if r.group == "husky" and r.returns.size]
+    rows = sorted({(r.algo, r.reward) for r in runs if r.method == "cce"},
+                  key=lambda c: cell_order((c[0], "", "", c[1])))
+    if not rows:
+        return False
+    terrains = sorted({r.terrain for r in runs})
+    columns = [(t, value) for t in terrains for value in ("trajectory_lengths", "entropies")]
+    figure, axes = plt.subplots(len(rows), len(columns), squeeze=False,
+                                figsize=(3.6 * len(columns), 2.5 * len(rows) + 0.6))
+    for i, (algo, reward) in enumerate(rows):
+        for j, (terrain, value) in enumerate(columns):
+            axis = axes[i, j]
+            mine = [r for r in runs if (r.algo, r.reward, r.terrain) == (algo, reward, terrain)]
+            methods = ["cce"] if value == "trajectory_lengths" else None
+            drawn = draw_curves(axis, mine, value, by_samples=False, methods=methods,
+                                legend=value == "entropies")
+            if drawn and value == "trajectory_lengths":
+                axis.axhline(300, color="gray", ls="--", lw=0.8, label="the paper's final K_c")
+                axis.axhline(400, color="black", ls=":", lw=0.8,
+                             label="T = 400 (above: one trajectory per episode)")
+                axis.legend(fontsize=6, loc="best")
+            what = "CCE's K_c" if value == "trajectory_lengths" else "policy entropy H"
+            axis.set_title(f"{algo} ({reward}), {terrain}: {what}", fontsize=8)
+            finish_panel(axis, drawn, "episode" if i == len(rows) - 1 else None)
+    figure.suptitle("CCE's schedule: K_c rises as the entropy falls (mean over seeds, 95 % "
+                    "bootstrap band)", fontsize=10)
+    figure.tight_layout()
+    figure.savefig(path, dpi=DPI)
+    plt.close(figure)
+    return True
+
+
+def plot_budget_saved(estimates: dict[CellKey, dict[str, Estimate]], path: Path) -> bool:
+    """Budget saved (IQM, 95 % CI) per method; hatched: the part saved by successes."""
+    keys = [k for k in estimates if k[3] is not None and "budget_saved" in estimates[k]
+            and not math.isnan(estimates[k]["budget_saved"][0])]
+    if not keys:
+        return False
+    panels = sorted({(k[0], k[3], k[1]) for k in keys},
+                    key=lambda p: cell_order((p[0], p[2], "", p[1])))
+    columns = min(4, len(panels))
+    rows = math.ceil(len(panels) / columns)
+    figure, axes = plt.subplots(rows, columns, squeeze=False,
+                                figsize=(3.4 * columns, 2.9 * rows))
+    for axis, (algo, reward, terrain) in zip(axes.flat, panels, strict=False):
+        methods = rank({k[2] for k in keys if (k[0], k[3], k[1]) == (algo, reward, terrain)},
+                       METHOD_ORDER)
+        cells = [estimates[(algo, terrain, m, reward)] for m in methods]
+        x = np.arange(len(methods))
+        points = np.array([c["budget_saved"][0] for c in cells])
+        errors = np.array([[c["budget_saved"][0] - c["budget_saved"][1] for c in cells],
+                           [c["budget_saved"][2] - c["budget_saved"][0] for c in cells]])
+        axis.bar(x, points, yerr=errors, capsize=3,
+                 color=[METHOD_COLOR.get(m, "tab:gray") for m in methods])
+        by_success = np.array([c["budget_saved_success"][0] for c in cells])
+        if not np.isnan(by_success).all():
+            axis.bar(x, np.nan_to_num(by_success), width=0.4, color="none", edgecolor="black",
+                     hatch="//", label="of which by successful episodes")
+            axis.legend(fontsize=6, loc="upper left")
+        top = np.nanmax([c["budget_saved"][2] for c in cells])
+        axis.set_ylim(0, 1.35 * top if top > 0 else 1.0)  # room for the legend
+        axis.set_xticks(x, [label(m) for m in methods], rotation=25, ha="right", fontsize=7)
+        axis.set_title(f"{algo} ({reward}), {terrain}", fontsize=8)
+        axis.set_ylabel("% of budget saved", fontsize=8)
+        axis.grid(alpha=0.3, axis="y")
+    for axis in list(axes.flat)[len(panels):]:
+        axis.set_visible(False)
+    figure.tight_layout()
+    figure.savefig(path, dpi=DPI)
+    plt.close(figure)
+    return True
+
+
+def plot_pointmaze(records: list[RunRecord], path: Path) -> bool:
+    runs = [r for r in records if r.group == "pointmaze" and r.returns.size]
+    if not runs:
+        return False
+    mazes = sorted({r.terrain for r in runs}, reverse=True)  # Medium, then Large
+    figure, axes = plt.subplots(1, len(mazes), squeeze=False, figsize=(4.5 * len(mazes), 3.3))
+    for axis, maze in zip(axes[0], mazes, strict=True):
+        draw_curves(axis, [r for r in runs if r.terrain == maze], "returns", legend=True)
+        axis.set_title(f"REINFORCE, {maze}", fontsize=9)
+        axis.set_xlabel("training samples used")
+        axis.set_ylabel(f"return (trailing mean, {SMOOTH_EPISODES} episodes)", fontsize=8)
+    figure.tight_layout()
+    figure.savefig(path, dpi=DPI)
+    plt.close(figure)
+    return True
+
+
+def plot_test_paths(records: list[RunRecord], terrain: str, path: Path) -> bool:
+    """Top-down paths of test trial 0 (same terrain, start and goal) per method: REINFORCE
+    under the arrival reward where there is one, and the planner."""
+    from cce_envs.plotting import plot_paths
+    from cce_envs.terrain import flat_height_map, uneven_height_map
+
+    candidates = [r for r in records if r.terrain == terrain and r.evaluation
+                  and r.evaluation.get("episodes") and r.evaluation["episodes"][0].get("path")]
+    learned = [r for r in candidates if r.algo != "ego-graph"]
+    if not learned:
+        return False
+    algo, reward = min({(r.algo, r.reward) for r in learned},
+                       key=lambda c: cell_order((c[0], "", "", c[1])))
+    chosen_runs = [r for r in candidates if r.algo == "ego-graph"
+                   or (r.algo, r.reward) == (algo, reward)]
+    seed = min(r.seed for r in chosen_runs if r.algo != "ego-graph")
+    chosen = {r.method: r for r in sorted(chosen_runs, key=lambda r: r.name) if r.seed == seed}
+    methods = rank(chosen, METHOD_ORDER)
+    trial = chosen[methods[0]].evaluation["episodes"][0]
+    terrain_seed = trial.get("terrain_seed")
+    height_map = flat_height_map() if terrain_seed is None else uneven_height_map(terrain_seed)
+    figure = plt.figure(figsize=(5.5, 5.5))
+    axis = figure.add_subplot()
+    plot_paths(height_map, [chosen[m].evaluation["episodes"][0]["path"] for m in methods],
+               goals=[trial["goal"]], labels=[label(m) for m in methods], ax=axis)
+    # plot_paths draws three lines per path (path, start, end) in the default colour cycle:
+    # give each method its colour of the other figures, then rebuild the legend.
+    lines = axis.get_lines()
+    for index, method in enumerate(methods):
+        for line in lines[3 * index: 3 * index + 3]:
+            line.set_color(METHOD_COLOR.get(method, "black"))
+    axis.legend(loc="best", fontsize="small")
+    axis.set_title(f"{terrain}: test trial 0 of seed {seed}, {algo} ({reward})"
+                   + (f", terrain {terrain_seed}" if terrain_seed is not None else ""),
+                   fontsize=9)
+    figure.colorbar(axis.images[0], ax=axis, shrink=0.7, label="height (m)")
+    figure.tight_layout()
+    figure.savefig(path, dpi=DPI)
+    plt.close(figure)
+    return True
+
+
+def draw_figures(records: list[RunRecord], estimates: dict[CellKey, dict[str, Estimate]],
+                 figures: Path) -> dict[str, bool]:
+    """Every figure, into ``figures``; stale figures of this script are deleted."""
+    figures.mkdir(parents=True, exist_ok=True)
+    written = {
+        "training_arrival": plot_training(records, "arrival",
+                                          figures / FIGURES["training_arrival"]),
+        "training_paper": plot_training(records, "paper", figures / FIGURES["training_paper"]),
+        "budget": plot_budget_saved(estimates, figures / FIGURES["budget"]),
+        "schedule": plot_schedule(records, figures / FIGURES["schedule"]),
+        "pointmaze": plot_pointmaze(records, figures / FIGURES["pointmaze"]),
+    }
+    for terrain in ("HuskyEven", "HuskyUneven"):
+        written[f"paths_{terrain}"] = plot_test_paths(records, terrain,
+                                                      figures / FIGURES[f"paths_{terrain}"])
+    for key, name in FIGURES.items():
+        if not written.get(key):
+            (figures / name).unlink(missing_ok=True)
+    for name in OLD_FIGURES:
+        (figures / name).unlink(missing_ok=True)
+    return written

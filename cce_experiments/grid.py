@@ -1,0 +1,389 @@
+"""The paper's experiment grid: algorithms x terrains x trajectory methods x seeds.
+
+Every run trains with one of the single-file scripts in ``algos/`` at the paper's budget
+(150 episodes x 400 steps on the Husky) and is then evaluated on held-out terrain by
+``examples/evaluate.py`` (100 test episodes, the paper's count). The Ego-graph planner is
+evaluated on the same test episodes without training. PointMaze Medium/Large runs train
+REINFORCE with the paper's PointMaze settings (learning curves only, as in the paper).
+
+Runs go to ``results/<profile>/runs/<run name>/`` (the training script's summary, scalars,
+args and policy; ``eval.json``; ``log.txt`` with everything the run printed; the files:
+:mod:`cce_experiments.formats`). A finished run (its ``done`` file exists) is skipped when the
+grid is started again, and one stopped part-way is started again from an empty folder; a
+crashed run is reported at the end (``error.txt`` holds its log tail) and does not stop the
+others.
+
+Execution (:func:`execute` one run, :func:`run_local`, :func:`run_ray`, and
+:func:`run_grid`, which logs every invocation in ``grid.json``): ``local`` runs one process
+per worker, ``ray`` sends each run to a Ray cluster as a one-CPU task.
+
+Example:
+    >>> runs = build_runs("micro")
+    >>> [run.name for run in runs]
+    ['reinforce__HuskyEven__fixed-300__s0', 'reinforce__HuskyEven__cce__s0']
+    >>> train = runs[1].commands[0]
+    >>> train[train.index("--k0"):]
+    ['--k0', '180', '--alpha', '3200']
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterable
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from cce_experiments import ROOT, formats, paper
+from cce_experiments.formats import TIMESTAMP_FORMAT, update_grid_log
+
+RESULTS = ROOT / "results"
+
+# The paper's baselines and CCE (Table II of its appendix). Max-entropy coefficient: the
+# paper gives none; 0.01 is the usual choice for a Gaussian policy's entropy bonus.
+MAX_ENTROPY_COEF = 0.01
+
+
+def flag(value: float) -> str:
+    """A number as the grid writes it on a command line: ``180``, ``3200``, ``1e-4``, ``0.01``.
+
+    >>> [flag(v) for v in (180, 3200, 1e-4, 5e-4, 0.01, 50_000)]
+    ['180', '3200', '1e-4', '5e-4', '0.01', '50000']
+    """
+    if isinstance(value, int):
+        return str(value)
+    if 0 < abs(value) < 1e-3:  # 1e-4, as the paper writes it, not 0.0001
+        mantissa, exponent = f"{value:.0e}".split("e")
+        text = f"{mantissa}e{int(exponent)}"
+        if float(text) == value:
+            return text
+    return f"{value:g}"
+
+
+def trajectory_methods(short: int, long: int) -> dict[str, list[str]]:
+    """The paper's four trajectory schemes: fixed short, fixed long, fixed long + max
+    entropy, and CCE (its k0 and alpha are added per env)."""
+    def fixed(length: int) -> list[str]:
+        return ["--trajectory", "fixed", "--fixed-length", str(length)]
+
+    return {f"fixed-{short}": fixed(short), f"fixed-{long}": fixed(long),
+            f"fixed-{long}-maxent": [*fixed(long), "--ent-coef", str(MAX_ENTROPY_COEF)],
+            "cce": ["--trajectory", "cce"]}
+
+
+def husky_env_k0(env_id: str) -> int:
+    """CCE's k0 for a Husky id: the paper's per terrain, whichever the reward."""
+    return paper.HUSKY_K0[short_env(env_id).removesuffix("Arrival")]
+
+
+HUSKY_METHODS = trajectory_methods(*paper.HUSKY_FIXED_LENGTHS)
+# Each terrain under the arrival reward (the grid's main cells: the paper's reward pays more
+# for parking half-way than for arriving, DESIGN/issue 9) and the paper's reward (a control).
+ARRIVAL_ENVS = ("cce/HuskyEvenArrival-v0", "cce/HuskyUnevenArrival-v0")
+PAPER_REWARD_ENVS = ("cce/HuskyEven-v0", "cce/HuskyUneven-v0")
+# The paper's Husky settings (:mod:`cce_experiments.paper`): the scripts' defaults are chosen
+# to work on a user's own env, so the grid passes the paper's explicitly. CCE measures the
+# entropy from 0 (eq. 5 exactly). REINFORCE's estimator is reward-to-go, not eq. 2 (DESIGN:
+# offer both, choose by measurement): the arrival reward pays at the goal only, which eq. 2
+# cannot credit, and at lr 1e-4 eq. 2 moved K_c by < 10 steps in 150 episodes where
+# reward-to-go moved it by 40-100 (README, "Learning evidence").
+PAPER_NETWORK = ["--hidden-sizes", *map(str, paper.NETWORK), "--activation", paper.ACTIVATION]
+HUSKY_PAPER_FLAGS = {
+    # The grid's REINFORCE cells began before the script's trust region and unscaled
+    # advantages (now its defaults); they keep the update they began with, so that all seeds of
+    # a cell run one algorithm.
+    "reinforce": [*PAPER_NETWORK, "--estimator", "reward-to-go", "--entropy-floor", "0",
+                  "--norm-adv", "running", "--max-kl", "0"],
+    "ppo": [*PAPER_NETWORK, "--entropy-floor", "0"],
+    "sac": [*PAPER_NETWORK, "--batch-size", "256", "--q-lr", "3e-4", "--buffer-trajectories",
+            "10", "--noise-color", "0", "--entropy-backup"],  # standard SAC (algos/sac.py)
+}
+POINTMAZE_METHODS = trajectory_methods(*paper.POINTMAZE_FIXED_LENGTHS)
+# The paper does not state PointMaze's episode count; these fit the quick profile's time.
+POINTMAZE_EPISODES = {"cce/PointMazeMedium-v0": 100, "cce/PointMazeLarge-v0": 30}
+
+# Training samples per second per run, one thread, measured on this 2-core machine, for
+# --dry-run's projection. Husky, at the paper's settings on HuskyEven: REINFORCE and PPO, the
+# scripts' own SPS while two other runs shared the cores; SAC, per CPU second
+# (benchmarks/sac_speed.py --husky). PointMaze: the median SPS of the grid's 40 PointMaze
+# runs, two at a time (their summary.json).
+SAMPLES_PER_SECOND = {("reinforce", "husky"): 550.0, ("ppo", "husky"): 450.0,
+                      ("sac", "husky"): 39.4, ("reinforce", "pointmaze"): 1450.0}
+# PointMaze: lr 0.01 and a 256-256 Gaussian policy (paper appendix). The reward is 1 at the
+# goal only, so REINFORCE needs the reward-to-go estimator: eq. 2 credits an action with its
+# own immediate reward, which is 0 for every action but the last.
+POINTMAZE_FLAGS = ["--learning-rate", flag(paper.POINTMAZE_LEARNING_RATE),
+                   "--hidden-sizes", *map(str, paper.POINTMAZE_NETWORK),
+                   "--estimator", "reward-to-go"]
+
+
+@dataclass(frozen=True)
+class Run:
+    """One cell of the grid: the commands that produce its folder."""
+
+    name: str
+    group: str  # "husky" or "pointmaze" (what report.py draws for it)
+    algo: str
+    env_id: str
+    method: str
+    seed: int
+    folder: Path
+    commands: list[list[str]] = field(hash=False)
+
+
+@dataclass(frozen=True)
+class Profile:
+    algos: tuple[str, ...]
+    husky_envs: tuple[str, ...]
+    seeds: int
+    test_episodes: int
+    algo_seeds: dict[str, int] | None = None  # per-algorithm seed counts (default: seeds)
+    control_envs: tuple[str, ...] = ()  # the paper's reward: REINFORCE only, control_seeds
+    control_seeds: int = 5
+    husky_episodes: int = paper.EPISODES
+    pointmaze_envs: tuple[str, ...] = ()
+    pointmaze_seeds: int = paper.POINTMAZE_SEEDS
+    pointmaze_episodes: dict[str, int] | None = None
+    ego_graph: bool = True
+    methods: tuple[str, ...] = tuple(HUSKY_METHODS)  # Husky trajectory methods to run
+    learning_rate: str | None = None  # overrides the paper's per-algorithm learning rate
+
+PROFILES: dict[str, Profile] = {
+    # Two runs end to end in seconds: the grid runner's own test.
+    "micro": Profile(algos=("reinforce",), husky_envs=("cce/HuskyEven-v0",), seeds=1,
+                     test_episodes=2, husky_episodes=2, ego_graph=False,
+                     methods=("fixed-300", "cce")),
+    # Does the schedule matter once the entropy moves? At the paper's lr 1e-4 it hardly
+    # does (K_c stays near k0); lr 1e-3 lets it.
+    "diagnostic": Profile(algos=("reinforce",), husky_envs=("cce/HuskyEven-v0",), seeds=5,
+                          test_episodes=100, ego_graph=False, methods=("fixed-300", "cce"),
+                          learning_rate="1e-3"),
+    "quick": Profile(algos=("reinforce",),
+                     husky_envs=("cce/HuskyEven-v0", "cce/HuskyUneven-v0"), seeds=5,
+                     test_episodes=100,
+                     pointmaze_envs=("cce/PointMazeMedium-v0", "cce/PointMazeLarge-v0"),
+                     pointmaze_episodes=POINTMAZE_EPISODES),
+    # The replication: every algorithm under the arrival reward (10 seeds; SAC, ~40x the cost
+    # of a REINFORCE run, 5), and REINFORCE under the paper's reward as the control.
+    "full": Profile(algos=("reinforce", "ppo", "sac"), husky_envs=ARRIVAL_ENVS, seeds=10,
+                    algo_seeds={"sac": 5}, control_envs=PAPER_REWARD_ENVS, control_seeds=5,
+                    test_episodes=100,
+                    pointmaze_envs=("cce/PointMazeMedium-v0", "cce/PointMazeLarge-v0"),
+                    pointmaze_episodes=POINTMAZE_EPISODES),
+}
+
+
+def short_env(env_id: str) -> str:
+    return env_id.split("/")[-1].removesuffix("-v0")
+
+
+def evaluation_seed(seed: int) -> int:
+    """Test episodes depend on the run's seed only: every method meets the same ones."""
+    return 10_000 + seed
+
+
+def build_runs(profile_name: str, results: Path = RESULTS) -> list[Run]:
+    profile = PROFILES[profile_name]
+    runs_root = results / profile_name / "runs"
+    python = sys.executable
+    runs = []
+    cells = [(algo, env_id, (profile.algo_seeds or {}).get(algo, profile.seeds))
+             for algo in profile.algos for env_id in profile.husky_envs]
+    cells += [("reinforce", env_id, profile.control_seeds) for env_id in profile.control_envs]
+    for algo, env_id, seeds in cells:
+        learning_rate = profile.learning_rate or flag(paper.LEARNING_RATE[algo])
+        for method in profile.methods:
+            flags = HUSKY_METHODS[method]
+            for seed in range(seeds):
+                name = f"{algo}__{short_env(env_id)}__{method}__s{seed}"
+                folder = runs_root / name
+                train = [python, str(ROOT / "algos" / f"{algo}.py"), "--env-id", env_id,
+                         "--seed", str(seed), "--total-episodes", str(profile.husky_episodes),
+                         "--learning-rate", learning_rate, "--save-model",
+                         "--output-dir", str(runs_root), "--run-name", name,
+                         "--no-progress", *HUSKY_PAPER_FLAGS[algo], *flags]
+                if method == "cce":
+                    train += ["--k0", flag(husky_env_k0(env_id)), "--alpha",
+                              flag(paper.ALPHA)]
+                evaluate = [python, str(ROOT / "examples" / "evaluate.py"),
+                            "--run-dir", str(folder), "--episodes",
+                            str(profile.test_episodes), "--seed", str(evaluation_seed(seed))]
+                runs.append(Run(name, "husky", algo, env_id, method, seed, folder,
+                                [train, evaluate]))
+    if profile.ego_graph:
+        for env_id in profile.husky_envs:
+            for seed in range(profile.seeds):
+                name = f"ego-graph__{short_env(env_id)}__ego-graph__s{seed}"
+                evaluate = [python, str(ROOT / "examples" / "evaluate.py"),
+                            "--planner", "ego-graph", "--env-id", env_id,
+                            "--output-dir", str(runs_root / name),
+                            "--episodes", str(profile.test_episodes),
+                            "--seed", str(evaluation_seed(seed))]
+                runs.append(Run(name, "husky", "ego-graph", env_id, "ego-graph", seed,
+                                runs_root / name, [evaluate]))
+    for env_id in profile.pointmaze_envs:
+        episodes = (profile.pointmaze_episodes or {})[env_id]
+        for method, flags in POINTMAZE_METHODS.items():
+            for seed in range(profile.pointmaze_seeds):
+                name = f"reinforce__{short_env(env_id)}__{method}__s{seed}"
+                train = [python, str(ROOT / "algos" / "reinforce.py"), "--env-id", env_id,
+                         "--seed", str(seed), "--total-episodes", str(episodes),
+                         "--output-dir", str(runs_root), "--run-name", name, "--no-progress",
+                         *POINTMAZE_FLAGS, *flags]
+                if method == "cce":
+                    train += ["--k0", flag(paper.POINTMAZE_K0), "--alpha",
+                              flag(paper.POINTMAZE_ALPHA[env_id])]
+                runs.append(Run(name, "pointmaze", "reinforce", env_id, method, seed,
+                                runs_root / name, [train]))
+    return runs
+
+
+def execute(run: Run) -> dict:
+    """Run a grid cell's commands in turn; never raises (the grid goes on). A run that was
+    stopped part-way starts again from an empty folder, so no TensorBoard file or log of the
+    stopped attempt is mixed into the new one."""
+    folder = run.folder
+    if folder.exists():
+        shutil.rmtree(folder)
+    folder.mkdir(parents=True)
+    started = time.time()
+    environment = os.environ | {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+                                "PYTHONUNBUFFERED": "1"}
+    with open(folder / "log.txt", "w") as log:
+        for command in run.commands:
+            log.write("$ " + " ".join(command) + "\n")
+            log.flush()
+            code = subprocess.call(command, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT,
+                                   env=environment)
+            if code != 0:
+                tail = (folder / "log.txt").read_text().splitlines()[-40:]
+                formats.write_error(folder, f"exit code {code}\n" + "\n".join(tail))
+                return {"name": run.name, "ok": False, "seconds": time.time() - started}
+    formats.clear_error(folder)
+    formats.write_run_record(folder, asdict(run), time.time() - started)
+    formats.mark_done(folder)
+    return {"name": run.name, "ok": True, "seconds": time.time() - started}
+
+
+def run_local(pending: list[Run], workers: int, report: Callable[[dict], None]) -> None:
+    # Threads only wait on the runs' subprocesses: one process per worker does the work.
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        futures = [pool.submit(execute, run) for run in pending]
+        for future in as_completed(futures):
+            report(future.result())
+
+
+def run_ray(pending: list[Run], address: str | None, workers: int,
+            report: Callable[[dict], None]) -> None:
+    import ray  # optional extra: pip install -e ".[ray]"
+
+    if address is None:
+        ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+    else:
+        ray.init(address=address, log_to_driver=False)
+    try:
+        remote_execute = ray.remote(num_cpus=1)(execute)
+        waiting = [remote_execute.remote(run) for run in pending]
+        while waiting:
+            finished, waiting = ray.wait(waiting, num_returns=1)
+            report(ray.get(finished[0]))
+    finally:
+        ray.shutdown()
+
+
+def select(runs: Iterable[Run], only: str | None, algos: list[str] | None = None,
+           seeds: list[int] | None = None) -> list[Run]:
+    return [run for run in runs if (only is None or only in run.name)
+            and (algos is None or run.algo in algos) and (seeds is None or run.seed in seeds)]
+
+
+def pending_runs(runs: Iterable[Run]) -> list[Run]:
+    """The runs not yet done, seed-major: a grid stopped part-way leaves every cell with the
+    same seeds done (the build order within a seed)."""
+    return sorted((run for run in runs if not formats.is_done(run.folder)),
+                  key=lambda run: run.seed)
+
+
+def run_samples(run: Run) -> int:
+    """The training samples a run can take at most: its ``--total-episodes`` x T."""
+    if run.algo == "ego-graph":
+        return 0
+    train = run.commands[0]
+    episodes = int(train[train.index("--total-episodes") + 1])
+    return episodes * int(gym_spec_steps(run.env_id))
+
+
+def gym_spec_steps(env_id: str) -> int:
+    import gymnasium as gym
+
+    import cce_envs  # noqa: F401 - registers the ids
+
+    return gym.spec(env_id).max_episode_steps
+
+
+def print_projection(profile: str, pending: list[Run], workers: int) -> None:
+    """Projected training cost of the pending runs, per algorithm, from measured rates."""
+    print(f"profile {profile}: {len(pending)} runs to do (an upper bound: runs that reach "
+          "goals use fewer samples; evaluation adds ~20 s a run)")
+    total_hours = 0.0
+    for algo, group in sorted({(run.algo, run.group) for run in pending}):
+        runs = [run for run in pending if (run.algo, run.group) == (algo, group)]
+        samples = sum(run_samples(run) for run in runs)
+        rate = SAMPLES_PER_SECOND.get((algo, group))
+        hours = samples / rate / 3600 if rate else 0.0
+        total_hours += hours
+        name = algo if group == "husky" else f"{algo} ({group})"
+        print(f"  {name:21s} {len(runs):4d} runs {samples:>12,d} samples "
+              f"~{hours:7.1f} core-hours" + (f" ({rate:g} samples/s)" if rate else ""))
+    print(f"  total ~{total_hours:.1f} core-hours: ~{total_hours / workers:.1f} h on {workers} "
+          f"workers, ~{total_hours / 16:.1f} h on 16 (e.g. a Ray cluster, --backend ray)")
+
+
+def run_grid(profile: str, runs: list[Run], pending: list[Run], *, log_path: Path,
+             backend: str, workers: int, ray_address: str | None, command: str
+             ) -> tuple[list[str], float]:
+    """Run ``pending`` (of ``runs``, the selection) on ``backend``, logging the invocation.
+
+    Every invocation is logged in ``grid.json`` (:func:`~cce_experiments.formats.update_grid_log`)
+    and rewritten after every run, so that the wall time of a grid that is resumed, or stopped
+    by hand, stays known. Returns the names of the failed runs and the wall seconds.
+    """
+    from tqdm import tqdm
+
+    failures: list[str] = []
+    started = time.time()
+    log_path.parent.mkdir(parents=True, exist_ok=True)
+    invocation = {"id": f"{socket.gethostname()}:{os.getpid()}:{time.time():.3f}",
+                  "runs": len(runs), "ran": 0, "to_run": len(pending), "failed": failures,
+                  "wall_seconds": 0.0, "workers": workers, "backend": backend,
+                  "cpus": os.cpu_count(), "finished": None, "command": command,
+                  "started": time.strftime(TIMESTAMP_FORMAT)}
+
+    def write_log(finished: bool = False) -> None:
+        invocation["wall_seconds"] = time.time() - started
+        if finished:
+            invocation["finished"] = time.strftime(TIMESTAMP_FORMAT)
+        update_grid_log(log_path, profile, invocation)
+
+    write_log()
+    with tqdm(total=len(pending), unit="run", dynamic_ncols=True) as bar:
+        def report(result: dict) -> None:
+            if not result["ok"]:
+                failures.append(result["name"])
+            invocation["ran"] += 1
+            write_log()
+            bar.set_postfix_str(f"last {result['name']} {result['seconds']:.0f}s "
+                                f"failed {len(failures)}")
+            bar.update()
+
+        if backend == "local":
+            run_local(pending, workers, report)
+        else:
+            run_ray(pending, ray_address, workers, report)
+    write_log(finished=True)
+    return failures, invocation["wall_seconds"]

@@ -1,0 +1,233 @@
+"""What the report knows of a finished run, and the runs grouped into cells.
+
+Cells are named ``<algo> / <terrain> / <method>[ / <reward>]``: the terrain without the
+reward suffix (``HuskyEven``, ``HuskyUneven``, ``PointMazeMedium``, ...) and, for every Husky
+cell, ``arrival`` (``cce/Husky*Arrival-v0``, the full grid's main cells) or ``paper`` (the
+paper's reward, ``cce/HuskyEven-v0`` and ``cce/HuskyUneven-v0``). The Ego-graph planner's
+cells carry the reward of the env it was evaluated in; its test metrics do not depend on it.
+
+Records are read only from the small files every run folder commits (``run.json``,
+``summary.json``, ``eval.json``, ``done``: :mod:`cce_experiments.formats`), so the report
+works on a fresh clone and on a grid that is still running.
+
+Example:
+    >>> split_env("cce/HuskyEvenArrival-v0"), split_env("cce/PointMazeLarge-v0")
+    (('HuskyEven', 'arrival'), ('PointMazeLarge', None))
+    >>> cell_name(("reinforce", "HuskyEven", "cce", "paper"))
+    'reinforce / HuskyEven / cce / paper'
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from cce_experiments import formats
+from cce_experiments.grid import HUSKY_METHODS, POINTMAZE_METHODS, PROFILES, build_runs
+from cce_experiments.stats import (
+    LAST_EPISODES,
+    Estimate,
+    first_valid,
+    iqm_with_ci,
+    last_mean,
+    last_valid,
+)
+
+CellKey = tuple[str, str, str, str | None]  # algo, terrain, method, reward (None: PointMaze)
+
+
+ALGO_ORDER = ["reinforce", "ppo", "sac", "ego-graph"]
+
+REWARD_LABEL = {"arrival": "arrival reward", "paper": "paper's reward", None: ""}
+
+METHOD_ORDER = ["ego-graph", "fixed-300-maxent", "fixed-200", "fixed-300",
+                "fixed-100", "fixed-280", "fixed-280-maxent", "cce"]
+
+METHOD_LABEL = {"ego-graph": "Ego-graph (planner)", "fixed-300-maxent": "fixed 300 + max entropy",
+                "fixed-200": "fixed 200", "fixed-300": "fixed 300", "fixed-100": "fixed 100",
+                "fixed-280": "fixed 280", "fixed-280-maxent": "fixed 280 + max entropy",
+                "cce": "CCE"}
+# The baselines each claim of the paper is tested against: the grid's methods but CCE.
+HUSKY_BASELINES = tuple(method for method in HUSKY_METHODS if method != "cce")
+POINTMAZE_BASELINES = tuple(method for method in POINTMAZE_METHODS if method != "cce")
+
+
+def split_env(env_id: str) -> tuple[str, str | None]:
+    """``cce/HuskyEvenArrival-v0`` -> ``("HuskyEven", "arrival")``; the paper's reward ids
+    give ``"paper"``, any other env (PointMaze) ``None``."""
+    short = env_id.split("/")[-1].removesuffix("-v0")
+    if not short.startswith("Husky"):
+        return short, None
+    if short.endswith("Arrival"):
+        return short.removesuffix("Arrival"), "arrival"
+    return short, "paper"
+
+
+def cell_name(key: CellKey) -> str:
+    """``"reinforce / HuskyEven / cce / arrival"`` (PointMaze cells have no reward part)."""
+    return " / ".join(part for part in key if part)
+
+
+def label(method: str) -> str:
+    return METHOD_LABEL.get(method, method)
+
+
+def rank(items: Iterable[str], order: list[str]) -> list[str]:
+    return sorted(items, key=lambda x: (order.index(x) if x in order else len(order), x))
+
+
+def algo_rank(algo: str) -> int:
+    return ALGO_ORDER.index(algo) if algo in ALGO_ORDER else len(ALGO_ORDER)
+
+
+def cell_order(key: CellKey) -> tuple:
+    """Arrival cells first, then the paper's reward, then PointMaze; by algorithm, terrain,
+    method."""
+    algo, terrain, method, reward = key
+    method_rank = METHOD_ORDER.index(method) if method in METHOD_ORDER else len(METHOD_ORDER)
+    return ({"arrival": 0, "paper": 1}.get(reward, 2), terrain.startswith("PointMaze"),
+            algo_rank(algo), terrain, method_rank, method)
+
+
+@dataclass
+class RunRecord:
+    """What the report needs of one finished run folder."""
+
+    name: str
+    group: str  # "husky" or "pointmaze"
+    algo: str
+    terrain: str  # HuskyEven, HuskyUneven, PointMazeMedium, ...
+    reward: str | None  # "arrival", "paper" (Husky) or None
+    method: str
+    seed: int
+    returns: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    successes: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    trajectory_lengths: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    entropies: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    samples_used: np.ndarray = field(default_factory=lambda: np.zeros(0))  # cumulative
+    budget_saved: float = math.nan
+    budget_saved_success: float = math.nan
+    budget_saved_failure: float = math.nan
+    max_episode_steps: int | None = None  # T, from the run's arguments
+    evaluation: dict | None = None
+
+    @property
+    def key(self) -> CellKey:
+        return (self.algo, self.terrain, self.method, self.reward)
+
+
+def load_training(record: RunRecord, summary: dict) -> None:
+    """Per-episode curves of ``summary.json`` (format: :mod:`cce_experiments.formats`)."""
+    episodes = summary["per_episode"]
+    record.returns = np.asarray(episodes["return"], dtype=float)
+    record.trajectory_lengths = np.asarray(episodes["trajectory_length"], dtype=float)
+    record.entropies = np.asarray(
+        [math.nan if h is None else h for h in episodes["policy_entropy"]], dtype=float)
+    record.successes = np.asarray(
+        [math.nan if ok is None else float(ok) for ok in episodes["success"]], dtype=float)
+    samples = episodes.get("samples_used") or np.cumsum(episodes["length"]).tolist()
+    record.samples_used = np.asarray(samples, dtype=float)
+    record.budget_saved = float(summary["budget_saved"])
+    record.budget_saved_success = float(summary.get("budget_saved_success", math.nan))
+    record.budget_saved_failure = float(summary.get("budget_saved_failure", math.nan))
+    steps = summary.get("args", {}).get("max_episode_steps")
+    record.max_episode_steps = None if steps is None else int(steps)
+
+
+def load_runs(runs_dir: Path) -> tuple[list[RunRecord], list[str]]:
+    """The finished runs under ``runs_dir`` (a ``done`` marker) and the names of the failed
+    ones (an ``error.txt`` and no ``done``); runs still going are neither."""
+    records, failed = [], []
+    for folder in sorted(p for p in runs_dir.iterdir() if p.is_dir()):
+        if not formats.is_done(folder):
+            if formats.has_error(folder):
+                failed.append(folder.name)
+            continue
+        run = formats.load_run_record(folder)
+        terrain, reward = split_env(run["env_id"])
+        record = RunRecord(name=run["name"], group=run["group"], algo=run["algo"],
+                           terrain=terrain, reward=reward, method=run["method"],
+                           seed=int(run["seed"]))
+        if formats.has_summary(folder):
+            load_training(record, formats.load_summary(folder))
+        if formats.has_evaluation(folder):
+            record.evaluation = formats.load_evaluation(folder)
+        records.append(record)
+    return records, failed
+
+EVAL_METRICS = [  # (key in eval.json's metrics, header, scale, decimals)
+    ("success_rate", "SR %", 100.0, 0),
+    ("path_length", "PL m", 1.0, 2),
+    ("elevation_cost", "EC", 1.0, 3),
+    ("flip_rate", "flip %", 100.0, 0),
+]
+
+# Training metrics per run: (name, header, function of a run, decimals).
+TRAIN_METRICS: list[tuple[str, str, Callable[[RunRecord], float], int]] = [
+    ("final_return", f"return, last {LAST_EPISODES} episodes",
+     lambda r: last_mean(r.returns), 1),
+    ("final_training_success", f"training SR %, last {LAST_EPISODES} episodes",
+     lambda r: 100 * last_mean(r.successes), 0),
+    ("budget_saved", "budget saved %", lambda r: 100 * r.budget_saved, 1),
+    ("budget_saved_success", "by successes %", lambda r: 100 * r.budget_saved_success, 1),
+    ("budget_saved_failure", "by failures %", lambda r: 100 * r.budget_saved_failure, 1),
+    ("k_first", "K_c first", lambda r: first_valid(r.trajectory_lengths), 0),
+    ("k_last", "K_c last", lambda r: last_valid(r.trajectory_lengths), 0),
+    ("k_rise", "K_c last - first",
+     lambda r: last_valid(r.trajectory_lengths) - first_valid(r.trajectory_lengths), 0),
+    ("entropy_first", "H first", lambda r: first_valid(r.entropies), 3),
+    ("entropy_last", "H last", lambda r: last_valid(r.entropies), 3),
+    ("entropy_drop", "H first - last",
+     lambda r: first_valid(r.entropies) - last_valid(r.entropies), 3),
+]
+
+
+def runs_per_cell(records: Iterable[RunRecord]) -> dict[CellKey, list[RunRecord]]:
+    """The runs grouped by cell, in the order given."""
+    cells: dict[CellKey, list[RunRecord]] = defaultdict(list)
+    for record in records:
+        cells[record.key].append(record)
+    return cells
+
+
+def cell_estimates(records: list[RunRecord]) -> dict[CellKey, dict[str, Estimate]]:
+    """Per cell, every metric as ``(IQM, low, high, seeds)``: the test metrics of
+    ``eval.json`` (SR and flip rate in %) and the training metrics of ``summary.json``."""
+    estimates = {}
+    for key, runs in runs_per_cell(records).items():
+        row: dict[str, Estimate] = {}
+        evaluated = [r.evaluation["metrics"] for r in runs if r.evaluation]
+        if evaluated:
+            for metric, _, scale, _ in EVAL_METRICS:
+                row[metric] = iqm_with_ci(math.nan if m.get(metric) is None
+                                          else scale * m[metric] for m in evaluated)
+        trained = [r for r in runs if r.returns.size]
+        if trained:
+            for metric, _, function, _ in TRAIN_METRICS:
+                row[metric] = iqm_with_ci(function(r) for r in trained)
+        estimates[key] = row
+    return estimates
+
+
+def done_seeds(records: list[RunRecord]) -> dict[CellKey, list[int]]:
+    done: dict[CellKey, list[int]] = defaultdict(list)
+    for record in records:
+        done[record.key].append(record.seed)
+    return done
+
+
+def planned_seeds(profile: str, results: Path) -> dict[CellKey, list[int]] | None:
+    """Seeds per cell that ``examples/reproduce.py --profile <profile>`` runs (None when the
+    profile is not one of the grid's)."""
+    if profile not in PROFILES:
+        return None
+    plan: dict[CellKey, list[int]] = defaultdict(list)
+    for run in build_runs(profile, results):
+        terrain, reward = split_env(run.env_id)
+        plan[(run.algo, terrain, run.method, reward)].append(run.seed)
+    return dict(plan)

@@ -1,0 +1,194 @@
+"""The markdown tables of the results page: test metrics (the paper's Table I), training,
+CCE's schedule and its onset, and the runs done per cell; and the helper that puts generated
+markdown between a file's marker lines (the README's generated blocks).
+
+Example:
+    >>> table_head("a", "b")
+    ['| a | b |', '|---|---|']
+    >>> seed_ranges([0, 1, 2, 5])
+    's0-2, s5'
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+
+from cce_experiments.paper import PAPER_TABLE
+from cce_experiments.records import (
+    EVAL_METRICS,
+    TRAIN_METRICS,
+    CellKey,
+    RunRecord,
+    cell_order,
+    done_seeds,
+    label,
+    runs_per_cell,
+)
+from cce_experiments.stats import Estimate, fmt
+
+
+def table_head(*columns: str) -> list[str]:
+    """A markdown table's header row and its separator, one ``---`` per column."""
+    return ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+
+
+def seed_ranges(seeds: Iterable[int]) -> str:
+    """``[0, 1, 2, 5]`` -> ``"s0-2, s5"``."""
+    seeds = sorted(seeds)
+    parts, start = [], None
+    for index, seed in enumerate(seeds):
+        if start is None:
+            start = seed
+        if index + 1 == len(seeds) or seeds[index + 1] != seed + 1:
+            parts.append(f"s{start}" if start == seed else f"s{start}-{seed}")
+            start = None
+    return ", ".join(parts)
+
+
+def progress_table(profile: str, plan: dict[CellKey, list[int]] | None,
+                   records: list[RunRecord]) -> list[str]:
+    """Per cell: seeds done of planned and the missing ones."""
+    done = done_seeds(records)
+    keys = sorted(set(done) | set(plan or {}), key=cell_order)
+    lines = table_head("algorithm", "env", "reward", "method", "seeds done / planned",
+                       "missing")
+    for key in keys:
+        algo, terrain, method, reward = key
+        have = sorted(set(done.get(key, [])))
+        want = sorted(set((plan or {}).get(key, [])))
+        missing = sorted(set(want) - set(have))
+        planned = str(len(want)) if plan is not None else "?"
+        lines.append(f"| {algo} | {terrain} | {reward or '-'} | {label(method)} | "
+                     f"{len(have)} / {planned} | {seed_ranges(missing) or '-'} |")
+    return lines
+
+
+def progress_summary(plan: dict[CellKey, list[int]] | None, records: list[RunRecord]
+                     ) -> tuple[int, int, dict[str, tuple[int, int]]]:
+    """Runs done, runs planned, and per algorithm (done, planned), over planned cells."""
+    done = {(r.key, r.seed) for r in records}
+    per_algo: dict[str, list[int]] = defaultdict(lambda: [0, 0])
+    if plan is None:
+        for record in records:
+            per_algo[record.algo][0] += 1
+        return len(records), 0, {a: (d, p) for a, (d, p) in per_algo.items()}
+    for key, seeds in plan.items():
+        for seed in seeds:
+            per_algo[key[0]][1] += 1
+            per_algo[key[0]][0] += (key, seed) in done
+    total_done = sum(d for d, _ in per_algo.values())
+    total = sum(p for _, p in per_algo.values())
+    return total_done, total, {a: (d, p) for a, (d, p) in per_algo.items()}
+
+# -- tables -----------------------------------------------------------------------------
+def navigation_table(estimates: dict[CellKey, dict[str, Estimate]],
+                     done: dict[CellKey, list[int]]) -> list[str]:
+    """Test metrics (paper Table I) per Husky cell with an evaluation."""
+    lines = table_head("reward", "terrain", "algorithm", "method", "seeds", "SR %", "PL m", "EC",
+                       "flip %", "paper (REINFORCE) SR / PL / EC")
+    keys = [k for k in estimates if k[3] is not None and "success_rate" in estimates[k]]
+    if not keys:
+        return ["*(No evaluated run yet.)*"]
+    for key in sorted(keys, key=lambda k: (cell_order(k)[0], k[1], cell_order(k)[2:])):
+        algo, terrain, method, reward = key
+        row = estimates[key]
+        paper = PAPER_TABLE.get((terrain, method))
+        paper_text = " / ".join("-" if v is None else str(v) for v in paper) if paper else ""
+        metrics = " | ".join(fmt(row[m], d) for m, _, _, d in EVAL_METRICS)
+        lines.append(f"| {reward} | {terrain} | {algo} | {label(method)} | "
+                     f"{len(done.get(key, []))} | {metrics} | {paper_text} |")
+    return lines
+
+
+def training_table(estimates: dict[CellKey, dict[str, Estimate]],
+                   done: dict[CellKey, list[int]], pointmaze: bool) -> list[str]:
+    names = ["final_return", "final_training_success", "budget_saved", "budget_saved_success",
+             "budget_saved_failure"]
+    headers = {m: h for m, h, _, _ in TRAIN_METRICS}
+    decimals = {m: d for m, _, _, d in TRAIN_METRICS}
+    keys = [k for k in estimates if "final_return" in estimates[k]
+            and k[1].startswith("PointMaze") == pointmaze]
+    if not keys:
+        return ["*(No finished training run yet.)*"]
+    lines = table_head("env", "reward", "algorithm", "method", "seeds",
+                       *(headers[m] for m in names))
+    for key in sorted(keys, key=cell_order):
+        algo, terrain, method, reward = key
+        row = estimates[key]
+        lines.append(f"| {terrain} | {reward or '-'} | {algo} | {label(method)} | "
+                     f"{len(done.get(key, []))} | "
+                     + " | ".join(fmt(row[m], 3 if pointmaze and m == "final_return"
+                                      else decimals[m]) for m in names) + " |")
+    return lines
+
+
+def schedule_table(estimates: dict[CellKey, dict[str, Estimate]],
+                   done: dict[CellKey, list[int]]) -> list[str]:
+    """K_c and the policy entropy at the first and last episode (IQM over seeds)."""
+    keys = [k for k in estimates if "k_first" in estimates[k]]
+    if not keys:
+        return ["*(No finished training run yet.)*"]
+    lines = table_head("env", "reward", "algorithm", "method", "seeds", "K_c first -> last",
+                       "H first -> last", "H first - last")
+    for key in sorted(keys, key=cell_order):
+        algo, terrain, method, reward = key
+        row = estimates[key]
+        lines.append(f"| {terrain} | {reward or '-'} | {algo} | {label(method)} | "
+                     f"{len(done.get(key, []))} | {fmt(row['k_first'], 0)} -> "
+                     f"{fmt(row['k_last'], 0)} | {fmt(row['entropy_first'], 3)} -> "
+                     f"{fmt(row['entropy_last'], 3)} | {fmt(row['entropy_drop'], 3)} |")
+    return lines
+
+
+def first_episode(flags: np.ndarray) -> int | None:
+    """The 1-based number of the first episode where ``flags`` holds, or None."""
+    hits = np.flatnonzero(flags)
+    return int(hits[0]) + 1 if hits.size else None
+
+
+def episode_range(episodes: list[int]) -> str:
+    """``median [min, max] (n)`` of episode numbers; ``never`` when there are none."""
+    if not episodes:
+        return "never"
+    return (f"{np.median(episodes):g} [{min(episodes)}, {max(episodes)}] "
+            f"({len(episodes)})")
+
+
+def onset_table(records: list[RunRecord]) -> list[str]:
+    """Per CCE cell, when K_c first reaches T (an episode that is one trajectory, updated
+    on at its end) against when the policy first reaches the goal in training: CCE reads a
+    fall in entropy as confidence, whatever caused it."""
+    cells = runs_per_cell(r for r in records if r.method == "cce"
+                          and r.trajectory_lengths.size and r.max_episode_steps)
+    if not cells:
+        return ["*(No finished CCE run yet.)*"]
+    lines = table_head("env", "reward", "algorithm", "seeds", "K_c first >= T at episode",
+                       "first success at episode", "seeds with K_c >= T before any success")
+    for key in sorted(cells, key=cell_order):
+        algo, terrain, _, reward = key
+        runs = cells[key]
+        reach = [first_episode(r.trajectory_lengths >= r.max_episode_steps) for r in runs]
+        success = [first_episode(r.successes == 1) for r in runs]
+        # K_c is set at an episode's start, so reaching T in the episode of the first success
+        # still came before it.
+        before = sum(k is not None and (s is None or k <= s)
+                     for k, s in zip(reach, success, strict=True))
+        lines.append(f"| {terrain} | {reward or '-'} | {algo} | {len(runs)} | "
+                     f"{episode_range([k for k in reach if k is not None])} | "
+                     f"{episode_range([s for s in success if s is not None])} | "
+                     f"{before} of {len(runs)} |")
+    return lines
+
+
+def replace_between_markers(path: Path, start: str, end: str, text: str) -> None:
+    """Put ``text`` between the lines ``start`` and ``end`` of ``path`` (each there once)."""
+    content = path.read_text()
+    if content.count(start) != 1 or content.count(end) != 1:
+        raise SystemExit(f"{path}: needs the lines {start!r} and {end!r} once each")
+    head, rest = content.split(start)
+    _, tail = rest.split(end)
+    path.write_text(f"{head}{start}\n{text.strip()}\n{end}{tail}")

@@ -1,0 +1,39 @@
+"""Confidence-Controlled Exploration for Stable-Baselines3 (optional extra ``cce-rl[sb3]``).
+
+Stable-Baselines3 collects a fixed number of steps per update (``n_steps``, ``train_freq``)
+and declined variable-length rollouts upstream (DLR-RM/stable-baselines3 #1059, #1273). These
+classes make its algorithms honour the boundary flag of ``cce_wrappers`` instead: one update
+per trajectory, at every ``info["trajectory_boundary"]``, with the entropy of the actions the
+env receives pushed to the wrapper after every update (``report_entropy``).
+
+- On-policy (:class:`CCEPPO`, :class:`CCEA2C`; :class:`CCEOnPolicyMixin`): the rollout is
+  the trajectory, in a rollout buffer cut to it.
+- Off-policy (:class:`CCESAC`, :class:`CCETD3`; :class:`CCEOffPolicyMixin`): transitions go
+  to the replay buffer every step; ``gradient_steps x n`` gradient steps run at each boundary
+  after an ``n``-step trajectory.
+
+The env must carry a ``ConfidenceControlledExploration`` or ``FixedTrajectoryLength``
+wrapper (checked; SB3 adds ``Monitor`` and ``DummyVecEnv`` around it), with one sub-env.
+
+Example:
+    >>> import gymnasium as gym
+    >>> from cce_sb3 import CCEPPO
+    >>> from cce_wrappers import ConfidenceControlledExploration
+    >>> env = ConfidenceControlledExploration(gym.make("Pendulum-v1"), k0=20, alpha=400)
+    >>> model = CCEPPO("MlpPolicy", env, n_epochs=2, seed=0, device="cpu").learn(200)
+    >>> model.cce_updates  # 200 steps = 10 trajectories of k0 = 20 (K_c moves at episode ends)
+    10
+"""
+
+from cce_sb3.off_policy import CCESAC, CCETD3, CCEOffPolicyMixin
+from cce_sb3.on_policy import CCEA2C, CCEPPO, CCEOnPolicyMixin, VariableLengthRolloutBuffer
+
+__all__ = [
+    "CCEA2C",
+    "CCEPPO",
+    "CCESAC",
+    "CCETD3",
+    "CCEOffPolicyMixin",
+    "CCEOnPolicyMixin",
+    "VariableLengthRolloutBuffer",
+]

@@ -1,0 +1,219 @@
+"""Every bad command-line value of ``algos/`` is refused before any work, in one line.
+
+A value that passes validation but breaks the run later costs the whole budget (NaN passes
+every ``<`` test: ``--max-kl nan`` trained to the end, then ``write_summary`` refused the NaN
+and the run folder held only a TensorBoard file) or a traceback. Each case below asserts
+that ``main`` raises the script's ``ArgsError`` (which ``__main__`` prints as ``<script>:
+error: ...`` with exit status 2) naming the flag, and that nothing was written: no run
+folder, no TensorBoard file. Most cases run in-process; a few real subprocess calls prove
+the exit status, the one ``error:`` line and the absence of a traceback.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from tests.test_algos import ALGOS, ROOT, TINY, TINY_EXTRA, algo, subprocess_env
+
+HUSKY = "cce/HuskyEvenArrival-v0"
+
+
+def output_dir(tmp_path: Path) -> Path:
+    """Deep enough that ``--run-name ../../x`` would still land inside ``tmp_path``."""
+    return tmp_path / "a" / "b" / "out"
+
+
+def refused(name: str, tmp_path: Path, **overrides: Any) -> str:
+    """Run ``main`` with the tiny settings and ``overrides``; the ArgsError's message.
+    Asserts that nothing was written under ``tmp_path`` (no run folder, no TensorBoard)."""
+    module = algo(name)
+    kwargs = {**TINY, **TINY_EXTRA[name], "output_dir": str(output_dir(tmp_path)),
+              "run_name": "run", **overrides}
+    before = sorted(tmp_path.rglob("*"))
+    with pytest.raises(module.ArgsError) as caught:
+        module.main(module.Args(**kwargs))
+    message = str(caught.value)
+    assert "\n" not in message
+    assert sorted(tmp_path.rglob("*")) == before, "work happened before the check"
+    return message
+
+
+def float_flags(name: str) -> list[str]:
+    """Every float flag of a script's Args (optional ones included)."""
+    return [field.name for field in dataclasses.fields(algo(name).Args)
+            if "float" in str(field.type)]
+
+
+def dashed(flag: str) -> str:
+    return "--" + flag.replace("_", "-")
+
+
+# -- NaN and inf: every float flag must be finite --------------------------------------------
+@pytest.mark.parametrize("value", [float("nan"), float("inf"), float("-inf")])
+@pytest.mark.parametrize(("name", "flag"), [(name, flag) for name in ALGOS
+                                            for flag in float_flags(name)])
+def test_every_float_flag_must_be_finite(name: str, flag: str, value: float,
+                                         tmp_path: Path) -> None:
+    message = refused(name, tmp_path, **{flag: value})
+    assert re.search(rf"{dashed(flag)} must be finite and .*, got {value}", message), message
+
+
+def test_the_issues_nan_flags_are_among_them() -> None:
+    assert {"max_kl", "max_grad_norm", "alpha", "entropy_floor", "ent_coef"} <= set(
+        float_flags("reinforce"))
+    assert {"max_grad_norm", "alpha", "entropy_floor", "ent_coef"} <= set(float_flags("ppo"))
+    assert {"sac_alpha", "alpha", "entropy_floor", "ent_coef"} <= set(float_flags("sac"))
+
+
+# -- named cases of the issue ----------------------------------------------------------------
+CASES: dict[str, tuple[dict[str, Any], str]] = {
+    "alpha nan": ({"alpha": float("nan")}, r"--alpha must be finite and >= --k0, got nan"),
+    "alpha inf": ({"alpha": float("inf")}, r"--alpha must be finite and >= --k0, got inf"),
+    "ent-coef nan": ({"ent_coef": float("nan")}, r"--ent-coef must be finite and >= 0, got nan"),
+    "entropy-floor nan": ({"entropy_floor": float("nan")},
+                          r"--entropy-floor must be finite and < H_0.*, got nan"),
+    "entropy-floor above H_0": ({"entropy_floor": 5.0},
+                                r"--entropy-floor must be < H_0 = \d\.\d{4}, the initial "
+                                r"policy's entropy \(1 action dimensions at --init-log-std "
+                                r"[-\d.]+; .*\), got 5.0"),
+    "seed -1": ({"seed": -1}, r"--seed must be in \[0, 2\*\*64 - 1\], got -1"),
+    "seed 2**64": ({"seed": 2**64},
+                   r"--seed must be in \[0, 2\*\*64 - 1\], got 18446744073709551616"),
+    "env-kwargs wrong value": ({"env_id": HUSKY, "env_kwargs": '{"reward": 3}'},
+                               r"""--env-kwargs '\{"reward": 3\}' must be keyword arguments """
+                               rf"that --env-id '{HUSKY}' accepts: gym.make raised "
+                               r"ValueError: reward must be one of \('paper', 'arrival'\), "
+                               r"got 3"),
+    "env-kwargs unknown key": ({"env_kwargs": '{"foo": 1}'},
+                               r"""--env-kwargs '\{"foo": 1\}' must be keyword arguments that """
+                               r"--env-id '.*' accepts: gym.make raised TypeError: .*"
+                               r"unexpected keyword argument 'foo'"),
+    "env-kwargs wrong type": ({"env_kwargs": '{"distance": "far"}'},
+                              r"--env-kwargs .* must be keyword arguments that --env-id .* "
+                              r"accepts: gym.make raised"),
+    "env-kwargs max_episode_steps": ({"env_kwargs": '{"max_episode_steps": 10}'},
+                                     r"--env-kwargs must not set max_episode_steps, got "
+                                     r"""'\{"max_episode_steps": 10\}': pass """
+                                     r"--max-episode-steps"),
+    "env-kwargs horizon disagrees": ({"env_id": HUSKY, "env_kwargs": '{"horizon": 400}'},
+                                     r"--env-kwargs .* gym.make raised ValueError: "
+                                     r"horizon=400 disagrees with the time limit "
+                                     r"max_episode_steps=25"),
+    "run-name up": ({"run_name": "../../x"},
+                    r"--run-name must be a plain directory name inside --output-dir .*, "
+                    r"got '../../x'"),
+    "run-name nested": ({"run_name": "a/b"}, r"--run-name must be a plain .*, got 'a/b'"),
+    "run-name ..": ({"run_name": ".."}, r"--run-name must be a plain .*, got '\.\.'"),
+    "run-name .": ({"run_name": "."}, r"--run-name must be a plain .*, got '\.'"),
+    "run-name absolute": ({"run_name": "/tmp/x"}, r"--run-name must be a plain .*, got '/tmp/x'"),
+    "exp-name with a separator": ({"run_name": None, "exp_name": "../../x"},
+                                  r"--exp-name must not contain a path separator, "
+                                  r"got '../../x'"),
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+@pytest.mark.parametrize("name", ALGOS)
+def test_bad_values_are_refused_before_any_work(name: str, case: str, tmp_path: Path) -> None:
+    overrides, pattern = CASES[case]
+    message = refused(name, tmp_path, **overrides)
+    assert re.search(pattern, message), message
+
+
+@pytest.mark.parametrize("name", ["reinforce", "ppo"])
+def test_max_grad_norm_and_max_kl_nan(name: str, tmp_path: Path) -> None:
+    flags = ["max_grad_norm"] + (["max_kl"] if name == "reinforce" else ["target_kl"])
+    for flag in flags:
+        assert f"{dashed(flag)} must be finite" in refused(name, tmp_path,
+                                                             **{flag: float("nan")})
+
+
+def test_sac_alpha_nan(tmp_path: Path) -> None:
+    assert "--sac-alpha must be finite and >= 0, got nan" in refused(
+        "sac", tmp_path, sac_alpha=float("nan"))
+
+
+@pytest.mark.parametrize("name", ALGOS)
+def test_output_dir_that_is_a_file(name: str, tmp_path: Path) -> None:
+    file = tmp_path / "a_file"
+    file.write_text("not a directory")
+    for output in (file, file / "below"):
+        message = refused(name, tmp_path, output_dir=str(output))
+        assert f"--output-dir must be a directory or a path where one can be created, got " \
+               f"{str(output)!r} ({str(file)!r} is not a directory)" in message
+    assert file.read_text() == "not a directory"
+
+
+@pytest.mark.parametrize("name", ALGOS)
+def test_run_name_that_is_a_file_or_a_link_out(name: str, tmp_path: Path) -> None:
+    output, elsewhere = tmp_path / "out", tmp_path / "elsewhere"
+    output.mkdir()
+    elsewhere.mkdir()
+    (output / "link").symlink_to(elsewhere, target_is_directory=True)
+    (output / "file").write_text("")
+    module = algo(name)
+    for run_name, expected in (("link", "must stay inside --output-dir"),
+                               ("file", "must name a directory")):
+        kwargs = {**TINY, **TINY_EXTRA[name], "output_dir": str(output), "run_name": run_name}
+        with pytest.raises(module.ArgsError, match=f"--run-name {expected}"):
+            module.main(module.Args(**kwargs))
+    assert not any(elsewhere.iterdir())
+    assert sorted(p.name for p in output.iterdir()) == ["file", "link"]
+
+
+@pytest.mark.parametrize("name", ALGOS)
+def test_an_entropy_floor_just_below_h0_trains(name: str, tmp_path: Path) -> None:
+    """The H_0 check is not stricter than the wrapper: a floor 0.02 nats under the initial
+    entropy the check computes trains, and the H_0 the run measured is above it."""
+    module = algo(name)
+    args = module.Args(**{**TINY, **TINY_EXTRA[name], "output_dir": str(tmp_path),
+                          "run_name": "run"})
+    h_0 = module.initial_policy_entropy(args, 1)
+    summary = module.main(dataclasses.replace(args, entropy_floor=h_0 - 0.02))
+    assert summary["entropy_floor"] == pytest.approx(h_0 - 0.02)
+    assert summary["initial_entropy"] > h_0 - 0.02
+    assert summary["initial_entropy"] == pytest.approx(h_0, abs=0.02)
+    refused(name, tmp_path / "above", entropy_floor=h_0 + 1e-3)
+
+
+@pytest.mark.parametrize("name", ALGOS)
+def test_a_floor_above_h0_is_allowed_without_cce(name: str, tmp_path: Path) -> None:
+    """--entropy-floor only enters eq. 5: a fixed-length run does not divide by it."""
+    module = algo(name)
+    module.check_args(module.Args(**{**TINY, **TINY_EXTRA[name], "trajectory": "fixed",
+                                     "entropy_floor": 5.0, "output_dir": str(tmp_path)}))
+
+
+# -- the command line: exit status 2, one error line, no traceback, nothing written ----------
+@pytest.mark.parametrize(
+    ("name", "flags", "message"),
+    [
+        ("reinforce", ["--max-kl", "nan"], "--max-kl must be finite and >= 0, got nan"),
+        ("sac", ["--sac-alpha", "nan"], "--sac-alpha must be finite and >= 0, got nan"),
+        ("ppo", ["--env-kwargs", '{"foo": 1}'], """--env-kwargs '{"foo": 1}' must be keyword"""),
+        ("reinforce", ["--run-name", "../../x"],
+         "--run-name must be a plain directory name inside --output-dir"),
+        ("sac", ["--seed", "-1"], "--seed must be in [0, 2**64 - 1], got -1"),
+    ],
+)
+def test_cli_prints_one_error_line(name: str, flags: list[str], message: str,
+                                   tmp_path: Path) -> None:
+    output = output_dir(tmp_path)
+    result = subprocess.run(
+        [sys.executable, str(ROOT / "algos" / f"{name}.py"), "--env-id", TINY["env_id"],
+         "--max-episode-steps", "25", "--output-dir", str(output), *flags],
+        capture_output=True, text=True, env=subprocess_env(), timeout=120, cwd=tmp_path,
+    )
+    assert result.returncode == 2, result.stderr
+    assert "Traceback" not in result.stderr
+    error_lines = [line for line in result.stderr.splitlines() if ": error: " in line]
+    assert len(error_lines) == 1 and error_lines[0].startswith(f"{name}.py: error: {message}"), \
+        result.stderr
+    assert not any(tmp_path.iterdir())  # no run folder, no TensorBoard file, anywhere

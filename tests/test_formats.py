@@ -1,0 +1,104 @@
+"""cce_experiments.formats: each file a run leaves has one writer and one reader, and the
+summary's split of the saved budget is the wrappers' own."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium import spaces
+
+from cce_experiments import formats
+from cce_wrappers import FixedTrajectoryLength, episode_success
+
+
+class PlannedEnv(gym.Env):
+    """Episode ``e`` ends after ``plan[e][0]`` steps with ``is_success = plan[e][1]``."""
+
+    metadata: dict = {"render_modes": []}
+    observation_space = spaces.Box(0.0, 1.0, shape=(1,), dtype=np.float32)
+    action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+
+    def __init__(self, plan: list[tuple[int, bool]]) -> None:
+        self.plan, self.episode, self.steps = plan, -1, 0
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.episode, self.steps = self.episode + 1, 0
+        return np.zeros(1, np.float32), {}
+
+    def step(self, action):
+        self.steps += 1
+        length, success = self.plan[self.episode]
+        terminated = self.steps >= length
+        return np.zeros(1, np.float32), 0.0, terminated, False, {"is_success": success}
+
+
+def test_the_summary_splits_the_budget_as_the_wrapper_does():
+    plan = [(4, True), (2, False), (10, False), (7, True)]
+    env = FixedTrajectoryLength(gym.wrappers.TimeLimit(PlannedEnv(plan), 10), k=3,
+                                max_episode_steps=10)
+    lengths, successes = [], []
+    for _ in plan:
+        env.reset()
+        steps = 0
+        while True:
+            steps += 1
+            *_, terminated, truncated, info = env.step(env.action_space.sample())
+            if terminated or truncated:
+                break
+        lengths.append(steps)
+        successes.append(episode_success(info))
+    per_episode = {"return": [0.0] * 4, "length": lengths, "success": successes,
+                   "trajectory_length": [3] * 4, "policy_entropy": [None] * 4,
+                   "samples_used": np.cumsum(lengths).tolist()}
+    summary = formats.build_summary(
+        algo="x", args={"env_id": "e", "trajectory": "fixed", "seed": 0, "run_name": "r",
+                        "max_episode_steps": 10},
+        per_episode=per_episode, samples_used=env.samples_used, budget=4 * 10, updates=0,
+        trajectories=env.trajectories_completed, wall_time_s=1.0, initial_entropy=None,
+        entropy_floor=None)
+    assert summary["budget_saved"] == pytest.approx(env.budget_saved)
+    assert summary["budget_saved_success"] == pytest.approx(env.budget_saved_by_success)
+    assert summary["budget_saved_failure"] == pytest.approx(env.budget_saved_by_failure)
+    assert summary["budget_saved_success"] == pytest.approx((6 + 3) / 40)
+
+
+def test_the_summary_needs_the_runs_step_limit():
+    per_episode = {key: [] for key in formats.EPISODE_KEYS}
+    with pytest.raises(ValueError, match="max_episode_steps"):
+        formats.build_summary(algo="x", args={"env_id": "e", "trajectory": "fixed", "seed": 0,
+                                              "run_name": "r"},
+                              per_episode=per_episode, samples_used=0, budget=0, updates=0,
+                              trajectories=0, wall_time_s=0.0, initial_entropy=None,
+                              entropy_floor=None)
+
+
+def test_every_run_file_reads_back_what_was_written(tmp_path: Path):
+    episodes = [{"success": True, "path": [[0.0, 0.0, 0.0]]}]
+    formats.write_evaluation(tmp_path, env_id="cce/HuskyEven-v0", policy="p", seed=3,
+                             terrain_seed=None, metrics={"episodes": 1}, wall_time_s=0.5,
+                             episodes=episodes)
+    assert formats.has_evaluation(tmp_path)
+    assert formats.load_evaluation(tmp_path) == {
+        "env_id": "cce/HuskyEven-v0", "policy": "p", "seed": 3, "terrain_seed": None,
+        "metrics": {"episodes": 1}, "wall_time_s": 0.5, "episodes": episodes}
+    assert "\n" not in (tmp_path / "eval.json").read_text()  # compact: one per committed run
+    formats.write_run_record(tmp_path, {"name": "r", "folder": tmp_path, "seed": 1}, 2.0)
+    assert formats.load_run_record(tmp_path) == {"name": "r", "folder": str(tmp_path),
+                                                 "seed": 1, "seconds": 2.0}
+    assert not formats.is_done(tmp_path)
+    formats.mark_done(tmp_path)
+    assert formats.is_done(tmp_path)
+    formats.write_error(tmp_path, "exit code 1")
+    assert formats.has_error(tmp_path)
+    formats.clear_error(tmp_path)
+    assert not formats.has_error(tmp_path)
+    log = tmp_path / "grid.json"
+    assert formats.load_grid_log(log) == [] and formats.load_grid_log(None) == []
+    formats.update_grid_log(log, "quick", {"id": "a", "ran": 1})
+    assert formats.load_grid_log(log) == [{"id": "a", "ran": 1}]
+    assert json.loads(log.read_text())["profile"] == "quick"
