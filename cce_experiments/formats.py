@@ -101,9 +101,17 @@ Episode success (:func:`cce_wrappers.episode_success`, re-exported here for the 
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
+import io
 import json
+import math
 import os
+import sys
+import tempfile
+import time
+import warnings
+import zipfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -118,6 +126,8 @@ __all__ = [
     "SUMMARY_FORMAT",
     "TIMESTAMP_FORMAT",
     "Policy",
+    "UnreadableFileError",
+    "atomic_write",
     "build_summary",
     "clear_error",
     "episode_success",
@@ -143,6 +153,53 @@ __all__ = [
 
 POLICY_FORMAT = "cce-rl/policy-v1"
 SUMMARY_FORMAT = "cce-rl/summary-v1"
+
+
+class UnreadableFileError(ValueError):
+    """A result file that exists but does not parse as its format; ``path`` names it."""
+
+    def __init__(self, path: str | os.PathLike[str], reason: str) -> None:
+        self.path = Path(path)
+        self.reason = reason
+        super().__init__(f"{self.path}: {reason}")
+
+
+def atomic_write(path: str | os.PathLike[str], data: bytes | str) -> Path:
+    """Write ``data`` to ``path`` so that a reader, or a crash, finds the old file or the new
+    one and never a part of one: a temporary file in the same folder, flushed to disk, then
+    renamed over ``path`` (a rename within one file system is atomic in POSIX).
+
+    Example:
+        >>> folder = Path(tempfile.mkdtemp())
+        >>> atomic_write(folder / "a.txt", "complete").read_text()
+        'complete'
+        >>> sorted(p.name for p in folder.iterdir())  # no temporary file is left behind
+        ['a.txt']
+    """
+    path = Path(path)
+    payload = data.encode() if isinstance(data, str) else data
+    descriptor, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp",
+                                             dir=path.parent)
+    try:
+        with os.fdopen(descriptor, "wb") as handle:
+            handle.write(payload)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.chmod(temporary, 0o644)  # mkstemp's 0600 would hide results from other users
+        os.replace(temporary, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(temporary)
+        raise
+    return path
+
+
+def _read_json(path: Path, what: str) -> Any:
+    """``path`` parsed as JSON; an :class:`UnreadableFileError` naming it if it does not."""
+    try:
+        return json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise UnreadableFileError(path, f"not a readable {what} ({error})") from None
 #: The per-episode lists of ``summary.json``, in this order.
 EPISODE_KEYS = (
     "return", "length", "success", "trajectory_length", "policy_entropy", "samples_used"
@@ -275,8 +332,10 @@ def save_policy(
     if path.is_dir():
         path = path / "policy.pt"
     path.parent.mkdir(parents=True, exist_ok=True)
-    torch.save(payload, path)
-    (path.parent / "args.json").write_text(json.dumps(args_json, indent=2, sort_keys=True) + "\n")
+    buffer = io.BytesIO()
+    torch.save(payload, buffer)
+    atomic_write(path, buffer.getvalue())
+    atomic_write(path.parent / "args.json", json.dumps(args_json, indent=2, sort_keys=True) + "\n")
     return path
 
 
@@ -292,8 +351,7 @@ class Policy:
     def __init__(self, payload: Mapping[str, Any]) -> None:
         import torch
 
-        if payload.get("format") != POLICY_FORMAT:
-            raise ValueError(f"not a {POLICY_FORMAT} checkpoint: format={payload.get('format')!r}")
+        _check_policy_payload(payload)
         self.algo: str = payload["algo"]
         self.env_id: str = payload["env_id"]
         self.args: dict[str, Any] = dict(payload["args"])
@@ -346,6 +404,8 @@ def load_policy(path: str | os.PathLike[str]) -> Policy:
         policy = load_policy("runs/my_run")
         action = policy(obs)            # or policy(batch_of_obs)
     """
+    import pickle
+
     import torch
 
     path = Path(path)
@@ -353,7 +413,95 @@ def load_policy(path: str | os.PathLike[str]) -> Policy:
         path = path / "policy.pt"
     if not path.is_file():
         raise FileNotFoundError(f"no policy checkpoint at {path}")
-    return Policy(torch.load(path, map_location="cpu", weights_only=True))
+    try:
+        with warnings.catch_warnings():  # a foreign pickle's protocol: the refusal says more
+            warnings.filterwarnings("ignore", message="Detected pickle protocol")
+            payload = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as error:
+        # torch's message advises retrying with weights_only=False, i.e. running whatever
+        # code the file holds: a policy-v1 file never needs that, so only its cause is kept.
+        text = str(error)
+        cause = text.split("WeightsUnpickler error:")[-1].split("Check the documentation")[0]
+        cause = " ".join(cause.split()) or type(error).__name__
+        raise UnreadableFileError(path, f"refused: not a {POLICY_FORMAT} file, which holds "
+                                        f"tensors and plain data only ({cause}); it is not "
+                                        "loaded any other way, since that could run code"
+                                  ) from None
+    except (RuntimeError, EOFError, OSError, zipfile.BadZipFile, ValueError) as error:
+        reason = str(error).splitlines()[0] if str(error) else type(error).__name__
+        raise UnreadableFileError(path, f"not a readable {POLICY_FORMAT} checkpoint, e.g. "
+                                        f"truncated ({reason})") from None
+    try:
+        return Policy(payload)
+    except ValueError as error:
+        raise UnreadableFileError(path, str(error)) from None
+
+
+def _check_policy_payload(payload: Any) -> None:
+    """Raise a ``ValueError`` saying what is wrong unless ``payload`` is a whole, finite
+    :data:`POLICY_FORMAT` actor: the keys and types of the module docstring, layer shapes
+    that chain from the observation to the action, finite weights and bounds, ``low <= high``."""
+    import torch
+
+    if not isinstance(payload, Mapping) or payload.get("format") != POLICY_FORMAT:
+        found = payload.get("format") if isinstance(payload, Mapping) else type(payload).__name__
+        raise ValueError(f"not a {POLICY_FORMAT} checkpoint: format={found!r}")
+    kinds = {"algo": str, "env_id": str, "observation_shape": list, "action_low": list,
+             "action_high": list, "activation": str, "squash": str, "weights": list,
+             "biases": list, "args": Mapping}
+    wrong = [f"{key} (a {kind.__name__})" for key, kind in kinds.items()
+             if not isinstance(payload.get(key), kind)]
+    if wrong:
+        raise ValueError(f"the checkpoint lacks, or has the wrong type of: {', '.join(wrong)}")
+    if payload["activation"] not in _ACTIVATIONS or payload["squash"] not in _SQUASHES:
+        raise ValueError(f"activation must be one of {_ACTIVATIONS} and squash one of "
+                         f"{_SQUASHES}, got {payload['activation']!r} and {payload['squash']!r}")
+    shape = payload["observation_shape"]
+    if not shape or not all(isinstance(n, int) and n >= 1 for n in shape):
+        raise ValueError(f"observation_shape must be positive integers, got {shape}")
+    try:
+        low = np.asarray(payload["action_low"], dtype=np.float64)
+        high = np.asarray(payload["action_high"], dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError("action_low and action_high must be lists of numbers") from None
+    if (low.ndim != 1 or low.shape != high.shape or not np.all(np.isfinite(low))
+            or not np.all(np.isfinite(high)) or np.any(low > high)):
+        raise ValueError(f"the action bounds must be finite, of one length, and low <= high, "
+                         f"got low={low.tolist()} high={high.tolist()}")
+    weights, biases = payload["weights"], payload["biases"]
+    inputs = math.prod(shape)
+    if not weights or len(weights) != len(biases):
+        raise ValueError(f"weights and biases must be non-empty lists of one length, got "
+                         f"{len(weights)} and {len(biases)}")
+    for i, (weight, bias) in enumerate(zip(weights, biases, strict=True)):
+        if not (isinstance(weight, torch.Tensor) and isinstance(bias, torch.Tensor)
+                and weight.is_floating_point() and bias.is_floating_point()
+                and weight.ndim == 2 and weight.shape[1] == inputs
+                and tuple(bias.shape) == (weight.shape[0],)):
+            raise ValueError(f"layer {i}: expected a float weight of shape (out, {inputs}) and "
+                             f"a bias of shape (out,), got "
+                             f"{getattr(weight, 'shape', type(weight).__name__)} and "
+                             f"{getattr(bias, 'shape', type(bias).__name__)}")
+        if not (torch.isfinite(weight).all() and torch.isfinite(bias).all()):
+            raise ValueError(f"layer {i} holds NaN or infinite weights")
+        inputs = weight.shape[0]
+    if inputs != low.size:
+        raise ValueError(f"the actor outputs {inputs} values but the action bounds have "
+                         f"{low.size}")
+    normalization = payload.get("obs_normalization")
+    if normalization is not None:
+        try:
+            mean = np.asarray(normalization["mean"], dtype=np.float64)
+            var = np.asarray(normalization["var"], dtype=np.float64)
+            epsilon, clip = float(normalization["epsilon"]), float(normalization["clip"])
+        except (KeyError, TypeError, ValueError):
+            raise ValueError("obs_normalization must hold mean, var, epsilon and clip") from None
+        if (mean.shape != tuple(shape) or var.shape != tuple(shape)
+                or not (np.all(np.isfinite(mean)) and np.all(np.isfinite(var)))
+                or np.any(var < 0) or not epsilon > 0 or not clip > 0
+                or not math.isfinite(epsilon) or not math.isfinite(clip)):
+            raise ValueError(f"obs_normalization must be finite, of the observation's shape "
+                             f"{tuple(shape)}, with var >= 0 and epsilon, clip > 0")
 
 
 # -- run summaries ----------------------------------------------------------------------------
@@ -449,8 +597,7 @@ def write_summary(run_dir: str | os.PathLike[str], summary: Mapping[str, Any]) -
     """Write ``<run_dir>/summary.json``; returns its path."""
     path = Path(run_dir) / "summary.json"
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(summary, indent=1, allow_nan=False) + "\n")
-    return path
+    return atomic_write(path, json.dumps(summary, indent=1, allow_nan=False) + "\n")
 
 
 def load_summary(path: str | os.PathLike[str]) -> dict[str, Any]:
@@ -458,10 +605,15 @@ def load_summary(path: str | os.PathLike[str]) -> dict[str, Any]:
     path = Path(path)
     if path.is_dir():
         path = path / "summary.json"
-    summary = json.loads(path.read_text())
-    if summary.get("format") != SUMMARY_FORMAT:
-        raise ValueError(f"{path} is not a {SUMMARY_FORMAT} file: "
-                         f"format={summary.get('format')!r}")
+    summary = _read_json(path, "JSON file")
+    if not isinstance(summary, dict) or summary.get("format") != SUMMARY_FORMAT:
+        found = summary.get("format") if isinstance(summary, dict) else type(summary).__name__
+        raise UnreadableFileError(path, f"not a {SUMMARY_FORMAT} file: format={found!r}")
+    episodes = summary.get("per_episode")
+    if (not isinstance(episodes, dict) or any(key not in episodes for key in EPISODE_KEYS)
+            or len({len(episodes[key]) for key in EPISODE_KEYS}) != 1):
+        raise UnreadableFileError(path, f"per_episode must hold the lists {EPISODE_KEYS}, "
+                                        "all of one length")
     return summary
 
 
@@ -483,12 +635,10 @@ def write_evaluation(
     episodes: Sequence[Mapping[str, Any]],
 ) -> Path:
     """Write ``<folder>/eval.json`` (format in the module docstring); returns its path."""
-    path = Path(folder) / "eval.json"
-    path.write_text(json.dumps(
+    return atomic_write(Path(folder) / "eval.json", json.dumps(
         {"env_id": env_id, "policy": policy, "seed": seed, "terrain_seed": terrain_seed,
          "metrics": metrics, "wall_time_s": wall_time_s, "episodes": episodes},
         separators=(",", ":")))  # compact: grids commit one per run
-    return path
 
 
 def has_evaluation(folder: str | os.PathLike[str]) -> bool:
@@ -496,29 +646,38 @@ def has_evaluation(folder: str | os.PathLike[str]) -> bool:
 
 
 def load_evaluation(folder: str | os.PathLike[str]) -> dict[str, Any]:
-    """Read ``<folder>/eval.json``."""
-    return json.loads((Path(folder) / "eval.json").read_text())
+    """Read ``<folder>/eval.json``; an :class:`UnreadableFileError` if it does not parse."""
+    path = Path(folder) / "eval.json"
+    evaluation = _read_json(path, "JSON file")
+    if not isinstance(evaluation, dict) or not isinstance(evaluation.get("metrics"), dict):
+        raise UnreadableFileError(path, "not an evaluation: it has no 'metrics' object")
+    return evaluation
 
 
 # -- the grid's per-run files -----------------------------------------------------------------
 def write_run_record(folder: str | os.PathLike[str], run: Mapping[str, Any],
                      seconds: float) -> Path:
     """Write ``<folder>/run.json``: ``run`` (a grid run as a dict) and its wall ``seconds``."""
-    path = Path(folder) / "run.json"
-    path.write_text(json.dumps(
+    return atomic_write(Path(folder) / "run.json", json.dumps(
         {key: str(value) if key == "folder" else value for key, value in run.items()}
         | {"seconds": seconds}, indent=2))
-    return path
 
 
 def load_run_record(folder: str | os.PathLike[str]) -> dict[str, Any]:
-    """Read ``<folder>/run.json``."""
-    return json.loads((Path(folder) / "run.json").read_text())
+    """Read ``<folder>/run.json``; an :class:`UnreadableFileError` if it does not parse."""
+    path = Path(folder) / "run.json"
+    record = _read_json(path, "JSON file")
+    missing = [key for key in ("name", "group", "algo", "env_id", "method", "seed")
+               if not isinstance(record, dict) or key not in record]
+    if missing:
+        raise UnreadableFileError(path, f"not a run record: it lacks {missing}")
+    return record
 
 
 def mark_done(folder: str | os.PathLike[str]) -> None:
-    """Mark the run in ``folder`` finished (the grid skips it from then on)."""
-    (Path(folder) / "done").touch()
+    """Mark the run in ``folder`` finished (the grid skips it from then on). Written last,
+    after every other file of the run is in place (each written by :func:`atomic_write`)."""
+    atomic_write(Path(folder) / "done", b"")
 
 
 def is_done(folder: str | os.PathLike[str]) -> bool:
@@ -527,7 +686,7 @@ def is_done(folder: str | os.PathLike[str]) -> bool:
 
 def write_error(folder: str | os.PathLike[str], text: str) -> None:
     """Record why the run in ``folder`` failed (``error.txt``)."""
-    (Path(folder) / "error.txt").write_text(text)
+    atomic_write(Path(folder) / "error.txt", text)
 
 
 def clear_error(folder: str | os.PathLike[str]) -> None:
@@ -546,26 +705,39 @@ TIMESTAMP_FORMAT = "%Y-%m-%d %H:%M:%S"
 def update_grid_log(log_path: Path, profile: str, invocation: dict) -> None:
     """Write ``invocation`` into ``grid.json``, keeping every other invocation's entry.
 
-    The file is re-read under an exclusive lock on every write, so grids started side by side
-    on one machine (say ``--only PointMaze`` next to ``--algos sac``) log both."""
-    with open(log_path, "a+") as handle:
-        fcntl.flock(handle, fcntl.LOCK_EX)
-        handle.seek(0)
-        text = handle.read()
-        invocations = json.loads(text)["invocations"] if text.strip() else []
+    The log is re-read on every write under an exclusive lock (of ``grid.json.lock``: the
+    log itself is replaced by :func:`atomic_write`, so a lock on it would not hold), so grids
+    started side by side on one machine (say ``--only PointMaze`` next to ``--algos sac``)
+    log both. A log that does not parse (written by hand, or by a version that wrote in
+    place and was killed mid-write) is kept beside it as ``grid.json.unreadable-<time>``,
+    with a warning, and a new log is started: the runs themselves are not in it."""
+    log_path = Path(log_path)
+    with open(log_path.with_name(log_path.name + ".lock"), "a") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            invocations = load_grid_log(log_path)
+        except UnreadableFileError as error:
+            kept = log_path.with_name(f"{log_path.name}.unreadable-{time.time():.0f}")
+            os.replace(log_path, kept)
+            print(f"warning: {error}; kept it as {kept.name} and started a new log",
+                  file=sys.stderr)
+            invocations = []
         for index, entry in enumerate(invocations):
             if entry.get("id") == invocation["id"]:
                 invocations[index] = invocation
                 break
         else:
             invocations.append(invocation)
-        handle.seek(0)
-        handle.truncate()
-        handle.write(json.dumps({"profile": profile, "invocations": invocations}, indent=2))
+        atomic_write(log_path, json.dumps({"profile": profile, "invocations": invocations},
+                                          indent=2))
 
 
 def load_grid_log(log_path: Path | None) -> list[dict[str, Any]]:
-    """The invocations ``grid.json`` lists; none when there is no log."""
-    if log_path is None or not log_path.exists():
+    """The invocations ``grid.json`` lists; none when there is no log; an
+    :class:`UnreadableFileError` naming the file when it does not parse."""
+    if log_path is None or not Path(log_path).exists():
         return []
-    return json.loads(log_path.read_text())["invocations"]
+    log = _read_json(Path(log_path), "JSON file")
+    if not isinstance(log, dict) or not isinstance(log.get("invocations"), list):
+        raise UnreadableFileError(log_path, "not a grid log: it has no 'invocations' list")
+    return log["invocations"]

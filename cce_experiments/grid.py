@@ -28,16 +28,21 @@ Example:
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
+import signal
 import socket
 import subprocess
 import sys
+import tempfile
+import threading
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import IO, Any
 
 from cce_experiments import ROOT, formats, paper
 from cce_experiments.formats import TIMESTAMP_FORMAT, update_grid_log
@@ -190,7 +195,7 @@ def evaluation_seed(seed: int) -> int:
 def build_runs(profile_name: str, results: Path = RESULTS) -> list[Run]:
     profile = PROFILES[profile_name]
     runs_root = results / profile_name / "runs"
-    python = sys.executable
+    python = PYTHON  # the command lines are resolved where they run (resolve)
     runs = []
     cells = [(algo, env_id, (profile.algo_seeds or {}).get(algo, profile.seeds))
              for algo in profile.algos for env_id in profile.husky_envs]
@@ -202,16 +207,16 @@ def build_runs(profile_name: str, results: Path = RESULTS) -> list[Run]:
             for seed in range(seeds):
                 name = f"{algo}__{short_env(env_id)}__{method}__s{seed}"
                 folder = runs_root / name
-                train = [python, str(ROOT / "algos" / f"{algo}.py"), "--env-id", env_id,
+                train = [python, f"{ROOT_DIR}/algos/{algo}.py", "--env-id", env_id,
                          "--seed", str(seed), "--total-episodes", str(profile.husky_episodes),
                          "--learning-rate", learning_rate, "--save-model",
-                         "--output-dir", str(runs_root), "--run-name", name,
+                         "--output-dir", RUNS_DIR, "--run-name", name,
                          "--no-progress", *HUSKY_PAPER_FLAGS[algo], *flags]
                 if method == "cce":
                     train += ["--k0", flag(husky_env_k0(env_id)), "--alpha",
                               flag(paper.ALPHA)]
-                evaluate = [python, str(ROOT / "examples" / "evaluate.py"),
-                            "--run-dir", str(folder), "--episodes",
+                evaluate = [python, f"{ROOT_DIR}/examples/evaluate.py",
+                            "--run-dir", FOLDER, "--episodes",
                             str(profile.test_episodes), "--seed", str(evaluation_seed(seed))]
                 runs.append(Run(name, "husky", algo, env_id, method, seed, folder,
                                 [train, evaluate]))
@@ -219,9 +224,9 @@ def build_runs(profile_name: str, results: Path = RESULTS) -> list[Run]:
         for env_id in profile.husky_envs:
             for seed in range(profile.seeds):
                 name = f"ego-graph__{short_env(env_id)}__ego-graph__s{seed}"
-                evaluate = [python, str(ROOT / "examples" / "evaluate.py"),
+                evaluate = [python, f"{ROOT_DIR}/examples/evaluate.py",
                             "--planner", "ego-graph", "--env-id", env_id,
-                            "--output-dir", str(runs_root / name),
+                            "--output-dir", FOLDER,
                             "--episodes", str(profile.test_episodes),
                             "--seed", str(evaluation_seed(seed))]
                 runs.append(Run(name, "husky", "ego-graph", env_id, "ego-graph", seed,
@@ -231,9 +236,9 @@ def build_runs(profile_name: str, results: Path = RESULTS) -> list[Run]:
         for method, flags in POINTMAZE_METHODS.items():
             for seed in range(profile.pointmaze_seeds):
                 name = f"reinforce__{short_env(env_id)}__{method}__s{seed}"
-                train = [python, str(ROOT / "algos" / "reinforce.py"), "--env-id", env_id,
+                train = [python, f"{ROOT_DIR}/algos/reinforce.py", "--env-id", env_id,
                          "--seed", str(seed), "--total-episodes", str(episodes),
-                         "--output-dir", str(runs_root), "--run-name", name, "--no-progress",
+                         "--output-dir", RUNS_DIR, "--run-name", name, "--no-progress",
                          *POINTMAZE_FLAGS, *flags]
                 if method == "cce":
                     train += ["--k0", flag(paper.POINTMAZE_K0), "--alpha",
@@ -243,55 +248,220 @@ def build_runs(profile_name: str, results: Path = RESULTS) -> list[Run]:
     return runs
 
 
-def execute(run: Run) -> dict:
-    """Run a grid cell's commands in turn; never raises (the grid goes on). A run that was
-    stopped part-way starts again from an empty folder, so no TensorBoard file or log of the
-    stopped attempt is mixed into the new one."""
-    folder = run.folder
+# -- executing runs ---------------------------------------------------------------------------
+#: Tokens in :attr:`Run.commands`, resolved where the run executes (:func:`resolve`): the
+#: Python that runs the scripts, the repository's root (the driver's checkout, or a Ray
+#: worker's copy of it), the run's folder and the folder of all runs (its parent).
+PYTHON, ROOT_DIR, FOLDER, RUNS_DIR = "{python}", "{root}", "{folder}", "{runs}"
+# How long a run's process group has after SIGTERM before it is killed.
+TERMINATE_GRACE_SECONDS = 10.0
+# Files a Ray worker sends back larger than this are left out (named in the run's log).
+MAX_RETURNED_FILE_BYTES = 64 * 2**20
+# What Ray's working_dir leaves out when it ships the code to the workers.
+RAY_EXCLUDES = ["/.git/", "/.venv/", "/.venv-cleanrl/", "/results/", "/runs/", "/docs/",
+                "/.hypothesis/", "__pycache__/", "*.pt", "events.out.tfevents.*"]
+
+
+def resolve(command: list[str], *, python: str, root: Path, folder: Path) -> list[str]:
+    """``command`` with the tokens of :data:`PYTHON`, :data:`ROOT_DIR`, :data:`FOLDER` and
+    :data:`RUNS_DIR` replaced.
+
+    >>> resolve(["{python}", "{root}/algos/ppo.py", "--output-dir", "{runs}", "--run-dir",
+    ...          "{folder}"], python="py", root=Path("/repo"), folder=Path("/out/runs/a"))
+    ['py', '/repo/algos/ppo.py', '--output-dir', '/out/runs', '--run-dir', '/out/runs/a']
+    """
+    values = {PYTHON: python, ROOT_DIR: str(root), FOLDER: str(folder),
+              RUNS_DIR: str(folder.parent)}
+    resolved = []
+    for argument in command:
+        for token, value in values.items():
+            argument = argument.replace(token, value)
+        resolved.append(argument)
+    return resolved
+
+
+def _terminate(process: subprocess.Popen) -> None:
+    """Stop a run's process and everything it started (its own process group): SIGTERM,
+    then SIGKILL after :data:`TERMINATE_GRACE_SECONDS`."""
+    for signal_number, grace in ((signal.SIGTERM, TERMINATE_GRACE_SECONDS),
+                                 (signal.SIGKILL, None)):
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(process.pid, signal_number)
+        try:
+            process.wait(timeout=grace)
+            return
+        except subprocess.TimeoutExpired:
+            continue
+
+
+def _call(command: list[str], log: IO[str], cwd: Path, stop: threading.Event | None
+          ) -> int | None:
+    """Run ``command`` to its end (its exit code) or until ``stop`` is set (``None``).
+
+    The process leads a process group of its own, so that a Ctrl-C at the terminal reaches
+    the grid alone, and stopping the grid reaches the run's every process. Any exception
+    while waiting (KeyboardInterrupt, Ray's cancellation of the task) stops the run too.
+    """
+    environment = os.environ | {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+                                "PYTHONUNBUFFERED": "1"}
+    process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, cwd=cwd,
+                               env=environment, start_new_session=True)
+    try:
+        while True:
+            try:
+                return process.wait(timeout=0.2)
+            except subprocess.TimeoutExpired:
+                if stop is not None and stop.is_set():
+                    _terminate(process)
+                    return None
+    except BaseException:
+        _terminate(process)
+        raise
+
+
+def _result(run: Run, started: float, *, ok: bool, **extra: Any) -> dict[str, Any]:
+    return {"name": run.name, "ok": ok, "seconds": time.time() - started,
+            "interrupted": False, "skipped": False} | extra
+
+
+def _run_commands(run: Run, folder: Path, *, python: str, root: Path,
+                  stop: threading.Event | None) -> dict[str, Any]:
+    """Run ``run``'s commands in turn in an empty ``folder`` (``log.txt`` takes their output,
+    ``error.txt`` why one failed). The result's ``commands`` are the command lines as run."""
     if folder.exists():
         shutil.rmtree(folder)
     folder.mkdir(parents=True)
     started = time.time()
-    environment = os.environ | {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
-                                "PYTHONUNBUFFERED": "1"}
+    executed: list[list[str]] = []
     with open(folder / "log.txt", "w") as log:
         for command in run.commands:
+            command = resolve(command, python=python, root=root, folder=folder)
+            executed.append(command)
             log.write("$ " + " ".join(command) + "\n")
             log.flush()
-            code = subprocess.call(command, stdout=log, stderr=subprocess.STDOUT, cwd=ROOT,
-                                   env=environment)
+            code = _call(command, log, root, stop)
+            if code is None:
+                log.write("stopped: the grid was interrupted; the run is not done\n")
+                return _result(run, started, ok=False, interrupted=True, commands=executed)
             if code != 0:
+                log.flush()
                 tail = (folder / "log.txt").read_text().splitlines()[-40:]
                 formats.write_error(folder, f"exit code {code}\n" + "\n".join(tail))
-                return {"name": run.name, "ok": False, "seconds": time.time() - started}
+                return _result(run, started, ok=False, commands=executed)
     formats.clear_error(folder)
-    formats.write_run_record(folder, asdict(run), time.time() - started)
-    formats.mark_done(folder)
-    return {"name": run.name, "ok": True, "seconds": time.time() - started}
+    return _result(run, started, ok=True, commands=executed)
 
 
-def run_local(pending: list[Run], workers: int, report: Callable[[dict], None]) -> None:
+def _finish(run: Run, result: dict[str, Any], **where: Any) -> None:
+    """``run.json`` and then, last, ``done`` for a run whose commands all succeeded."""
+    formats.write_run_record(run.folder, asdict(run) | {"commands": result["commands"]}
+                             | where, result["seconds"])
+    formats.mark_done(run.folder)
+
+
+def execute(run: Run, stop: threading.Event | None = None) -> dict[str, Any]:
+    """Run a grid cell's commands in turn in its folder; never raises (the grid goes on).
+
+    A run that was stopped part-way starts again from an empty folder, so no TensorBoard file
+    or log of the stopped attempt is mixed into the new one; ``done`` is written last. Once
+    ``stop`` is set a run that has not started is skipped (its folder untouched) and one in
+    flight is terminated and left not done. Returns ``{"name", "ok", "seconds",
+    "interrupted", "skipped", "commands"}``.
+    """
+    if stop is not None and stop.is_set():
+        return _result(run, time.time(), ok=False, skipped=True)
+    result = _run_commands(run, run.folder, python=sys.executable, root=ROOT, stop=stop)
+    if result["ok"]:
+        _finish(run, result)
+    return result
+
+
+def run_local(pending: list[Run], workers: int, report: Callable[[dict], None],
+              stop: threading.Event | None = None) -> None:
     # Threads only wait on the runs' subprocesses: one process per worker does the work.
     with ThreadPoolExecutor(max_workers=workers) as pool:
-        futures = [pool.submit(execute, run) for run in pending]
+        futures = [pool.submit(execute, run, stop) for run in pending]
         for future in as_completed(futures):
             report(future.result())
 
 
+def execute_remote(run: Run) -> dict[str, Any]:
+    """A run as a Ray task: its commands in a scratch folder of the worker's own, with the
+    code from Ray's ``working_dir`` (the task's working directory); returns the run's files
+    (``files``: relative name -> bytes) for the driver to write, with where it ran."""
+    import ray
+
+    root = Path.cwd()
+    with tempfile.TemporaryDirectory(prefix="cce-grid-") as scratch:
+        folder = Path(scratch) / run.name
+        result = _run_commands(run, folder, python=sys.executable, root=root, stop=None)
+        files, left_out = {}, []
+        for path in sorted(p for p in folder.rglob("*") if p.is_file()):
+            name = path.relative_to(folder).as_posix()
+            if path.stat().st_size > MAX_RETURNED_FILE_BYTES:
+                left_out.append(f"{name} ({path.stat().st_size} bytes)")
+            else:
+                files[name] = path.read_bytes()
+        if left_out:
+            files["log.txt"] = files.get("log.txt", b"") + (
+                f"left on the worker (over {MAX_RETURNED_FILE_BYTES} bytes): "
+                f"{', '.join(left_out)}\n").encode()
+    return result | {"files": files, "worker": {
+        "node_id": ray.get_runtime_context().get_node_id(), "host": socket.gethostname(),
+        "folder": str(folder)}}
+
+
+def store_returned(run: Run, result: dict[str, Any]) -> None:
+    """Write the files a Ray worker returned into ``run.folder`` on the driver (each
+    atomically), then, for a run that succeeded, ``run.json`` and ``done`` last."""
+    if run.folder.exists():
+        shutil.rmtree(run.folder)
+    run.folder.mkdir(parents=True)
+    for name, data in result["files"].items():
+        target = (run.folder / name).resolve()
+        if not target.is_relative_to(run.folder.resolve()):
+            raise ValueError(f"a worker returned a file outside the run's folder: {name!r}")
+        target.parent.mkdir(parents=True, exist_ok=True)
+        formats.atomic_write(target, data)
+    if result["ok"]:
+        _finish(run, result, worker=result["worker"])
+
+
 def run_ray(pending: list[Run], address: str | None, workers: int,
-            report: Callable[[dict], None]) -> None:
+            report: Callable[[dict], None], stop: threading.Event | None = None) -> None:
+    """Each run as a one-CPU Ray task (:func:`execute_remote`); the driver writes what comes
+    back under ``results/``. The code reaches the workers in Ray's ``working_dir`` (this
+    checkout, less :data:`RAY_EXCLUDES`); every node needs the project's dependencies
+    installed (``pip install -e ".[all]"``), as for any Ray cluster."""
     import ray  # optional extra: pip install -e ".[ray]"
 
+    runtime_env = {"working_dir": str(ROOT), "excludes": RAY_EXCLUDES}
     if address is None:
-        ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+        ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False,
+                 runtime_env=runtime_env)
     else:
-        ray.init(address=address, log_to_driver=False)
+        ray.init(address=address, log_to_driver=False, runtime_env=runtime_env)
     try:
-        remote_execute = ray.remote(num_cpus=1)(execute)
-        waiting = [remote_execute.remote(run) for run in pending]
+        remote_execute = ray.remote(num_cpus=1, max_retries=0)(execute_remote)
+        waiting = {remote_execute.remote(run): run for run in pending}
         while waiting:
-            finished, waiting = ray.wait(waiting, num_returns=1)
-            report(ray.get(finished[0]))
+            if stop is not None and stop.is_set():
+                # A cancelled task gets a KeyboardInterrupt, on which _call stops the run's
+                # processes; queued tasks never start.
+                for reference, run in waiting.items():
+                    ray.cancel(reference)
+                    report(_result(run, time.time(), ok=False, interrupted=True))
+                return
+            finished, _ = ray.wait(list(waiting), num_returns=1, timeout=0.5)
+            for reference in finished:
+                run = waiting.pop(reference)
+                try:
+                    result = ray.get(reference)
+                except ray.exceptions.RayError as error:
+                    report(_result(run, time.time(), ok=False, error=str(error)))
+                    continue
+                store_returned(run, result)
+                report({key: value for key, value in result.items() if key != "files"})
     finally:
         ray.shutdown()
 
@@ -302,11 +472,44 @@ def select(runs: Iterable[Run], only: str | None, algos: list[str] | None = None
             and (algos is None or run.algo in algos) and (seeds is None or run.seed in seeds)]
 
 
-def pending_runs(runs: Iterable[Run]) -> list[Run]:
-    """The runs not yet done, seed-major: a grid stopped part-way leaves every cell with the
-    same seeds done (the build order within a seed)."""
-    return sorted((run for run in runs if not formats.is_done(run.folder)),
-                  key=lambda run: run.seed)
+def expected_outputs(run: Run) -> list[str]:
+    """The files a finished ``run`` holds that the report reads: ``run.json``, and
+    ``summary.json`` if it trains, ``eval.json`` if it evaluates."""
+    scripts = {Path(command[1]).name for command in run.commands if len(command) > 1}
+    return (["run.json"] + (["summary.json"] if scripts & {"reinforce.py", "ppo.py", "sac.py"}
+                            else []) + (["eval.json"] if "evaluate.py" in scripts else []))
+
+
+def damage(run: Run) -> list[str]:
+    """What is wrong with the files of a ``done`` run (``[]``: every expected output is
+    there and parses with its reader in :mod:`cce_experiments.formats`)."""
+    readers = {"run.json": formats.load_run_record, "summary.json": formats.load_summary,
+               "eval.json": formats.load_evaluation}
+    problems = []
+    for name in expected_outputs(run):
+        try:
+            readers[name](run.folder)
+        except FileNotFoundError:
+            problems.append(f"{name} is missing")
+        except formats.UnreadableFileError as error:
+            problems.append(f"{name}: {error.reason}")
+    return problems
+
+
+def pending_runs(runs: Iterable[Run],
+                 on_damaged: Callable[[Run, list[str]], None] | None = None) -> list[Run]:
+    """The runs not yet done, and the done ones whose files do not read back (:func:`damage`;
+    ``on_damaged`` hears of each), seed-major: a grid stopped part-way leaves every cell with
+    the same seeds done (the build order within a seed)."""
+    pending = []
+    for run in runs:
+        if not formats.is_done(run.folder):
+            pending.append(run)
+        elif problems := damage(run):
+            if on_damaged is not None:
+                on_damaged(run, problems)
+            pending.append(run)
+    return sorted(pending, key=lambda run: run.seed)
 
 
 def run_samples(run: Run) -> int:
@@ -344,25 +547,73 @@ def print_projection(profile: str, pending: list[Run], workers: int) -> None:
           f"workers, ~{total_hours / 16:.1f} h on 16 (e.g. a Ray cluster, --backend ray)")
 
 
+@dataclass
+class GridOutcome:
+    """What one invocation of :func:`run_grid` did."""
+
+    failed: list[str]  # runs whose commands failed (error.txt)
+    interrupted: list[str]  # runs stopped part-way, left not done
+    not_started: int  # queued runs a stop left out
+    stopped_by: str | None  # "SIGINT" or "SIGTERM", or None
+    wall_seconds: float
+
+    @property
+    def exit_code(self) -> int:
+        """0, 1 (a run failed), or 128 + the signal's number, as a shell reports a stop."""
+        if self.stopped_by is not None:
+            return 128 + signal.Signals[self.stopped_by].value
+        return 1 if self.failed else 0
+
+
+@contextlib.contextmanager
+def stop_on_signals() -> Iterator[tuple[threading.Event, list[str]]]:
+    """While inside: SIGINT (Ctrl-C) and SIGTERM (``kill``) set the event (and name the
+    signal) instead of ending the process, so that the grid stops its runs itself. Installed
+    only in the main thread (where Python delivers signals); elsewhere a plain event."""
+    stop, names = threading.Event(), []
+    if threading.current_thread() is not threading.main_thread():
+        yield stop, names
+        return
+
+    def request_stop(number: int, _frame: Any) -> None:
+        if not names:
+            names.append(signal.Signals(number).name)
+            print(f"\n{names[0]}: stopping the grid (the runs in flight are terminated and "
+                  "left not done; no queued run starts)", file=sys.stderr, flush=True)
+        stop.set()
+
+    previous = {number: signal.signal(number, request_stop)
+                for number in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield stop, names
+    finally:
+        for number, handler in previous.items():
+            signal.signal(number, handler)
+
+
 def run_grid(profile: str, runs: list[Run], pending: list[Run], *, log_path: Path,
              backend: str, workers: int, ray_address: str | None, command: str
-             ) -> tuple[list[str], float]:
+             ) -> GridOutcome:
     """Run ``pending`` (of ``runs``, the selection) on ``backend``, logging the invocation.
 
     Every invocation is logged in ``grid.json`` (:func:`~cce_experiments.formats.update_grid_log`)
     and rewritten after every run, so that the wall time of a grid that is resumed, or stopped
-    by hand, stays known. Returns the names of the failed runs and the wall seconds.
+    by hand, stays known. SIGINT or SIGTERM stops the grid (:func:`stop_on_signals`): no queued
+    run starts, the runs in flight are terminated with their every process and left not done
+    (the next invocation redoes them), and ``grid.json`` records which, and the signal.
     """
     from tqdm import tqdm
 
-    failures: list[str] = []
+    outcome = GridOutcome(failed=[], interrupted=[], not_started=0, stopped_by=None,
+                          wall_seconds=0.0)
     started = time.time()
     log_path.parent.mkdir(parents=True, exist_ok=True)
     invocation = {"id": f"{socket.gethostname()}:{os.getpid()}:{time.time():.3f}",
-                  "runs": len(runs), "ran": 0, "to_run": len(pending), "failed": failures,
-                  "wall_seconds": 0.0, "workers": workers, "backend": backend,
-                  "cpus": os.cpu_count(), "finished": None, "command": command,
-                  "started": time.strftime(TIMESTAMP_FORMAT)}
+                  "runs": len(runs), "ran": 0, "to_run": len(pending),
+                  "failed": outcome.failed, "interrupted": outcome.interrupted,
+                  "stopped_by": None, "wall_seconds": 0.0, "workers": workers,
+                  "backend": backend, "cpus": os.cpu_count(), "finished": None,
+                  "command": command, "started": time.strftime(TIMESTAMP_FORMAT)}
 
     def write_log(finished: bool = False) -> None:
         invocation["wall_seconds"] = time.time() - started
@@ -371,19 +622,28 @@ def run_grid(profile: str, runs: list[Run], pending: list[Run], *, log_path: Pat
         update_grid_log(log_path, profile, invocation)
 
     write_log()
-    with tqdm(total=len(pending), unit="run", dynamic_ncols=True) as bar:
+    with tqdm(total=len(pending), unit="run", dynamic_ncols=True) as bar, \
+            stop_on_signals() as (stop, signal_names):
         def report(result: dict) -> None:
-            if not result["ok"]:
-                failures.append(result["name"])
+            if result.get("skipped"):
+                outcome.not_started += 1
+                return
+            if result.get("interrupted"):
+                outcome.interrupted.append(result["name"])
+            elif not result["ok"]:
+                outcome.failed.append(result["name"])
             invocation["ran"] += 1
             write_log()
             bar.set_postfix_str(f"last {result['name']} {result['seconds']:.0f}s "
-                                f"failed {len(failures)}")
+                                f"failed {len(outcome.failed)}")
             bar.update()
 
         if backend == "local":
-            run_local(pending, workers, report)
+            run_local(pending, workers, report, stop)
         else:
-            run_ray(pending, ray_address, workers, report)
+            run_ray(pending, ray_address, workers, report, stop)
+        outcome.stopped_by = invocation["stopped_by"] = signal_names[0] if signal_names else None
+    outcome.not_started = len(pending) - invocation["ran"]
     write_log(finished=True)
-    return failures, invocation["wall_seconds"]
+    outcome.wall_seconds = invocation["wall_seconds"]
+    return outcome

@@ -71,6 +71,7 @@ class Report:
     profile: str
     records: list[RunRecord]
     failed: list[str]
+    unreadable: list[str]  # "<path>: <why>" per result file that does not read back
     plan: dict[CellKey, list[int]] | None
     estimates: dict[CellKey, dict[str, Estimate]]
     verdict_lines: list[str]
@@ -79,11 +80,11 @@ class Report:
 
 def build_report(profile: str, results: Path) -> Report:
     runs_dir = results / profile / "runs"
-    records, failed = load_runs(runs_dir) if runs_dir.is_dir() else ([], [])
+    records, failed, unreadable = load_runs(runs_dir) if runs_dir.is_dir() else ([], [], [])
     plan = planned_seeds(profile, results)
     estimates = cell_estimates(records)
     lines, tally = verdict_section(estimates, records, plan)
-    return Report(profile, records, failed, plan, estimates, lines, tally)
+    return Report(profile, records, failed, unreadable, plan, estimates, lines, tally)
 
 
 def brief(report: Report, figure_path: str, page_path: str) -> str:
@@ -178,7 +179,11 @@ def grid_progress(report: Report, invocations: list[dict[str, Any]]) -> list[str
     done_runs, total, per_algo = progress_summary(report.plan, report.records)
     progress = ", ".join(f"{a} {d} of {p}" for a, (d, p) in
                          sorted(per_algo.items(), key=lambda item: algo_rank(item[0])))
-    complete = report.plan is not None and done_runs == total and not report.failed
+    complete = (report.plan is not None and done_runs == total and not report.failed
+                and not report.unreadable)
+    unreadable = ([f"- Unreadable result files (their runs are left out of this page; "
+                   f"rerunning the grid redoes them): {'; '.join(report.unreadable)}."]
+                  if report.unreadable else [])
     return [
         (f"- Runs done: {done_runs} of {total} planned ({progress})." if report.plan
          is not None else f"- Runs done: {done_runs} (profile `{report.profile}` is not one "
@@ -188,6 +193,7 @@ def grid_progress(report: Report, invocations: list[dict[str, Any]]) -> list[str
          "invocation(s)." if invocations else "- Grid wall time: not logged."),
         (f"- Failed (see their `error.txt`; rerunning the grid retries them): "
          f"{', '.join(report.failed)}." if report.failed else "- Failed runs: none."),
+        *unreadable,
         ("- The grid is complete. To rerun a run, delete its folder under "
          f"`results/{report.profile}/runs/`, then:" if complete else
          "- To continue (the seeds still missing per cell are listed at the end of this page):"),
@@ -206,7 +212,11 @@ def write_page(report: Report, output: Path, grid_log: Path | None = None) -> Pa
     relative = Path("figures")
     done = done_seeds(report.records)
     profile = report.profile
-    invocations = formats.load_grid_log(grid_log)
+    try:
+        invocations = formats.load_grid_log(grid_log)
+    except formats.UnreadableFileError as error:  # the page goes on without the wall time
+        report.unreadable.append(str(error))
+        invocations = []
     figure_path = (relative / FIGURES[MAIN_FIGURE]).as_posix()
     page = [
         f"# Results: the `{profile}` profile",

@@ -139,26 +139,32 @@ def load_training(record: RunRecord, summary: dict) -> None:
     record.max_episode_steps = None if steps is None else int(steps)
 
 
-def load_runs(runs_dir: Path) -> tuple[list[RunRecord], list[str]]:
-    """The finished runs under ``runs_dir`` (a ``done`` marker) and the names of the failed
-    ones (an ``error.txt`` and no ``done``); runs still going are neither."""
-    records, failed = [], []
+def load_runs(runs_dir: Path) -> tuple[list[RunRecord], list[str], list[str]]:
+    """The finished runs under ``runs_dir`` (a ``done`` marker), the names of the failed
+    ones (an ``error.txt`` and no ``done``), and the files that do not read back, each as
+    ``"<path>: <why>"`` (their runs are left out; the grid redoes them). Runs still going are
+    none of these."""
+    records, failed, unreadable = [], [], []
     for folder in sorted(p for p in runs_dir.iterdir() if p.is_dir()):
         if not formats.is_done(folder):
             if formats.has_error(folder):
                 failed.append(folder.name)
             continue
-        run = formats.load_run_record(folder)
-        terrain, reward = split_env(run["env_id"])
-        record = RunRecord(name=run["name"], group=run["group"], algo=run["algo"],
-                           terrain=terrain, reward=reward, method=run["method"],
-                           seed=int(run["seed"]))
-        if formats.has_summary(folder):
-            load_training(record, formats.load_summary(folder))
-        if formats.has_evaluation(folder):
-            record.evaluation = formats.load_evaluation(folder)
+        try:
+            run = formats.load_run_record(folder)
+            terrain, reward = split_env(run["env_id"])
+            record = RunRecord(name=run["name"], group=run["group"], algo=run["algo"],
+                               terrain=terrain, reward=reward, method=run["method"],
+                               seed=int(run["seed"]))
+            if formats.has_summary(folder):
+                load_training(record, formats.load_summary(folder))
+            if formats.has_evaluation(folder):
+                record.evaluation = formats.load_evaluation(folder)
+        except (formats.UnreadableFileError, FileNotFoundError) as error:
+            unreadable.append(str(error))
+            continue
         records.append(record)
-    return records, failed
+    return records, failed, unreadable
 
 EVAL_METRICS = [  # (key in eval.json's metrics, header, scale, decimals)
     ("success_rate", "SR %", 100.0, 0),

@@ -33,6 +33,7 @@ samples holds its final value from there on, where the curve is dashed.
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from cce_experiments import ROOT
@@ -80,6 +81,8 @@ def main(argv: list[str] | None = None) -> int:
     page = write_page(report, args.output, grid_log=args.results / args.profile / "grid.json")
     if args.readme is not None:
         replace_readme_brief(args.readme, readme_brief(report, args.output))
+    for problem in report.unreadable:
+        print(f"warning: left out, unreadable: {problem}", file=sys.stderr)
     done, total, _ = progress_summary(report.plan, report.records)
     print(f"wrote {page}, results.json and figures/ from {done} of {total or '?'} planned runs "
           f"({len(report.records)} finished)")

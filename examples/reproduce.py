@@ -21,8 +21,16 @@ part-way is started again from an empty folder; a crashed run is reported at the
 
 Backends: ``local`` (default) runs one process per core with concurrent.futures; ``ray``
 sends each run to a Ray cluster as a one-CPU task (``ray.init()`` starts a local cluster
-unless ``--ray-address`` names one; every node needs this repository and its ``.venv`` at
-the same path, e.g. on a shared file system).
+unless ``--ray-address`` names one). The code travels to the workers in Ray's
+``working_dir``; each run executes in a scratch folder on its worker, which sends the run's
+files back, and the driver writes them under ``results/``. Every node needs the project's
+dependencies installed (``pip install -e ".[all]"``).
+
+Ctrl-C or ``kill`` (SIGINT, SIGTERM) stops the grid: no queued run starts, the runs in flight
+are terminated with every process they started and left not done, and ``grid.json`` records
+them; the next invocation redoes them. Every result file is written atomically (a temporary
+file, then a rename) and ``done`` last; a ``done`` run whose files do not read back is
+redone.
 """
 
 from __future__ import annotations
@@ -75,7 +83,10 @@ def main(argv: list[str] | None = None) -> int:
         for run in runs:
             print(run.name)
         return 0
-    pending = pending_runs(runs)
+    def redo(run, problems: list[str]) -> None:
+        print(f"redoing {run.name}: it is marked done but {'; '.join(problems)}")
+
+    pending = pending_runs(runs, on_damaged=redo)
     if args.dry_run:
         print_projection(args.profile, pending, args.workers)
         return 0
@@ -83,16 +94,23 @@ def main(argv: list[str] | None = None) -> int:
           f"done, {len(pending)} to run on {args.workers} workers ({args.backend})")
     command = " ".join(["python", "examples/reproduce.py",
                         *(sys.argv[1:] if argv is None else argv)])
-    failures, wall = run_grid(args.profile, runs, pending,
-                              log_path=args.results_dir / args.profile / "grid.json",
-                              backend=args.backend, workers=args.workers,
-                              ray_address=args.ray_address, command=command)
-    print(f"done in {wall / 60:.1f} min: {len(pending) - len(failures)} ran, "
-          f"{len(failures)} failed")
-    for name in failures:
+    outcome = run_grid(args.profile, runs, pending,
+                       log_path=args.results_dir / args.profile / "grid.json",
+                       backend=args.backend, workers=args.workers,
+                       ray_address=args.ray_address, command=command)
+    ran = len(pending) - outcome.not_started - len(outcome.interrupted)
+    if outcome.stopped_by is not None:
+        print(f"stopped by {outcome.stopped_by} after {outcome.wall_seconds / 60:.1f} min: "
+              f"{ran - len(outcome.failed)} ran, {len(outcome.failed)} failed, "
+              f"{len(outcome.interrupted)} interrupted (left not done: the next invocation "
+              f"redoes them), {outcome.not_started} not started")
+    else:
+        print(f"done in {outcome.wall_seconds / 60:.1f} min: {ran - len(outcome.failed)} ran, "
+              f"{len(outcome.failed)} failed")
+    for name in outcome.failed:
         print(f"  FAILED {name}: see {args.results_dir / args.profile / 'runs' / name}"
               "/error.txt")
-    return 1 if failures else 0
+    return outcome.exit_code
 
 
 if __name__ == "__main__":

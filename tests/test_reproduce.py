@@ -4,6 +4,7 @@ tolerant, on the local and the Ray backend."""
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -178,8 +179,8 @@ def test_algos_and_only_select_cells_and_pending_runs_go_seed_major(tmp_path, ca
     names = capsys.readouterr().out.split()
     assert len(names) == 2 * 4 * 2 and all(name.endswith(("__s1", "__s3")) for name in names)
     runs = experiment_grid.build_runs("full", tmp_path)
-    (runs[0].folder).mkdir(parents=True)
-    (runs[0].folder / "done").touch()
+    # A finished run: the committed files of the same cell.
+    shutil.copytree(ROOT / "results" / "full" / "runs" / runs[0].name, runs[0].folder)
     pending = experiment_grid.pending_runs(runs)
     assert runs[0] not in pending and len(pending) == len(runs) - 1
     seeds = [run.seed for run in pending]
