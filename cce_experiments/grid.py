@@ -108,6 +108,36 @@ HUSKY_PAPER_FLAGS = {
     "sac": [*PAPER_NETWORK, "--batch-size", "256", "--q-lr", "3e-4", "--buffer-trajectories",
             "10", "--noise-color", "0", "--entropy-backup"],  # standard SAC (algos/sac.py)
 }
+#: The learners of the grid: a name, the script it runs, and its flags (learning rate
+#: included). The paper's three run at the paper's settings; ``reinforce-defaults`` is
+#: algos/reinforce.py with its own defaults (chosen on the learning suite, never on the
+#: grid's cells: reward-to-go, trust region, advantages in reward units, a critic fitted on
+#: a buffer, 64-64 tanh, lr 1e-3), the paper's k0, alpha, T and budget passed as for the rest.
+LEARNERS: dict[str, tuple[str, list[str]]] = {
+    algo: (algo, ["--learning-rate", flag(paper.LEARNING_RATE[algo]), *flags])
+    for algo, flags in HUSKY_PAPER_FLAGS.items()
+} | {"reinforce-defaults": ("reinforce", [])}
+# The replication's third round (issue 20) adds CCE's degenerate limit, K = T (one update per
+# episode, which CCE becomes once K_c reaches T), and CCE at smaller alphas.
+ROUND3_ALPHAS = (400, 800, 1600)
+ROUND3_METHODS = {f"fixed-{paper.HUSKY_T}": ["--trajectory", "fixed", "--fixed-length",
+                                             str(paper.HUSKY_T)]}
+ROUND3_METHODS |= {f"cce-alpha{alpha}": ["--trajectory", "cce"] for alpha in ROUND3_ALPHAS}
+
+
+def cce_alpha(method: str) -> int | None:
+    """The alpha of a CCE method (``cce``: the paper's; ``cce-alpha400``: 400), else None.
+
+    >>> cce_alpha("cce"), cce_alpha("cce-alpha800"), cce_alpha("fixed-400")
+    (3200, 800, None)
+    """
+    if method == "cce":
+        return paper.ALPHA
+    if method.startswith("cce-alpha"):
+        return int(method.removeprefix("cce-alpha"))
+    return None
+
+
 POINTMAZE_METHODS = trajectory_methods(*paper.POINTMAZE_FIXED_LENGTHS)
 # The paper does not state PointMaze's episode count; these fit the quick profile's time.
 POINTMAZE_EPISODES = {"cce/PointMazeMedium-v0": 100, "cce/PointMazeLarge-v0": 30}
@@ -142,6 +172,38 @@ class Run:
 
 
 @dataclass(frozen=True)
+class Cells:
+    """A pre-registered block of Husky runs: one learner on one env, these methods x seeds
+    (written before any of them ran; none is added after looking at results)."""
+
+    learner: str  # a key of LEARNERS
+    env_id: str
+    methods: tuple[str, ...]  # keys of HUSKY_METHODS or ROUND3_METHODS
+    seeds: tuple[int, ...]
+
+
+# Issue 20's cells, pre-registered (docs/results.md, "Pre-registered: the third round"):
+# 1. the REINFORCE that learns (script defaults) x the paper's four methods + fixed 400, both
+#    terrains, 10 seeds; 2. fixed 400 for PPO on both terrains; 3. alpha in {400, 800, 1600}
+#    for PPO on uneven and the new REINFORCE on even, 10 seeds; 4. PPO on uneven at 20 seeds
+#    in every method (seeds 10-19 added to the grid's 0-9).
+_PAPER_FOUR = tuple(trajectory_methods(*paper.HUSKY_FIXED_LENGTHS))
+_FIXED_T = f"fixed-{paper.HUSKY_T}"
+_ALPHA_METHODS = tuple(f"cce-alpha{alpha}" for alpha in ROUND3_ALPHAS)
+ROUND3_CELLS = (
+    Cells("reinforce-defaults", "cce/HuskyEvenArrival-v0", (*_PAPER_FOUR, _FIXED_T),
+          tuple(range(10))),
+    Cells("reinforce-defaults", "cce/HuskyUnevenArrival-v0", (*_PAPER_FOUR, _FIXED_T),
+          tuple(range(10))),
+    Cells("ppo", "cce/HuskyEvenArrival-v0", (_FIXED_T,), tuple(range(10))),
+    Cells("ppo", "cce/HuskyUnevenArrival-v0", (_FIXED_T,), tuple(range(20))),
+    Cells("ppo", "cce/HuskyUnevenArrival-v0", _PAPER_FOUR, tuple(range(10, 20))),
+    Cells("ppo", "cce/HuskyUnevenArrival-v0", _ALPHA_METHODS, tuple(range(10))),
+    Cells("reinforce-defaults", "cce/HuskyEvenArrival-v0", _ALPHA_METHODS, tuple(range(10))),
+)
+
+
+@dataclass(frozen=True)
 class Profile:
     algos: tuple[str, ...]
     husky_envs: tuple[str, ...]
@@ -157,6 +219,7 @@ class Profile:
     ego_graph: bool = True
     methods: tuple[str, ...] = tuple(HUSKY_METHODS)  # Husky trajectory methods to run
     learning_rate: str | None = None  # overrides the paper's per-algorithm learning rate
+    cells: tuple[Cells, ...] = ()  # further pre-registered blocks of Husky runs
 
 PROFILES: dict[str, Profile] = {
     # Two runs end to end in seconds: the grid runner's own test.
@@ -179,7 +242,7 @@ PROFILES: dict[str, Profile] = {
                     algo_seeds={"sac": 5}, control_envs=PAPER_REWARD_ENVS, control_seeds=5,
                     test_episodes=100,
                     pointmaze_envs=("cce/PointMazeMedium-v0", "cce/PointMazeLarge-v0"),
-                    pointmaze_episodes=POINTMAZE_EPISODES),
+                    pointmaze_episodes=POINTMAZE_EPISODES, cells=ROUND3_CELLS),
 }
 
 
@@ -200,26 +263,31 @@ def build_runs(profile_name: str, results: Path = RESULTS) -> list[Run]:
     cells = [(algo, env_id, (profile.algo_seeds or {}).get(algo, profile.seeds))
              for algo in profile.algos for env_id in profile.husky_envs]
     cells += [("reinforce", env_id, profile.control_seeds) for env_id in profile.control_envs]
-    for algo, env_id, seeds in cells:
-        learning_rate = profile.learning_rate or flag(paper.LEARNING_RATE[algo])
-        for method in profile.methods:
-            flags = HUSKY_METHODS[method]
-            for seed in range(seeds):
-                name = f"{algo}__{short_env(env_id)}__{method}__s{seed}"
-                folder = runs_root / name
-                train = [python, f"{ROOT_DIR}/algos/{algo}.py", "--env-id", env_id,
+    blocks = [Cells(algo, env_id, profile.methods, tuple(range(seeds)))
+              for algo, env_id, seeds in cells] + list(profile.cells)
+    for block in blocks:
+        script, learner_flags = LEARNERS[block.learner]
+        if profile.learning_rate is not None:  # e.g. the diagnostic profile's lr 1e-3
+            learner_flags = ["--learning-rate", profile.learning_rate,
+                             *learner_flags[2 if learner_flags[:1] == ["--learning-rate"]
+                                            else 0:]]
+        for method in block.methods:
+            flags = (HUSKY_METHODS | ROUND3_METHODS)[method]
+            alpha = cce_alpha(method)
+            for seed in block.seeds:
+                name = f"{block.learner}__{short_env(block.env_id)}__{method}__s{seed}"
+                train = [python, f"{ROOT_DIR}/algos/{script}.py", "--env-id", block.env_id,
                          "--seed", str(seed), "--total-episodes", str(profile.husky_episodes),
-                         "--learning-rate", learning_rate, "--save-model",
-                         "--output-dir", RUNS_DIR, "--run-name", name,
-                         "--no-progress", *HUSKY_PAPER_FLAGS[algo], *flags]
-                if method == "cce":
-                    train += ["--k0", flag(husky_env_k0(env_id)), "--alpha",
-                              flag(paper.ALPHA)]
+                         *learner_flags[:2], "--save-model", "--output-dir", RUNS_DIR,
+                         "--run-name", name, "--no-progress", *learner_flags[2:], *flags]
+                if alpha is not None:
+                    train += ["--k0", flag(husky_env_k0(block.env_id)), "--alpha",
+                              flag(alpha)]
                 evaluate = [python, f"{ROOT_DIR}/examples/evaluate.py",
                             "--run-dir", FOLDER, "--episodes",
                             str(profile.test_episodes), "--seed", str(evaluation_seed(seed))]
-                runs.append(Run(name, "husky", algo, env_id, method, seed, folder,
-                                [train, evaluate]))
+                runs.append(Run(name, "husky", block.learner, block.env_id, method, seed,
+                                runs_root / name, [train, evaluate]))
     if profile.ego_graph:
         for env_id in profile.husky_envs:
             for seed in range(profile.seeds):
@@ -537,7 +605,8 @@ def print_projection(profile: str, pending: list[Run], workers: int) -> None:
     for algo, group in sorted({(run.algo, run.group) for run in pending}):
         runs = [run for run in pending if (run.algo, run.group) == (algo, group)]
         samples = sum(run_samples(run) for run in runs)
-        rate = SAMPLES_PER_SECOND.get((algo, group))
+        script = LEARNERS[algo][0] if algo in LEARNERS else algo
+        rate = SAMPLES_PER_SECOND.get((script, group))
         hours = samples / rate / 3600 if rate else 0.0
         total_hours += hours
         name = algo if group == "husky" else f"{algo} ({group})"

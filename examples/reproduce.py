@@ -41,6 +41,7 @@ import sys
 from pathlib import Path
 
 from cce_experiments.grid import (
+    LEARNERS,
     PROFILES,
     RESULTS,
     build_runs,
@@ -64,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--only", default=None,
                         help="run only the cells whose name contains this text")
     parser.add_argument("--algos", nargs="+", default=None,
-                        choices=["reinforce", "ppo", "sac", "ego-graph"],
+                        choices=[*LEARNERS, "ego-graph"],
                         help="run only these algorithms' cells (default: all the profile's)")
     parser.add_argument("--seeds", nargs="+", type=int, default=None,
                         help="run only these seeds (default: all the profile's)")
