@@ -1,4 +1,5 @@
-# `make run` trains CCE REINFORCE on the Husky with the script's defaults (arrival reward);
+# `make run` trains CCE REINFORCE on the Husky with the script's defaults (arrival reward),
+# evaluates the policy on held-out test trials and draws its test paths;
 # `make test` lints and runs the tests.
 # Both create or refresh .venv first. torch==2.13.0 is installed before the project because
 # it is the CPU build available on this machine's disk: a bare `torch` requirement with no
@@ -16,8 +17,21 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet --disable-pip-version-check -e ".[all,dev]"
 	touch $(STAMP)
 
+# One folder per `make run` (runs/<RUN_NAME>/), named once per invocation.
+RUN_STAMP := husky-cce-$(shell date +%Y%m%d-%H%M%S)
+RUN_NAME ?= $(RUN_STAMP)
+RUN_DIR := runs/$(RUN_NAME)
+
 run: $(STAMP)
-	$(PY) algos/reinforce.py
+	$(PY) algos/reinforce.py --save-model --run-name $(RUN_NAME)
+	$(PY) examples/evaluate.py --run-dir $(RUN_DIR) --no-progress --figure $(RUN_DIR)/test_paths.png
+	@echo
+	@echo "The run: $(RUN_DIR)/ (summary.json, policy.pt, eval.json, test_paths.png, TensorBoard)"
+	@echo "Next:"
+	@echo "  $(VENV)/bin/tensorboard --logdir runs        # the learning curves"
+	@echo "  $(PY) examples/evaluate.py --run-dir $(RUN_DIR) --env-id cce/HuskyUnevenArrival-v0"
+	@echo "                                   # the same policy on held-out uneven terrain"
+	@echo "  open $(RUN_DIR)/test_paths.png   # its paths on 3 of the held-out test trials"
 
 test: $(STAMP)
 	$(VENV)/bin/ruff check .

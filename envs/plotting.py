@@ -18,8 +18,8 @@ Example:
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -27,8 +27,9 @@ from cce_envs.terrain import HeightMap
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
-__all__ = ["plot_paths"]
+__all__ = ["plot_paths", "plot_trials"]
 
 
 def plot_paths(
@@ -106,3 +107,38 @@ def plot_paths(
         ax.legend(loc="best", fontsize="small")
     image.set_label("height (m)")
     return ax
+
+
+def plot_trials(trials: Sequence[Mapping[str, Any]], title: str = "") -> Figure:
+    """One panel per evaluation trial that recorded its path (``eval.json``'s ``episodes``,
+    :func:`cce_envs.evaluation.as_json`): the path over the trial's own terrain, its goal, and
+    whether it succeeded. Returns the figure (not registered with pyplot); save it with
+    ``figure.savefig(path)``.
+
+    Example:
+        >>> trial = {"path": [[0, 0, 0], [3, 1, 0]], "goal": [10.0, 0.0], "success": False,
+        ...          "flipped": False, "terrain_seed": None, "path_length": 3.2}
+        >>> plot_trials([trial, {**trial, "path": None}]).axes[0].get_title()
+        'trial 0: no goal, 3.2 m'
+    """
+    from matplotlib.figure import Figure
+
+    from cce_envs.terrain import flat_height_map, uneven_height_map
+
+    recorded = [(index, trial) for index, trial in enumerate(trials) if trial.get("path")]
+    if not recorded:
+        raise ValueError("no trial recorded its path (evaluate with record_paths >= 1)")
+    figure = Figure(figsize=(4.2 * len(recorded), 4.4))
+    for panel, (index, trial) in enumerate(recorded, start=1):
+        seed = trial.get("terrain_seed")
+        height_map = flat_height_map() if seed is None else uneven_height_map(seed)
+        axis = figure.add_subplot(1, len(recorded), panel)
+        plot_paths(height_map, [trial["path"]], goals=[trial["goal"]], ax=axis)
+        outcome = ("goal" if trial["success"] else "flipped" if trial.get("flipped")
+                   else "no goal")
+        axis.set_title(f"trial {index}: {outcome}, {trial['path_length']:.1f} m"
+                       + (f", terrain {seed}" if seed is not None else ""), fontsize=9)
+    if title:
+        figure.suptitle(title, fontsize=10)
+    figure.tight_layout()
+    return figure

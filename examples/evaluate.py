@@ -22,6 +22,7 @@ from tqdm import tqdm
 
 from cce_envs.ego_graph import EgoGraphPlanner
 from cce_envs.evaluation import HUSKY_IDS, as_json, evaluate, markdown_table, summarize
+from cce_envs.plotting import plot_trials
 from cce_experiments.formats import load_policy, write_evaluation
 
 
@@ -44,12 +45,17 @@ def main(argv: list[str] | None = None) -> int:
                              "held-out terrain per trial)")
     parser.add_argument("--record-paths", type=int, default=3,
                         help="trials whose paths are saved, for figures")
+    parser.add_argument("--figure", type=Path, default=None,
+                        help="also draw the recorded test paths (--record-paths trials, each "
+                             "over its terrain) into this PNG")
     parser.add_argument("--output-dir", type=Path,
                         help="where eval.json/eval.md go (default: --run-dir)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
     if args.episodes < 1:
         parser.error(f"--episodes must be >= 1, got {args.episodes}")
+    if args.figure is not None and args.record_paths < 1:
+        parser.error("--figure draws the recorded paths: --record-paths must be >= 1")
 
     if args.run_dir is not None:
         try:
@@ -84,6 +90,12 @@ def main(argv: list[str] | None = None) -> int:
                      wall_time_s=time.time() - started, episodes=as_json(results))
     (output / "eval.md").write_text(f"Evaluation on {env_id}, seed {args.seed}\n\n{table}\n")
     print(table)
+    if args.figure is not None:
+        args.figure.parent.mkdir(parents=True, exist_ok=True)
+        plot_trials(as_json(results)[:args.record_paths],
+                    title=f"{label} on {env_id}: held-out test trials").savefig(args.figure,
+                                                                                dpi=100)
+        print(f"test paths: {args.figure}")
     return 0
 
 
