@@ -25,7 +25,8 @@ DEVIATIONS = """\
 - **Entropy sign and floor.** The paper's eq. 4 writes the Gaussian entropy with a leading
   minus; we use the differential entropy `0.5 log((2 pi e)^N det Sigma)`, so that K grows as
   the policy becomes confident, as the paper intends. REINFORCE and PPO measure it from 0
-  (eq. 5 exactly, `--entropy-floor 0`); K_c is clipped to >= 1.
+  (`--entropy-floor 0`); the entropy ratio H_c / H_0 is clipped to [0, 1], so K_c lies in
+  [k0, alpha] (below).
 - **Policy head.** The network outputs a per-state mean and log-std (the paper's "mean and
   covariance", l.175), the log-std bounded to [-5, 2] and starting at 0.4, where the clipped
   Gaussian's entropy peaks, so H_c cannot rise above H_0 (the paper's remedy, l.192).
@@ -57,9 +58,12 @@ DEVIATIONS = """\
   targets, batch 256, lr 3e-4), with "adaptively change the size of the replay buffer"
   implemented as a capacity of 10 x K_c transitions (resized when K_c changes); 5 seeds (its
   runs cost ~40x a REINFORCE run), the paper 8-10.
-- **K_c has no upper clip.** eq. 5 exactly (k_min 1, no k_max): once the entropy has fallen
-  far enough K_c passes T = 400, and an episode is then a single trajectory (the paper
-  reports K_c ending at 300 in every run, below T).
+- **K_c, clipped to [k0, alpha].** eq. 5 with the entropy ratio H_c / H_0 clipped to
+  [0, 1], so K_c lies in [k0, alpha] and has no k_max below alpha: once the entropy has fallen
+  far enough K_c passes T = 400, and an episode is then a single trajectory (the paper reports
+  K_c ending at 300 in every run, below T). The wrapper clips since the third round; before,
+  the rule was eq. 5 with k_min 1, and 4 of the grid's SAC CCE runs had K_c at k0 - 1 once
+  (an entropy a hair above H_0). K_c is chosen from the entropy after the last update.
 - **Max-entropy coefficient.** Not given in the paper; we use 0.01.
 - **Ego-graph.** Our own implementation of the classical elevation-aware planner
   (`cce_envs.ego_graph`: constant-`(v, omega)` arcs scored by elevation gradient, slope and
@@ -73,8 +77,15 @@ DEVIATIONS = """\
   of the chassis' height changes between consecutive 0.1 s control steps (m), averaged over
   all trials; a flip is a tilt beyond 75 deg.
 - **Statistics.** The paper reports one mean per method (100 trials of one policy, it seems);
-  we train 10 seeds (SAC 5, the paper's reward 5) and report the IQM over seeds with 95 %
-  bootstrap CIs, and a verdict only where the CIs separate.
+  we train 10 seeds (SAC 5, the paper's reward 5; PPO on uneven terrain 20 in the third
+  round) and report the IQM over seeds with 95 % bootstrap CIs; a verdict rests on the CI of
+  the IQM difference (pre-registered, docs/preregistration-round3.md), the grid's old rule
+  (the two CIs do not overlap) beside it.
+- **Two REINFORCEs.** "REINFORCE (paper lr 1e-4)" is the grid's: the paper's network and
+  learning rate, `--norm-adv running --max-kl 0`. "REINFORCE (script defaults)" (third round)
+  is `algos/reinforce.py` at its own defaults (chosen on the learning suite, never on these
+  cells): trust region `--max-kl 0.01`, advantages in reward units, a critic fitted on a
+  2048-sample buffer, 64-64 tanh, lr 1e-3; only k0, alpha, T and the budget are the paper's.
 - **PointMaze.** Episodes are not given in the paper; the grid runs 100 on Medium and 30 on
   Large (T 2000 / 10000), REINFORCE with lr 0.01, a 256-256 policy and reward-to-go (the
   reward is 1 at the goal only), CCE k0 100, alpha 50000 / 100000, 5 seeds. Everything else

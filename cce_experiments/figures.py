@@ -18,17 +18,24 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from cce_experiments.grid import cce_alpha
 from cce_experiments.records import (
     ALGO_ORDER,
+    FIXED_T,
     METHOD_ORDER,
     REWARD_LABEL,
+    SUCCESS_LEVEL,
+    SUCCESS_WINDOW,
     CellKey,
     RunRecord,
+    algo_label,
     cell_order,
+    censored_counts,
     label,
     rank,
 )
 from cce_experiments.stats import SMOOTH_EPISODES, Estimate, mean_with_band, smoothed
+from cce_experiments.tables import alpha_cells
 
 DPI = 100
 
@@ -36,7 +43,15 @@ DPI = 100
 METHOD_COLOR = {"cce": "tab:orange", "fixed-200": "tab:blue", "fixed-300": "tab:green",
                 "fixed-300-maxent": "tab:purple", "ego-graph": "tab:gray",
                 "fixed-100": "tab:blue", "fixed-280": "tab:green",
-                "fixed-280-maxent": "tab:purple"}
+                "fixed-280-maxent": "tab:purple", FIXED_T: "tab:red",
+                "cce-alpha400": "tab:brown", "cce-alpha800": "tab:pink",
+                "cce-alpha1600": "tab:olive"}
+
+
+def is_alpha_variant(method: str) -> bool:
+    """CCE at an alpha other than the paper's: drawn in the alpha figure only, so that the
+    other figures keep the paper's methods (and fixed T) legible."""
+    return cce_alpha(method) is not None and method != "cce"
 
 # Every figure file this script writes; one not drawn this time is deleted (no stale figure).
 FIGURES = {
@@ -47,6 +62,8 @@ FIGURES = {
     "paths_HuskyEven": "paths_HuskyEven.png",
     "paths_HuskyUneven": "paths_HuskyUneven.png",
     "pointmaze": "pointmaze.png",
+    "samples": "samples_to_80.png",
+    "alpha": "cce_alpha.png",
 }
 
 OLD_FIGURES = ("learning_curves.png", "trajectory_length.png", "policy_entropy.png",
@@ -129,7 +146,8 @@ def finish_panel(axis: plt.Axes, drawn: bool, xlabel: str | None) -> None:
 def plot_training(records: list[RunRecord], reward: str, path: Path) -> bool:
     """Success rate and return over training, against samples used: one row per
     algorithm, for each terrain a success-rate and a return panel."""
-    runs = [r for r in records if r.reward == reward and r.returns.size]
+    runs = [r for r in records if r.reward == reward and r.returns.size
+            and not is_alpha_variant(r.method)]
     algos = rank({r.algo for r in runs}, ALGO_ORDER)
     terrains = sorted({r.terrain for r in runs})
     if not runs:
@@ -146,7 +164,7 @@ def plot_training(records: list[RunRecord], reward: str, path: Path) -> bool:
             what = "success rate %" if value == "successes" else "return"
             if value == "successes":  # one 0-100 scale in every row: an all-zero row reads 0 %
                 axis.set_ylim(-3, 103)
-            axis.set_title(f"{algo}, {terrain}: {what}", fontsize=9)
+            axis.set_title(f"{algo_label(algo)}, {terrain}: {what}", fontsize=9)
             finish_panel(axis, drawn, "training samples used" if row == len(algos) - 1
                          else None)
     figure.suptitle(f"Training on the Husky, {REWARD_LABEL[reward]}: trailing mean over "
@@ -160,7 +178,8 @@ def plot_training(records: list[RunRecord], reward: str, path: Path) -> bool:
 
 def plot_schedule(records: list[RunRecord], path: Path) -> bool:
     """CCE's K_c per episode and every method's policy entropy, per algorithm and reward."""
-    runs = [r for r in records if r.group == "husky" and r.returns.size]
+    runs = [r for r in records if r.group == "husky" and r.returns.size
+            and not is_alpha_variant(r.method)]
     rows = sorted({(r.algo, r.reward) for r in runs if r.method == "cce"},
                   key=lambda c: cell_order((c[0], "", "", c[1])))
     if not rows:
@@ -182,7 +201,7 @@ def plot_schedule(records: list[RunRecord], path: Path) -> bool:
                              label="T = 400 (above: one trajectory per episode)")
                 axis.legend(fontsize=6, loc="best")
             what = "CCE's K_c" if value == "trajectory_lengths" else "policy entropy H"
-            axis.set_title(f"{algo} ({reward}), {terrain}: {what}", fontsize=8)
+            axis.set_title(f"{algo_label(algo)} ({reward}), {terrain}: {what}", fontsize=8)
             finish_panel(axis, drawn, "episode" if i == len(rows) - 1 else None)
     figure.suptitle("CCE's schedule: K_c rises as the entropy falls (mean over seeds, 95 % "
                     "bootstrap band)", fontsize=10)
@@ -195,7 +214,7 @@ def plot_schedule(records: list[RunRecord], path: Path) -> bool:
 def plot_budget_saved(estimates: dict[CellKey, dict[str, Estimate]], path: Path) -> bool:
     """Budget saved (IQM, 95 % CI) per method; hatched: the part saved by successes."""
     keys = [k for k in estimates if k[3] is not None and "budget_saved" in estimates[k]
-            and not math.isnan(estimates[k]["budget_saved"][0])]
+            and not math.isnan(estimates[k]["budget_saved"][0]) and not is_alpha_variant(k[2])]
     if not keys:
         return False
     panels = sorted({(k[0], k[3], k[1]) for k in keys},
@@ -222,7 +241,7 @@ def plot_budget_saved(estimates: dict[CellKey, dict[str, Estimate]], path: Path)
         top = np.nanmax([c["budget_saved"][2] for c in cells])
         axis.set_ylim(0, 1.35 * top if top > 0 else 1.0)  # room for the legend
         axis.set_xticks(x, [label(m) for m in methods], rotation=25, ha="right", fontsize=7)
-        axis.set_title(f"{algo} ({reward}), {terrain}", fontsize=8)
+        axis.set_title(f"{algo_label(algo)} ({reward}), {terrain}", fontsize=8)
         axis.set_ylabel("% of budget saved", fontsize=8)
         axis.grid(alpha=0.3, axis="y")
     for axis in list(axes.flat)[len(panels):]:
@@ -241,7 +260,7 @@ def plot_pointmaze(records: list[RunRecord], path: Path) -> bool:
     figure, axes = plt.subplots(1, len(mazes), squeeze=False, figsize=(4.5 * len(mazes), 3.3))
     for axis, maze in zip(axes[0], mazes, strict=True):
         draw_curves(axis, [r for r in runs if r.terrain == maze], "returns", legend=True)
-        axis.set_title(f"REINFORCE, {maze}", fontsize=9)
+        axis.set_title(f"{algo_label('reinforce', maze)}, {maze}", fontsize=9)
         axis.set_xlabel("training samples used")
         axis.set_ylabel(f"return (trailing mean, {SMOOTH_EPISODES} episodes)", fontsize=8)
     figure.tight_layout()
@@ -282,7 +301,7 @@ def plot_test_paths(records: list[RunRecord], terrain: str, path: Path) -> bool:
         for line in lines[3 * index: 3 * index + 3]:
             line.set_color(METHOD_COLOR.get(method, "black"))
     axis.legend(loc="best", fontsize="small")
-    axis.set_title(f"{terrain}: test trial 0 of seed {seed}, {algo} ({reward})"
+    axis.set_title(f"{terrain}: test trial 0 of seed {seed}, {algo_label(algo)} ({reward})"
                    + (f", terrain {terrain_seed}" if terrain_seed is not None else ""),
                    fontsize=9)
     figure.colorbar(axis.images[0], ax=axis, shrink=0.7, label="height (m)")
@@ -290,6 +309,126 @@ def plot_test_paths(records: list[RunRecord], terrain: str, path: Path) -> bool:
     figure.savefig(path, dpi=DPI)
     plt.close(figure)
     return True
+
+
+def plot_sample_intervals(estimates: dict[CellKey, dict[str, Estimate]], budget: float,
+                          path: Path, censored: dict[CellKey, dict[str, int]] | None = None,
+                          reward: str = "arrival") -> bool:
+    """rliable's interval estimates of the samples to 80 %: per learner and terrain a panel,
+    per method a row with a dot at the IQM and a bar over the 95 % CI (its label: seeds,
+    and how many of them are censored at the budget)."""
+    keys = [k for k in estimates if k[3] == reward and "samples_to_80" in estimates[k]]
+    if not keys:
+        return False
+    algos = rank({k[0] for k in keys}, ALGO_ORDER)
+    terrains = sorted({k[1] for k in keys})
+    height = max(len({k[2] for k in keys if k[0] == a}) for a in algos)
+    figure, axes = plt.subplots(len(algos), len(terrains), squeeze=False, sharex=True,
+                                figsize=(5.4 * len(terrains), 0.32 * height * len(algos)
+                                         + 0.9 * len(algos) + 0.4))
+    for i, algo in enumerate(algos):
+        for j, terrain in enumerate(terrains):
+            axis = axes[i, j]
+            methods = rank({k[2] for k in keys if k[:2] == (algo, terrain)}, METHOD_ORDER)
+            for row, method in enumerate(methods):
+                point, low, high, _ = estimates[(algo, terrain, method, reward)]["samples_to_80"]
+                color = METHOD_COLOR.get(method, "tab:gray")
+                axis.plot([low, high], [row, row], color=color, lw=4, alpha=0.5,
+                          solid_capstyle="butt")
+                axis.plot([point], [row], "o", color=color, ms=5)
+            names = []
+            for method in methods:
+                key = (algo, terrain, method, reward)
+                cut = (censored or {}).get(key, {}).get("samples_to_80", 0)
+                names.append(f"{label(method)} (n={estimates[key]['samples_to_80'][3]}"
+                             + (f", {cut} at budget)" if cut else ")"))
+            axis.set_yticks(range(len(methods)), names, fontsize=7)
+            axis.set_ylim(-0.7, max(len(methods), 1) - 0.3)
+            if math.isfinite(budget):
+                axis.axvline(budget, color="black", ls=":", lw=0.8)
+            axis.set_title(f"{algo_label(algo)}, {terrain}", fontsize=8)
+            axis.grid(alpha=0.3, axis="x")
+            axis.tick_params(axis="x", labelsize=7)
+            if not methods:
+                axis.text(0.5, 0.5, "no finished run yet", ha="center", va="center",
+                          transform=axis.transAxes, color="gray")
+            if i == len(algos) - 1:
+                axis.set_xlabel("training samples", fontsize=8)
+    figure.suptitle(f"Samples until the training success rate over {SUCCESS_WINDOW} episodes "
+                    f"first reaches {100 * SUCCESS_LEVEL:.0f} % ({REWARD_LABEL[reward]})\nIQM "
+                    "and 95 % CI; dotted: the budget, where a run that never got there counts",
+                    fontsize=9)
+    figure.tight_layout()
+    figure.savefig(path, dpi=DPI)
+    plt.close(figure)
+    return True
+
+
+def plot_alpha(records: list[RunRecord], estimates: dict[CellKey, dict[str, Estimate]],
+               path: Path) -> bool:
+    """Per learner and terrain with CCE at several alphas: K_c over training per alpha
+    (mean over seeds), and test SR against alpha with the fixed lengths as reference lines
+    (their IQM, and their CI as a band)."""
+    combos = [c for c in alpha_cells({r.key for r in records})
+              if any(r.key[:2] == c[:2] and r.reward == c[2] for r in records)]
+    if not combos:
+        return False
+    figure, axes = plt.subplots(len(combos), 2, squeeze=False,
+                                figsize=(10.0, 3.2 * len(combos) + 0.5))
+    for i, (algo, terrain, reward) in enumerate(combos):
+        mine = [r for r in records if (r.algo, r.terrain, r.reward) == (algo, terrain, reward)
+                and r.returns.size]
+        methods = sorted({r.method for r in mine if cce_alpha(r.method) is not None},
+                         key=cce_alpha)
+        axis = axes[i, 0]
+        drawn = draw_curves(axis, mine, "trajectory_lengths", by_samples=False,
+                            methods=methods, legend=False)
+        for line in axis.get_lines():  # name the curves by alpha
+            method = next((m for m in methods if line.get_label().startswith(label(m) + " ")),
+                          None)
+            if method is not None:
+                line.set_label(f"alpha {cce_alpha(method)}" + line.get_label()[len(label(method)):])
+        if drawn:
+            axis.axhline(400, color="black", ls=":", lw=0.8, label="T = 400")
+            axis.legend(fontsize=6, loc="best")
+        axis.set_title(f"{algo_label(algo)}, {terrain}: CCE's K_c per alpha", fontsize=8)
+        finish_panel(axis, drawn, "episode")
+        axis = axes[i, 1]
+        alphas = [(cce_alpha(m), estimates.get((algo, terrain, m, reward), {}).get(
+            "success_rate")) for m in methods]
+        alphas = [(a, e) for a, e in alphas if e is not None]
+        for method in ("fixed-200", "fixed-300", FIXED_T):
+            fixed = estimates.get((algo, terrain, method, reward), {}).get("success_rate")
+            if fixed is None:
+                continue
+            color = METHOD_COLOR.get(method)
+            axis.axhline(fixed[0], color=color, lw=1.0, label=f"{label(method)} (n={fixed[3]})")
+            axis.axhspan(fixed[1], fixed[2], color=color, alpha=0.12, lw=0)
+        if alphas:
+            x = np.array([a for a, _ in alphas], dtype=float)
+            point = np.array([e[0] for _, e in alphas])
+            errors = np.array([[e[0] - e[1] for _, e in alphas], [e[2] - e[0] for _, e in alphas]])
+            axis.errorbar(x, point, yerr=errors, color=METHOD_COLOR["cce"], marker="o", lw=1.5,
+                          capsize=3, label="CCE (IQM, 95 % CI)")
+            axis.set_xscale("log", base=2)
+            axis.set_xticks(x, [f"{a:.0f}" for a in x])
+        axis.set_ylim(-3, 103)
+        axis.set_xlabel("alpha", fontsize=8)
+        axis.set_ylabel("test SR %", fontsize=8)
+        axis.set_title(f"{algo_label(algo)}, {terrain}: test SR against alpha", fontsize=8)
+        axis.grid(alpha=0.3)
+        axis.tick_params(labelsize=7)
+        axis.legend(fontsize=6, loc="best")
+    figure.tight_layout()
+    figure.savefig(path, dpi=DPI)
+    plt.close(figure)
+    return True
+
+
+def husky_budget(records: list[RunRecord]) -> float:
+    """The Husky runs' budget E x T (the largest logged, NaN without one)."""
+    budgets = [r.budget for r in records if r.group == "husky" and math.isfinite(r.budget)]
+    return max(budgets) if budgets else math.nan
 
 
 def draw_figures(records: list[RunRecord], estimates: dict[CellKey, dict[str, Estimate]],
@@ -303,6 +442,10 @@ def draw_figures(records: list[RunRecord], estimates: dict[CellKey, dict[str, Es
         "budget": plot_budget_saved(estimates, figures / FIGURES["budget"]),
         "schedule": plot_schedule(records, figures / FIGURES["schedule"]),
         "pointmaze": plot_pointmaze(records, figures / FIGURES["pointmaze"]),
+        "samples": plot_sample_intervals(estimates, husky_budget(records),
+                                         figures / FIGURES["samples"],
+                                         censored_counts(records)),
+        "alpha": plot_alpha(records, estimates, figures / FIGURES["alpha"]),
     }
     for terrain in ("HuskyEven", "HuskyUneven"):
         written[f"paths_{terrain}"] = plot_test_paths(records, terrain,

@@ -28,7 +28,14 @@ from pathlib import Path
 import numpy as np
 
 from cce_experiments import formats
-from cce_experiments.grid import HUSKY_METHODS, POINTMAZE_METHODS, PROFILES, build_runs
+from cce_experiments.grid import (
+    HUSKY_METHODS,
+    POINTMAZE_METHODS,
+    PROFILES,
+    ROUND3_ALPHAS,
+    build_runs,
+)
+from cce_experiments.paper import HUSKY_T, POINTMAZE_LEARNING_RATE
 from cce_experiments.stats import (
     LAST_EPISODES,
     Estimate,
@@ -41,19 +48,29 @@ from cce_experiments.stats import (
 CellKey = tuple[str, str, str, str | None]  # algo, terrain, method, reward (None: PointMaze)
 
 
-ALGO_ORDER = ["reinforce", "ppo", "sac", "ego-graph"]
+ALGO_ORDER = ["reinforce", "reinforce-defaults", "ppo", "sac", "ego-graph"]
+# Two REINFORCEs ran: the grid's (the paper's lr 1e-4 and network) and, in the third round,
+# algos/reinforce.py at its own defaults; every table, figure and verdict line names which.
+ALGO_LABEL = {"reinforce": "REINFORCE (paper lr 1e-4)",
+              "reinforce-defaults": "REINFORCE (script defaults)", "ppo": "PPO", "sac": "SAC",
+              "ego-graph": "Ego-graph (planner)"}
 
 REWARD_LABEL = {"arrival": "arrival reward", "paper": "paper's reward", None: ""}
 
-METHOD_ORDER = ["ego-graph", "fixed-300-maxent", "fixed-200", "fixed-300",
-                "fixed-100", "fixed-280", "fixed-280-maxent", "cce"]
+METHOD_ORDER = ["ego-graph", "fixed-300-maxent", "fixed-200", "fixed-300", "fixed-400",
+                "fixed-100", "fixed-280", "fixed-280-maxent",
+                *(f"cce-alpha{alpha}" for alpha in ROUND3_ALPHAS), "cce"]
 
 METHOD_LABEL = {"ego-graph": "Ego-graph (planner)", "fixed-300-maxent": "fixed 300 + max entropy",
-                "fixed-200": "fixed 200", "fixed-300": "fixed 300", "fixed-100": "fixed 100",
+                "fixed-200": "fixed 200", "fixed-300": "fixed 300",
+                f"fixed-{HUSKY_T}": f"fixed {HUSKY_T} (K = T)", "fixed-100": "fixed 100",
                 "fixed-280": "fixed 280", "fixed-280-maxent": "fixed 280 + max entropy",
                 "cce": "CCE"}
-# The baselines each claim of the paper is tested against: the grid's methods but CCE.
+METHOD_LABEL |= {f"cce-alpha{alpha}": f"CCE alpha {alpha}" for alpha in ROUND3_ALPHAS}
+# The baselines each claim of the paper is tested against: the grid's methods but CCE; and
+# K = T, CCE's limit at the paper's alpha (the third round), where a learner has its cells.
 HUSKY_BASELINES = tuple(method for method in HUSKY_METHODS if method != "cce")
+FIXED_T = f"fixed-{HUSKY_T}"
 POINTMAZE_BASELINES = tuple(method for method in POINTMAZE_METHODS if method != "cce")
 
 
@@ -75,6 +92,14 @@ def cell_name(key: CellKey) -> str:
 
 def label(method: str) -> str:
     return METHOD_LABEL.get(method, method)
+
+
+def algo_label(algo: str, terrain: str = "") -> str:
+    """The learner's name on the page; PointMaze's REINFORCE ran at the paper's PointMaze
+    learning rate, not its Husky one."""
+    if algo == "reinforce" and terrain.startswith("PointMaze"):
+        return f"REINFORCE (paper lr {POINTMAZE_LEARNING_RATE:g})"
+    return ALGO_LABEL.get(algo, algo)
 
 
 def rank(items: Iterable[str], order: list[str]) -> list[str]:
@@ -114,6 +139,7 @@ class RunRecord:
     budget_saved_success: float = math.nan
     budget_saved_failure: float = math.nan
     max_episode_steps: int | None = None  # T, from the run's arguments
+    budget: float = math.nan  # E x T, the training samples the run may use
     evaluation: dict | None = None
 
     @property
@@ -137,6 +163,10 @@ def load_training(record: RunRecord, summary: dict) -> None:
     record.budget_saved_failure = float(summary.get("budget_saved_failure", math.nan))
     steps = summary.get("args", {}).get("max_episode_steps")
     record.max_episode_steps = None if steps is None else int(steps)
+    budget = summary.get("budget")
+    if budget is None and steps is not None:
+        budget = len(record.returns) * int(steps)
+    record.budget = math.nan if budget is None else float(budget)
 
 
 def load_runs(runs_dir: Path) -> tuple[list[RunRecord], list[str], list[str]]:
@@ -166,6 +196,48 @@ def load_runs(runs_dir: Path) -> tuple[list[RunRecord], list[str], list[str]]:
         records.append(record)
     return records, failed, unreadable
 
+# -- sample efficiency (the third round) ----------------------------------------------------
+SUCCESS_WINDOW = 10  # episodes of the trailing training success rate
+SUCCESS_LEVEL = 0.8  # "learned": the trailing success rate first reaches 80 %
+
+
+def first_success_episode(successes: np.ndarray) -> int | None:
+    """0-based index of the first episode that reached the goal, or None."""
+    hits = np.flatnonzero(np.nan_to_num(successes) == 1)
+    return int(hits[0]) if hits.size else None
+
+
+def first_window_episode(successes: np.ndarray, window: int = SUCCESS_WINDOW,
+                         level: float = SUCCESS_LEVEL) -> int | None:
+    """0-based index of the first episode at which the success rate over the trailing
+    ``window`` episodes (a full window: the first ``window - 1`` episodes cannot count)
+    reaches ``level``, or None. An episode without a success flag counts as a failure."""
+    flags = np.nan_to_num(np.asarray(successes, dtype=float))
+    if flags.size < window:
+        return None
+    rates = np.convolve(flags, np.ones(window), mode="valid") / window
+    # The window's mean of 0/1 flags is a multiple of 1/window: compare with a tolerance so
+    # that 8 of 10 reaches 0.8 whatever the rounding of the sum.
+    hits = np.flatnonzero(rates >= level - 1e-9)
+    return int(hits[0]) + window - 1 if hits.size else None
+
+
+def samples_to(record: RunRecord, episode: int | None) -> tuple[float, bool]:
+    """Training samples used up to and including ``episode`` and False; the budget and True
+    (censored: the least the run could have needed) when it never got there."""
+    if episode is None:
+        return record.budget, True
+    return float(record.samples_used[episode]), False
+
+
+def samples_first_success(record: RunRecord) -> tuple[float, bool]:
+    return samples_to(record, first_success_episode(record.successes))
+
+
+def samples_to_level(record: RunRecord) -> tuple[float, bool]:
+    return samples_to(record, first_window_episode(record.successes))
+
+
 EVAL_METRICS = [  # (key in eval.json's metrics, header, scale, decimals)
     ("success_rate", "SR %", 100.0, 0),
     ("path_length", "PL m", 1.0, 2),
@@ -190,7 +262,14 @@ TRAIN_METRICS: list[tuple[str, str, Callable[[RunRecord], float], int]] = [
     ("entropy_last", "H last", lambda r: last_valid(r.entropies), 3),
     ("entropy_drop", "H first - last",
      lambda r: first_valid(r.entropies) - last_valid(r.entropies), 3),
+    ("samples_first_success", "samples to the first success",
+     lambda r: samples_first_success(r)[0], 0),
+    ("samples_to_80", f"samples to {100 * SUCCESS_LEVEL:.0f} %",
+     lambda r: samples_to_level(r)[0], 0),
 ]
+# Metrics whose value can be censored at the budget: the function that says so per run.
+CENSORED = {"samples_first_success": lambda r: samples_first_success(r)[1],
+            "samples_to_80": lambda r: samples_to_level(r)[1]}
 
 
 def runs_per_cell(records: Iterable[RunRecord]) -> dict[CellKey, list[RunRecord]]:
@@ -201,23 +280,37 @@ def runs_per_cell(records: Iterable[RunRecord]) -> dict[CellKey, list[RunRecord]
     return cells
 
 
-def cell_estimates(records: list[RunRecord]) -> dict[CellKey, dict[str, Estimate]]:
-    """Per cell, every metric as ``(IQM, low, high, seeds)``: the test metrics of
-    ``eval.json`` (SR and flip rate in %) and the training metrics of ``summary.json``."""
-    estimates = {}
+def cell_values(records: list[RunRecord]) -> dict[CellKey, dict[str, list[float]]]:
+    """Per cell, every metric's value per run, in the runs' order: the test metrics of
+    ``eval.json`` (SR and flip rate in %) and the training metrics of ``summary.json``; a
+    value that does not exist (PL without a successful trial) is NaN."""
+    values: dict[CellKey, dict[str, list[float]]] = {}
     for key, runs in runs_per_cell(records).items():
-        row: dict[str, Estimate] = {}
+        row: dict[str, list[float]] = {}
         evaluated = [r.evaluation["metrics"] for r in runs if r.evaluation]
         if evaluated:
             for metric, _, scale, _ in EVAL_METRICS:
-                row[metric] = iqm_with_ci(math.nan if m.get(metric) is None
-                                          else scale * m[metric] for m in evaluated)
+                row[metric] = [math.nan if m.get(metric) is None else scale * m[metric]
+                               for m in evaluated]
         trained = [r for r in runs if r.returns.size]
         if trained:
             for metric, _, function, _ in TRAIN_METRICS:
-                row[metric] = iqm_with_ci(function(r) for r in trained)
-        estimates[key] = row
-    return estimates
+                row[metric] = [function(r) for r in trained]
+        values[key] = row
+    return values
+
+
+def censored_counts(records: list[RunRecord]) -> dict[CellKey, dict[str, int]]:
+    """Per cell, how many runs each censored metric counts at the budget."""
+    return {key: {metric: sum(bool(censored(r)) for r in runs if r.returns.size)
+                  for metric, censored in CENSORED.items()}
+            for key, runs in runs_per_cell(records).items()}
+
+
+def cell_estimates(records: list[RunRecord]) -> dict[CellKey, dict[str, Estimate]]:
+    """Per cell, every metric of :func:`cell_values` as ``(IQM, low, high, seeds)``."""
+    return {key: {metric: iqm_with_ci(values) for metric, values in row.items()}
+            for key, row in cell_values(records).items()}
 
 
 def done_seeds(records: list[RunRecord]) -> dict[CellKey, list[int]]:

@@ -17,18 +17,22 @@ from pathlib import Path
 
 import numpy as np
 
+from cce_experiments.grid import ROUND3_CELLS, cce_alpha, short_env
 from cce_experiments.paper import PAPER_TABLE
 from cce_experiments.records import (
     EVAL_METRICS,
+    FIXED_T,
     TRAIN_METRICS,
     CellKey,
     RunRecord,
+    algo_label,
     cell_order,
     done_seeds,
     label,
     runs_per_cell,
+    split_env,
 )
-from cce_experiments.stats import Estimate, fmt
+from cce_experiments.stats import Estimate, compare, fmt, fmt_signed
 
 
 def table_head(*columns: str) -> list[str]:
@@ -62,8 +66,9 @@ def progress_table(profile: str, plan: dict[CellKey, list[int]] | None,
         want = sorted(set((plan or {}).get(key, [])))
         missing = sorted(set(want) - set(have))
         planned = str(len(want)) if plan is not None else "?"
-        lines.append(f"| {algo} | {terrain} | {reward or '-'} | {label(method)} | "
-                     f"{len(have)} / {planned} | {seed_ranges(missing) or '-'} |")
+        lines.append(f"| {algo_label(algo, terrain)} | {terrain} | {reward or '-'} | "
+                     f"{label(method)} | {len(have)} / {planned} | "
+                     f"{seed_ranges(missing) or '-'} |")
     return lines
 
 
@@ -99,7 +104,7 @@ def navigation_table(estimates: dict[CellKey, dict[str, Estimate]],
         paper = PAPER_TABLE.get((terrain, method))
         paper_text = " / ".join("-" if v is None else str(v) for v in paper) if paper else ""
         metrics = " | ".join(fmt(row[m], d) for m, _, _, d in EVAL_METRICS)
-        lines.append(f"| {reward} | {terrain} | {algo} | {label(method)} | "
+        lines.append(f"| {reward} | {terrain} | {algo_label(algo)} | {label(method)} | "
                      f"{len(done.get(key, []))} | {metrics} | {paper_text} |")
     return lines
 
@@ -119,8 +124,8 @@ def training_table(estimates: dict[CellKey, dict[str, Estimate]],
     for key in sorted(keys, key=cell_order):
         algo, terrain, method, reward = key
         row = estimates[key]
-        lines.append(f"| {terrain} | {reward or '-'} | {algo} | {label(method)} | "
-                     f"{len(done.get(key, []))} | "
+        lines.append(f"| {terrain} | {reward or '-'} | {algo_label(algo, terrain)} | "
+                     f"{label(method)} | {len(done.get(key, []))} | "
                      + " | ".join(fmt(row[m], 3 if pointmaze and m == "final_return"
                                       else decimals[m]) for m in names) + " |")
     return lines
@@ -137,7 +142,7 @@ def schedule_table(estimates: dict[CellKey, dict[str, Estimate]],
     for key in sorted(keys, key=cell_order):
         algo, terrain, method, reward = key
         row = estimates[key]
-        lines.append(f"| {terrain} | {reward or '-'} | {algo} | {label(method)} | "
+        lines.append(f"| {terrain} | {reward or '-'} | {algo_label(algo)} | {label(method)} | "
                      f"{len(done.get(key, []))} | {fmt(row['k_first'], 0)} -> "
                      f"{fmt(row['k_last'], 0)} | {fmt(row['entropy_first'], 3)} -> "
                      f"{fmt(row['entropy_last'], 3)} | {fmt(row['entropy_drop'], 3)} |")
@@ -166,10 +171,11 @@ def onset_table(records: list[RunRecord]) -> list[str]:
                           and r.trajectory_lengths.size and r.max_episode_steps)
     if not cells:
         return ["*(No finished CCE run yet.)*"]
-    lines = table_head("env", "reward", "algorithm", "seeds", "K_c first >= T at episode",
-                       "first success at episode", "seeds with K_c >= T before any success")
+    lines = table_head("env", "reward", "algorithm", "alpha", "seeds",
+                       "K_c first >= T at episode", "first success at episode",
+                       "seeds with K_c >= T before any success")
     for key in sorted(cells, key=cell_order):
-        algo, terrain, _, reward = key
+        algo, terrain, method, reward = key
         runs = cells[key]
         reach = [first_episode(r.trajectory_lengths >= r.max_episode_steps) for r in runs]
         success = [first_episode(r.successes == 1) for r in runs]
@@ -177,10 +183,96 @@ def onset_table(records: list[RunRecord]) -> list[str]:
         # still came before it.
         before = sum(k is not None and (s is None or k <= s)
                      for k, s in zip(reach, success, strict=True))
-        lines.append(f"| {terrain} | {reward or '-'} | {algo} | {len(runs)} | "
+        lines.append(f"| {terrain} | {reward or '-'} | {algo_label(algo)} | "
+                     f"{cce_alpha(method)} | {len(runs)} | "
                      f"{episode_range([k for k in reach if k is not None])} | "
                      f"{episode_range([s for s in success if s is not None])} | "
                      f"{before} of {len(runs)} |")
+    return lines
+
+
+def sample_table(estimates: dict[CellKey, dict[str, Estimate]],
+                 censored: dict[CellKey, dict[str, int]], done: dict[CellKey, list[int]]
+                 ) -> list[str]:
+    """Samples to the first training success and to 80 % over 10 episodes per Husky cell
+    (IQM [95 % CI]; a run that never got there counts as the budget, and how many did so)."""
+    keys = [k for k in estimates if k[3] is not None and "samples_to_80" in estimates[k]]
+    if not keys:
+        return ["*(No finished training run yet.)*"]
+    lines = table_head("env", "reward", "algorithm", "method", "seeds",
+                       "samples to the first success", "censored", "samples to 80 %",
+                       "censored")
+    for key in sorted(keys, key=cell_order):
+        algo, terrain, method, reward = key
+        row, cut = estimates[key], censored.get(key, {})
+        lines.append(f"| {terrain} | {reward} | {algo_label(algo)} | {label(method)} | "
+                     f"{len(done.get(key, []))} | {fmt(row['samples_first_success'], 0)} | "
+                     f"{cut.get('samples_first_success', 0)} | {fmt(row['samples_to_80'], 0)} | "
+                     f"{cut.get('samples_to_80', 0)} |")
+    return lines
+
+
+def alpha_cells(keys: Iterable[CellKey]) -> list[tuple[str, str, str | None]]:
+    """(learner, terrain, reward) of the cells that ran CCE at more than one alpha."""
+    alphas: dict[tuple[str, str, str | None], set[int]] = defaultdict(set)
+    for algo, terrain, method, reward in keys:
+        if cce_alpha(method) is not None:
+            alphas[(algo, terrain, reward)].add(cce_alpha(method))
+    return sorted((c for c, a in alphas.items() if len(a) > 1),
+                  key=lambda c: cell_order((c[0], c[1], "", c[2])))
+
+
+def alpha_table(estimates: dict[CellKey, dict[str, Estimate]],
+                values: dict[CellKey, dict[str, list[float]]], done: dict[CellKey, list[int]],
+                plan: dict[CellKey, list[int]] | None, min_seeds: int) -> list[str]:
+    """CCE per alpha (descriptive, no verdict): test SR, K_c, samples to 80 %, and the SR
+    difference to fixed T with its CI and P(CCE > fixed T)."""
+    combos = alpha_cells(set(done) | set(plan or {}))
+    if not combos:
+        return ["*(No cell runs CCE at several alphas.)*"]
+    lines = table_head("learner", "env", "alpha", "seeds", "test SR %", "K_c first -> last",
+                       "samples to 80 %", f"SR - {label(FIXED_T)}", "P(CCE > fixed T)")
+    for algo, terrain, reward in combos:
+        methods = sorted({k[2] for k in set(done) | set(plan or {})
+                          if (k[0], k[1], k[3]) == (algo, terrain, reward)
+                          and cce_alpha(k[2]) is not None}, key=cce_alpha)
+        fixed = values.get((algo, terrain, FIXED_T, reward), {}).get("success_rate", [])
+        for method in methods:
+            key = (algo, terrain, method, reward)
+            have = len(set(done.get(key, [])))
+            want = len(set((plan or {}).get(key, []))) if plan else "?"
+            row = estimates.get(key, {})
+            if have < min_seeds:
+                lines.append(f"| {algo_label(algo)} | {terrain} | {cce_alpha(method)} | "
+                             f"{have} / {want} | no data yet | | | | |")
+                continue
+            mine = values.get(key, {}).get("success_rate", [])
+            comparison = (compare(mine, fixed) if len(fixed) >= min_seeds and mine else None)
+            lines.append(
+                f"| {algo_label(algo)} | {terrain} | {cce_alpha(method)} | {have} / {want} | "
+                f"{fmt(row.get('success_rate'), 0)} | {fmt(row.get('k_first'), 0)} -> "
+                f"{fmt(row.get('k_last'), 0)} | {fmt(row.get('samples_to_80'), 0)} | "
+                + (f"{fmt_signed(comparison.difference, 0)} | "
+                   f"{fmt(comparison.improvement, 2)} |" if comparison
+                   else "no data yet | |"))
+    return lines
+
+
+def round3_table(plan: dict[CellKey, list[int]] | None, records: list[RunRecord]
+                 ) -> list[str]:
+    """The pre-registered cells of the third round: seeds done of planned per cell."""
+    done = done_seeds(records)
+    lines = table_head("learner", "env", "method", "seeds", "done / planned", "missing")
+    for cells in ROUND3_CELLS:
+        terrain, reward = split_env(cells.env_id)
+        for method in cells.methods:
+            key = (cells.learner, terrain, method, reward)
+            have = set(done.get(key, [])) & set(cells.seeds)
+            missing = sorted(set(cells.seeds) - have)
+            lines.append(f"| {algo_label(cells.learner)} | "
+                         f"{short_env(cells.env_id)} | {label(method)} | "
+                         f"{seed_ranges(cells.seeds)} | {len(have)} / {len(cells.seeds)} | "
+                         f"{seed_ranges(missing) or '-'} |")
     return lines
 
 

@@ -1,15 +1,22 @@
 """The paper's claims, and the verdict the data gives on each.
 
-A claim of the paper is *supported* when CCE's interval and the baseline's do not overlap in
-the paper's direction, *contradicted* when they do not overlap the other way, and *not
-resolved* when they overlap. A claim of no difference is *supported* only when the intervals
-overlap and every difference they allow is within ``COMPARABLE_RETURN_MARGIN``. A cell with
-fewer than ``MIN_SEEDS`` finished seeds has *no data yet*. A new claim goes into
-:data:`CLAIMS`.
+The verdict of a comparison (CCE against one baseline, same learner and terrain) is the
+pre-registered rule of the third round (docs/preregistration-round3.md): the 95 % bootstrap
+CI of IQM(CCE) - IQM(baseline), each method's seeds resampled independently. *Supported* when
+it excludes 0 in the paper's direction, *contradicted* when it excludes 0 the other way, *not
+resolved* otherwise; beside it, rliable's probability of improvement P(CCE > baseline) with
+its CI, and the grid's old rule (the two IQM CIs do not overlap) so that the rules can be
+compared. A claim against several baselines is supported when every comparison is,
+contradicted when any is. A claim of no difference is supported when the difference's CI lies
+within ``COMPARABLE_RETURN_MARGIN`` of 0. A claim that a per-run change is positive (K1, K2)
+is supported when the change's CI is above 0. A cell with fewer than ``MIN_SEEDS`` finished
+seeds has *no data yet*. A new claim goes into :data:`CLAIMS`.
 
 Example:
     >>> verdict((0.8, 0.7, 0.9, 5), (0.3, 0.2, 0.4, 5), higher_is_better=True)
     'supported: the 95 % CIs do not overlap'
+    >>> difference_verdict((0.5, 0.2, 0.7, 5), higher_is_better=True)
+    'supported: the CI of the difference is above 0'
     >>> sign_verdict((3.0, -1.0, 5.0, 5))
     'not resolved: the 95 % CI includes 0'
 """
@@ -17,20 +24,33 @@ Example:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
+from cce_experiments.grid import cce_alpha
 from cce_experiments.paper import HUSKY_K0, HUSKY_TERRAINS
 from cce_experiments.records import (
+    FIXED_T,
     HUSKY_BASELINES,
+    METHOD_ORDER,
     POINTMAZE_BASELINES,
     REWARD_LABEL,
     CellKey,
     RunRecord,
+    algo_label,
     cell_order,
     done_seeds,
     label,
+    rank,
 )
-from cce_experiments.stats import LAST_EPISODES, NO_ESTIMATE, Estimate, fmt
+from cce_experiments.stats import (
+    LAST_EPISODES,
+    NO_ESTIMATE,
+    Comparison,
+    Estimate,
+    compare,
+    fmt,
+    fmt_signed,
+)
 
 MIN_SEEDS = 3  # finished seeds a cell needs before a verdict rests on it
 # PointMaze's training return is the fraction of episodes that reach the goal: a claim that
@@ -85,6 +105,45 @@ def sign_verdict(estimate: Estimate) -> str:
     return "not resolved: the 95 % CI includes 0"
 
 
+def difference_verdict(difference: Estimate, higher_is_better: bool) -> str:
+    """The pre-registered rule: the 95 % CI of IQM(CCE) - IQM(baseline) excludes 0 in the
+    claimed direction (``supported``), the other way (``contradicted``), or includes it."""
+    if math.isnan(difference[0]):
+        return "not resolved: no value for one side"
+    above, below = difference[1] > 0, difference[2] < 0
+    if above or below:
+        side = "above" if above else "below"
+        word = "supported" if above == higher_is_better else "contradicted"
+        return f"{word}: the CI of the difference is {side} 0"
+    return "not resolved: the CI of the difference includes 0"
+
+
+def comparable_difference_verdict(difference: Estimate, margin: float) -> str:
+    """For a claim of *no* difference: contradicted when the difference's CI excludes 0,
+    supported when it lies within ``margin`` of 0 (a wide CI around 0 shows nothing)."""
+    if math.isnan(difference[0]):
+        return "not resolved: no value for one side"
+    if difference[1] > 0 or difference[2] < 0:
+        return "contradicted: the CI of the difference excludes 0"
+    widest = max(-difference[1], difference[2])
+    if widest <= margin:
+        return f"supported: the CI of the difference is within {margin:g} of 0"
+    return f"not resolved: the CI of the difference allows {widest:g} > {margin:g}"
+
+
+def combine(words: list[str]) -> str:
+    """A claim against several baselines: contradicted when any comparison is, supported
+    when every one is; when what is left undecided is a baseline still to be run, no data
+    yet."""
+    if "contradicted" in words:
+        return "contradicted"
+    if words and all(w == "supported" for w in words):
+        return "supported"
+    if words and all(w in ("supported", "no data yet") for w in words):
+        return "no data yet"
+    return "not resolved"
+
+
 @dataclass(frozen=True)
 class Claim:
     """One claim of the paper, tested per algorithm (and reward) where data exists."""
@@ -100,6 +159,9 @@ class Claim:
     higher_is_better: bool = True
     baselines: tuple[str, ...] = HUSKY_BASELINES
     paper: str = ""
+    # Also against fixed T (the third round), where the learner has fixed-T cells: for every
+    # claim against the fixed-length baselines, not for one against a single named baseline.
+    with_fixed_t: bool = True
 
 CLAIMS = [
     Claim("T1-even", "Table I", "CCE has a higher test success rate than fixed 200, fixed 300 "
@@ -110,7 +172,7 @@ CLAIMS = [
           paper="SR 72 % vs 8 / 31 / 28 %"),
     Claim("T2", "Table I", "CCE has a higher test success rate than the Ego-graph planner on "
           "uneven terrain", "HuskyUneven", "success_rate", 0, baselines=("ego-graph",),
-          paper="SR 72 % vs 54 %"),
+          paper="SR 72 % vs 54 %", with_fixed_t=False),
     Claim("T3-even", "Table I", "CCE's successful test paths are shorter than the fixed-length "
           "baselines' on even terrain", "HuskyEven", "path_length", 2,
           higher_is_better=False, paper="PL 11.62 m vs 25.58 / 18.75 / 22.47 m"),
@@ -145,7 +207,7 @@ CLAIMS += [
           "from reaching goals, fixed 200's from flip-overs: CCE saves more budget by "
           f"successful episodes than fixed 200 ({short} terrain; implied by the caption)",
           terrain, "budget_saved_success", 1, baselines=("fixed-200",),
-          paper="caption, no number")
+          paper="caption, no number", with_fixed_t=False)
     for terrain, short, _ in TERRAINS]
 
 CLAIMS += [
@@ -158,32 +220,74 @@ CLAIMS += [
     Claim(f"K2-{short}", "Sec. III premise", "the policy entropy of CCE runs falls over "
           f"training, so K_c rises ({short} terrain; H at the first episode - at the last)",
           terrain, "entropy_drop", 3, kind="positive", baselines=(),
-          paper="premise of eq. 5, no number")
+          paper="premise of eq. 5, no number", with_fixed_t=False)
     for terrain, short, _ in TERRAINS]
 
 CLAIMS += [
     Claim("P1", "Fig. PointMaze (fig:pointmaze)", "CCE attains higher training performance "
           f"than fixed 100, fixed 280 and fixed 280 + max entropy on PointMaze-Medium (return "
           f"of the last {LAST_EPISODES} episodes)", "PointMazeMedium", "final_return", 3,
-          baselines=POINTMAZE_BASELINES, paper="curves, 5 trials"),
+          baselines=POINTMAZE_BASELINES, paper="curves, 5 trials", with_fixed_t=False),
     Claim("P2", "Fig. PointMaze (fig:pointmaze)", "CCE performs comparably to the baselines on "
           f"PointMaze-Large (return of the last {LAST_EPISODES} episodes)", "PointMazeLarge",
           "final_return", 3, kind="comparable", margin=COMPARABLE_RETURN_MARGIN,
           baselines=POINTMAZE_BASELINES,
-          paper="curves, 5 trials"),
+          paper="curves, 5 trials", with_fixed_t=False),
 ]
+
+CLAIMS += [
+    Claim(f"S-{short}", "Sec. IV text", "CCE learns with fewer samples than "
+          f"every fixed-length baseline ({short} terrain; training samples until the success "
+          "rate over the trailing 10 episodes first reaches 80 %, censored at the budget)",
+          terrain, "samples_to_80", 0, higher_is_better=False,
+          paper="\"similar or better reward returns with significantly fewer samples\", "
+                "no number")
+    for terrain, short, _ in TERRAINS]
+
 
 VERDICT_WORDS = ("supported", "contradicted", "not resolved", "no data yet")
 
 
-def claim_lines(claim: Claim, estimates: dict[CellKey, dict[str, Estimate]],
-                records: list[RunRecord], plan: dict[CellKey, list[int]] | None
-                ) -> list[tuple[str, str]]:
-    """One ``(verdict word, line)`` per algorithm and reward that the plan or the data has
-    for the claim's terrain."""
+@dataclass
+class Outcome:
+    """One claim for one learner (and reward): the verdict under the pre-registered rule
+    (the difference's CI) and under the grid's old one (non-overlap), its line, and one table
+    row per comparison."""
+
+    word: str
+    old_word: str
+    line: str
+    rows: list[str] = field(default_factory=list)
+
+
+def comparison_row(who: str, baseline: str, cce: Estimate, base: Estimate,
+                   comparison: Comparison | None, word: str, old_word: str,
+                   decimals: int) -> str:
+    """``| learner | baseline | CCE | baseline | CCE - baseline | P(CCE > baseline) | verdict
+    | old rule |``."""
+    difference = fmt_signed(comparison.difference if comparison else None, decimals)
+    improvement = fmt(comparison.improvement if comparison else None, 2)
+    return (f"| {who} | {label(baseline)} | {fmt(cce, decimals)} | {fmt(base, decimals)} | "
+            f"{difference} | {improvement} | {word} | {old_word} |")
+
+
+def claim_baselines(claim: Claim, algo: str, reward: str | None,
+                    keys: set[CellKey]) -> tuple[str, ...]:
+    """The claim's baselines, and fixed T where the plan or the data has that cell (a learner
+    without fixed-T cells, SAC, is not waiting for one)."""
+    extra = (FIXED_T,) if (claim.with_fixed_t and FIXED_T not in claim.baselines
+                           and (algo, claim.terrain, FIXED_T, reward) in keys) else ()
+    return (*claim.baselines, *extra)
+
+
+def claim_outcomes(claim: Claim, estimates: dict[CellKey, dict[str, Estimate]],
+                   values: dict[CellKey, dict[str, list[float]]], records: list[RunRecord],
+                   plan: dict[CellKey, list[int]] | None) -> list[Outcome]:
+    """One :class:`Outcome` per learner and reward that the plan or the data has for the
+    claim's terrain."""
     done = done_seeds(records)
-    combos = {(k[0], k[3]) for k in set(plan or {}) | set(done)
-              if k[1] == claim.terrain and k[2] == "cce"}
+    known = set(plan or {}) | set(done)
+    combos = {(k[0], k[3]) for k in known if k[1] == claim.terrain and k[2] == "cce"}
     out = []
 
     def counts(key: CellKey) -> tuple[int, str]:
@@ -191,54 +295,51 @@ def claim_lines(claim: Claim, estimates: dict[CellKey, dict[str, Estimate]],
         return have, (str(len(set(plan[key]))) if plan and key in plan else "?")
 
     def planner_key(reward: str | None) -> CellKey | None:
-        candidates = [k for k in set(done) | set(plan or {}) if k[0] == "ego-graph"
-                      and k[1] == claim.terrain]
+        candidates = [k for k in known if k[0] == "ego-graph" and k[1] == claim.terrain]
         same = [k for k in candidates if k[3] == reward]
         return (same or sorted(candidates, key=str) or [None])[0]
 
+    def single(word: str, text: str) -> Outcome:  # one verdict under both rules
+        return Outcome(word, word, f"  - {who}: **{word}**{text}")
+
     for algo, reward in sorted(combos, key=lambda c: cell_order((c[0], "", "", c[1]))):
-        who = f"{algo}" + (f", {REWARD_LABEL[reward]}" if reward else "")
+        who = algo_label(algo, claim.terrain) + (f", {REWARD_LABEL[reward]}" if reward else "")
         cce_key = (algo, claim.terrain, "cce", reward)
-        keys = {"cce": cce_key}
-        for baseline in claim.baselines:
+        keys: dict[str, CellKey | None] = {"cce": cce_key}
+        for baseline in claim_baselines(claim, algo, reward, known):
             keys[baseline] = (planner_key(reward) if baseline == "ego-graph"
                               else (algo, claim.terrain, baseline, reward))
-        missing = {m: k for m, k in keys.items() if k is None or counts(k)[0] < MIN_SEEDS}
-        seeds_text = ", ".join(f"{label(m)} {counts(k)[0]}/{counts(k)[1]}"
-                               for m, k in keys.items() if k is not None)
+        missing = {m for m, k in keys.items() if k is None or counts(k)[0] < MIN_SEEDS}
         if "cce" in missing or len(missing) == len(keys):
-            out.append(("no data yet", f"  - {who}: **no data yet** (seeds done/planned: "
-                                       f"{seeds_text}; a verdict needs {MIN_SEEDS})"))
+            seeds_text = ", ".join(f"{label(m)} {counts(k)[0]}/{counts(k)[1]}"
+                                   for m, k in keys.items() if k is not None)
+            out.append(single("no data yet", f" (seeds done/planned: {seeds_text}; a verdict "
+                                             f"needs {MIN_SEEDS})"))
             continue
         cce = estimates.get(cce_key, {}).get(claim.metric, NO_ESTIMATE)
         if cce[3] < MIN_SEEDS:
-            out.append(("not resolved", f"  - {who}: **not resolved**: {claim.metric} is "
-                        f"defined for {cce[3]} of CCE's {counts(cce_key)[0]} runs (PL needs "
-                        "a successful test trial)"))
+            out.append(single("not resolved", f": {claim.metric} is defined for {cce[3]} of "
+                              f"CCE's {counts(cce_key)[0]} runs (PL needs a successful test "
+                              "trial)"))
             continue
         if (claim.metric == "elevation_cost" and "success_rate" in estimates.get(cce_key, {})
                 and estimates[cce_key]["success_rate"][0] == 0):
-            out.append(("not resolved", f"  - {who}: **not resolved**: CCE's policies reached no "
-                        "goal, and a robot that hardly moves climbs nothing (EC "
-                        f"{fmt(cce, claim.decimals)})"))
+            out.append(single("not resolved", ": CCE's policies reached no goal, and a robot "
+                              f"that hardly moves climbs nothing (EC {fmt(cce, claim.decimals)})"))
             continue
         cce_text = f"CCE {fmt(cce, claim.decimals)}"
         if claim.kind == "positive":
             word_text = sign_verdict(cce)
-            extra = ""
-            if claim.metric == "k_rise":
-                row = estimates[cce_key]
-                extra = (f" (K_c {fmt(row.get('k_first'), 0)} -> "
-                         f"{fmt(row.get('k_last'), 0)})")
-            elif claim.metric == "entropy_drop":
-                row = estimates[cce_key]
-                extra = (f" (H {fmt(row.get('entropy_first'), 3)} -> "
-                         f"{fmt(row.get('entropy_last'), 3)})")
+            row = estimates[cce_key]
+            extra = {"k_rise": f" (K_c {fmt(row.get('k_first'), 0)} -> "
+                               f"{fmt(row.get('k_last'), 0)})",
+                     "entropy_drop": f" (H {fmt(row.get('entropy_first'), 3)} -> "
+                                     f"{fmt(row.get('entropy_last'), 3)})"
+                     }.get(claim.metric, "")
             word = word_text.split(":")[0]
-            out.append((word, f"  - {who}: **{word}**{word_text[len(word):]}; {cce_text}"
-                              f"{extra}"))
+            out.append(single(word, f"{word_text[len(word):]}; {cce_text}{extra}"))
             continue
-        parts, words = [], []
+        parts, words, old_words, rows = [], [], [], []
         for method, key in keys.items():
             if method == "cce":
                 continue
@@ -246,34 +347,153 @@ def claim_lines(claim: Claim, estimates: dict[CellKey, dict[str, Estimate]],
                 have, want = counts(key) if key else (0, "?")
                 parts.append(f"{label(method)}: no data yet ({have}/{want} seeds)")
                 words.append("no data yet")
+                old_words.append("no data yet")
                 continue
             base = estimates.get(key, {}).get(claim.metric, NO_ESTIMATE)
-            text = (comparable_verdict(cce, base, claim.margin) if claim.kind == "comparable"
-                    else verdict(cce, base, claim.higher_is_better))
-            words.append(text.split(":")[0])
-            parts.append(f"{label(method)} {fmt(base, claim.decimals)}: {words[-1]}")
-        if "contradicted" in words:
-            word = "contradicted"
-        elif all(w == "supported" for w in words):
-            word = "supported"
-        elif all(w in ("supported", "no data yet") for w in words):
-            word = "no data yet"  # what decides it is a baseline still to be run
-        else:
-            word = "not resolved"
-        out.append((word, f"  - {who}: **{word}**: {cce_text} vs " + "; ".join(parts)))
+            comparison = compare(values.get(cce_key, {}).get(claim.metric, []),
+                                 values.get(key, {}).get(claim.metric, []))
+            if claim.kind == "comparable":
+                old = comparable_verdict(cce, base, claim.margin)
+                new = (comparable_difference_verdict(comparison.difference, claim.margin)
+                       if comparison and base[3] >= MIN_SEEDS else None)
+            else:
+                old = verdict(cce, base, claim.higher_is_better)
+                new = (difference_verdict(comparison.difference, claim.higher_is_better)
+                       if comparison and base[3] >= MIN_SEEDS else None)
+            if new is None:  # e.g. PL of a baseline whose runs hardly ever reach the goal
+                new = f"not resolved: {claim.metric} is defined for {base[3]} of its runs"
+            words.append(new.split(":")[0])
+            old_words.append(old.split(":")[0])
+            difference = comparison.difference if comparison else None
+            parts.append(f"{label(method)} {fmt_signed(difference, claim.decimals)}")
+            rows.append(comparison_row(who, method, cce, base, comparison, words[-1],
+                                       old_words[-1], claim.decimals))
+        word, old_word = combine(words), combine(old_words)
+        out.append(Outcome(word, old_word,
+                           f"  - {who}: **{word}** (old rule: {old_word}); {cce_text}; "
+                           "CCE - baseline: " + ", ".join(parts), rows))
     return out
 
 
-def verdict_section(estimates: dict[CellKey, dict[str, Estimate]], records: list[RunRecord],
-                    plan: dict[CellKey, list[int]] | None) -> tuple[list[str], dict[str, int]]:
-    """The claims, one verdict line per algorithm (and reward) each; and the counts."""
-    lines, tally = [], dict.fromkeys(VERDICT_WORDS, 0)
+def claim_lines(claim: Claim, estimates: dict[CellKey, dict[str, Estimate]],
+                records: list[RunRecord], plan: dict[CellKey, list[int]] | None,
+                values: dict[CellKey, dict[str, list[float]]] | None = None
+                ) -> list[tuple[str, str]]:
+    """``(verdict word, line)`` per learner and reward (the pre-registered rule)."""
+    return [(o.word, o.line) for o in claim_outcomes(claim, estimates, values or {}, records,
+                                                     plan)]
+
+
+COMPARISON_HEAD = ["| learner | baseline | CCE | baseline | CCE - baseline | "
+                   "P(CCE > baseline) | verdict | old rule (non-overlap) |",
+                   "|---|---|---|---|---|---|---|---|"]
+
+
+def verdict_section(estimates: dict[CellKey, dict[str, Estimate]],
+                    values: dict[CellKey, dict[str, list[float]]], records: list[RunRecord],
+                    plan: dict[CellKey, list[int]] | None
+                    ) -> tuple[list[str], list[str], dict[str, int], dict[str, int]]:
+    """The claims, one verdict line per learner (and reward) each; every comparison as a
+    table per claim; and the tallies under the pre-registered rule and the old one."""
+    lines, tables = [], []
+    tally, old_tally = dict.fromkeys(VERDICT_WORDS, 0), dict.fromkeys(VERDICT_WORDS, 0)
     for claim in CLAIMS:
-        results = claim_lines(claim, estimates, records, plan)
-        if not results:
+        outcomes = claim_outcomes(claim, estimates, values, records, plan)
+        if not outcomes:
             continue
         lines.append(f"- **{claim.ident}: {claim.text}.** {claim.source}; paper: {claim.paper}.")
-        for word, line in results:
-            tally[word] += 1
-            lines.append(line)
-    return lines, tally
+        rows = []
+        for outcome in outcomes:
+            tally[outcome.word] += 1
+            old_tally[outcome.old_word] += 1
+            lines.append(outcome.line)
+            rows += outcome.rows
+        if rows:
+            tables += [f"**{claim.ident}** ({claim.metric}; "
+                       f"{'higher' if claim.higher_is_better else 'lower'} is better)", "",
+                       *COMPARISON_HEAD, *rows, ""]
+    return lines, tables, tally, old_tally
+
+
+# -- the headline: where CCE helped, hurt or made no difference ---------------------------
+def _short(terrain: str) -> str:
+    return HUSKY_TERRAINS.get(terrain, terrain)
+
+
+def _samples(value: float) -> str:
+    return f"{value:+,.0f}"
+
+
+def headline(values: dict[CellKey, dict[str, list[float]]],
+             estimates: dict[CellKey, dict[str, Estimate]],
+             censored: dict[CellKey, dict[str, int]] | None = None, reward: str = "arrival"
+             ) -> list[str]:
+    """One line per learner: per terrain and alpha, whether CCE's test SR is better or worse
+    than each fixed-length baseline's (the difference's CI excludes 0), the resolved
+    differences, and the samples-to-80 % difference to the fastest fixed baseline."""
+    fixed = (*HUSKY_BASELINES, FIXED_T)
+    enough = {k for k, row in estimates.items()
+              if row.get("success_rate", NO_ESTIMATE)[3] >= MIN_SEEDS}
+    learners = rank({k[0] for k in enough if k[3] == reward and cce_alpha(k[2])},
+                    ["reinforce", "reinforce-defaults", "ppo", "sac"])
+    out = []
+    for algo in learners:
+        parts = []
+        for terrain in sorted(HUSKY_TERRAINS):
+            bases = [m for m in fixed if (algo, terrain, m, reward) in enough]
+            methods = [m for m in rank({k[2] for k in enough if k[:2] == (algo, terrain)
+                                        and k[3] == reward and cce_alpha(k[2])},
+                                       METHOD_ORDER)]
+            methods.sort(key=lambda m: cce_alpha(m) or 0)
+            if not bases or not methods:
+                continue
+            for method in methods:
+                key = (algo, terrain, method, reward)
+                better, worse = [], []
+                for base in bases:
+                    comparison = compare(values[key]["success_rate"],
+                                         values[(algo, terrain, base, reward)]["success_rate"])
+                    word = difference_verdict(comparison.difference, True).split(":")[0]
+                    item = f"{label(base)} {fmt_signed(comparison.difference, 0)}"
+                    (better if word == "supported" else
+                     worse if word == "contradicted" else []).append(item)
+                if len(better) == len(bases):
+                    word = "helped"
+                elif better and worse:
+                    word = "mixed"
+                elif worse:
+                    word = "hurt"
+                elif better:
+                    word = f"helped against {len(better)} of {len(bases)}"
+                else:
+                    word = "no resolved difference"
+                text = f"{_short(terrain)}, alpha {cce_alpha(method)}: **{word}**"
+                resolved = [f"better than {', '.join(better)}"] if better else []
+                resolved += [f"worse than {', '.join(worse)}"] if worse else []
+                open_ = len(bases) - len(better) - len(worse)
+                if open_:
+                    resolved.append(f"not resolved vs {open_} of {len(bases)} fixed")
+                text += f" ({'; '.join(resolved)})"
+                speed = [m for m in bases if "samples_to_80" in values.get(
+                    (algo, terrain, m, reward), {})]
+
+                def never(cell: CellKey) -> bool:  # every run of the cell censored
+                    return (censored or {}).get(cell, {}).get("samples_to_80", 0) == len(
+                        values.get(cell, {}).get("samples_to_80", [None]))
+
+                if "samples_to_80" in values.get(key, {}) and speed and all(
+                        never((algo, terrain, m, reward)) for m in (method, *speed)):
+                    text += "; no run of CCE or the fixed baselines reached 80 % in training"
+                elif "samples_to_80" in values.get(key, {}) and speed:
+                    fastest = min(speed, key=lambda m: (estimates[(algo, terrain, m, reward)]
+                                                        ["samples_to_80"][0], m))
+                    comparison = compare(values[key]["samples_to_80"],
+                                         values[(algo, terrain, fastest, reward)]
+                                         ["samples_to_80"])
+                    d = comparison.difference
+                    text += (f"; samples to 80 % vs {label(fastest)} {_samples(d[0])} "
+                             f"[{_samples(d[1])}, {_samples(d[2])}]")
+                parts.append(text)
+        if parts:
+            out.append(f"- **{algo_label(algo)}**: " + "; ".join(parts) + ".")
+    return out

@@ -2,7 +2,9 @@
 
 The fixture writes a small, partial `full` grid (real summary.json / eval.json shapes) with
 a clear CCE win (REINFORCE, even), a clear loss (REINFORCE, uneven), an overlap (PPO, even),
-no SAC run at all, two seeds of the paper-reward control and one failed run.
+PPO on uneven terrain with fixed 400 and CCE at alpha 400 (CCE loses to every fixed length,
+alpha 400 beats them all), no SAC run at all, two seeds of the paper-reward control and one
+failed run.
 """
 
 from __future__ import annotations
@@ -43,7 +45,7 @@ def write_run(runs: Path, algo: str, env_id: str, method: str, seed: int,
         {"name": name, "group": group, "algo": algo, "env_id": env_id, "method": method,
          "seed": seed, "folder": str(folder), "commands": [], "seconds": 1.0}))
     if algo != "ego-graph":
-        cce = method == "cce"
+        cce = method.startswith("cce")
         lengths = (np.linspace(180, 300, EPISODES) if cce
                    else np.full(EPISODES, 300 if "300" in method else 200)).round()
         entropy = np.linspace(2.8, 2.6, EPISODES) if cce else np.full(EPISODES, 2.8)
@@ -52,7 +54,8 @@ def write_run(runs: Path, algo: str, env_id: str, method: str, seed: int,
         saved_success = float(np.sum(400 - episode_length) / (400 * EPISODES))
         (folder / "summary.json").write_text(json.dumps({
             "format": SUMMARY_FORMAT, "algo": algo, "env_id": env_id, "seed": seed,
-            "budget_saved": saved_success + 0.01, "budget_saved_success": saved_success,
+            "budget": 400 * EPISODES, "budget_saved": saved_success + 0.01,
+            "budget_saved_success": saved_success,
             "budget_saved_failure": 0.01,
             "per_episode": {
                 "return": (100 * successes + seed).astype(float).tolist(),
@@ -100,6 +103,13 @@ def write_grid(results: Path) -> int:
         for method in POINTMAZE_METHODS:
             names.append(write_run(runs, "reinforce", "cce/PointMazeMedium-v0", method, seed,
                                    None, 0.9 if method == "cce" else 0.1))
+        # Uneven: CCE 0.2 and alpha 400 0.7 against 0.6 for every fixed length, in every seed
+        # (so every CI of a difference is one point); CCE never reaches 80 % in training.
+        for method, sr, train in (("fixed-200", 0.6, 0.8), ("fixed-300", 0.6, 0.8),
+                                  ("fixed-300-maxent", 0.6, 0.8), ("fixed-400", 0.6, 0.8),
+                                  ("cce", 0.2, 0.3), ("cce-alpha400", 0.7, 0.8)):
+            names.append(write_run(runs, "ppo", "cce/HuskyUnevenArrival-v0", method, seed, sr,
+                                   train))
     for seed in range(2):  # the paper-reward control: too few seeds for a verdict
         names.append(write_run(runs, "reinforce", "cce/HuskyEven-v0", "cce", seed, 0.0, 0.0))
     failed = runs / "sac__HuskyEvenArrival__cce__s0"
@@ -144,7 +154,9 @@ def test_page_sections_commands_and_deviations(grid):
     for heading in ("## Grid progress", "## Verdict per claim of the paper",
                     "## Navigation on held-out terrain (paper Table I)", "## Training",
                     "## CCE's schedule", "## PointMaze", "## Deviations from the paper",
-                    "## Runs done per cell"):
+                    "## Runs done per cell", "## Sample efficiency",
+                    "## CCE's alpha (the third round, descriptive)",
+                    "## Pre-registered: the third round", "## Every comparison"):
         assert heading in page
     assert "python examples/reproduce.py --profile full   # finished runs are skipped" in page
     assert "python examples/reproduce.py --profile full --backend ray" in page
@@ -152,7 +164,9 @@ def test_page_sections_commands_and_deviations(grid):
     for deviation in ("arrival reward", "reward-to-go", "clipped", "No update on no signal",
                       "Standard SAC", "signed heading error"):
         assert deviation in page
-    assert "| arrival | HuskyEven | reinforce | CCE | 4 | 92 [" in page  # Table I row
+    assert "| arrival | HuskyEven | REINFORCE (paper lr 1e-4) | CCE | 4 | 92 [" in page  # Table I
+    assert "K_c lies in\n  [k0, alpha]" in page and "k0 - 1 once" in page  # the wrapper's clip
+    assert "[preregistration-round3.md](preregistration-round3.md)" in page
     assert "84 / 11.62 / -" in page  # the paper's numbers side by side
 
 
@@ -161,14 +175,20 @@ def test_missing_runs_are_listed_per_cell_against_the_plan(grid):
     page = page_of(grid)
     planned = len(build_runs("full", results))
     assert f"- Runs done: {finished} of {planned} planned" in page
-    for row in ("| reinforce | HuskyEven | arrival | CCE | 4 / 10 | s4-9 |",
-                "| ppo | HuskyEven | arrival | CCE | 3 / 10 | s3-9 |",
-                "| sac | HuskyUneven | arrival | fixed 200 | 0 / 5 | s0-4 |",
-                "| ego-graph | HuskyUneven | arrival | Ego-graph (planner) | 4 / 10 | s4-9 |",
-                "| ego-graph | HuskyEven | arrival | Ego-graph (planner) | 0 / 10 | s0-9 |",
-                "| reinforce | HuskyEven | paper | CCE | 2 / 5 | s2-4 |",
-                "| reinforce | PointMazeMedium | - | CCE | 3 / 5 | s3-4 |",
-                "| reinforce | PointMazeLarge | - | fixed 280 | 0 / 5 | s0-4 |"):
+    paper_lr = "REINFORCE (paper lr 1e-4)"
+    for row in (f"| {paper_lr} | HuskyEven | arrival | CCE | 4 / 10 | s4-9 |",
+                "| PPO | HuskyEven | arrival | CCE | 3 / 10 | s3-9 |",
+                "| PPO | HuskyUneven | arrival | CCE | 3 / 20 | s3-19 |",
+                "| SAC | HuskyUneven | arrival | fixed 200 | 0 / 5 | s0-4 |",
+                "| Ego-graph (planner) | HuskyUneven | arrival | Ego-graph (planner) | 4 / 10 | "
+                "s4-9 |",
+                "| Ego-graph (planner) | HuskyEven | arrival | Ego-graph (planner) | 0 / 10 | "
+                "s0-9 |",
+                "| REINFORCE (script defaults) | HuskyEven | arrival | CCE alpha 800 | 0 / 10 | "
+                "s0-9 |",
+                f"| {paper_lr} | HuskyEven | paper | CCE | 2 / 5 | s2-4 |",
+                "| REINFORCE (paper lr 0.01) | PointMazeMedium | - | CCE | 3 / 5 | s3-4 |",
+                "| REINFORCE (paper lr 0.01) | PointMazeLarge | - | fixed 280 | 0 / 5 | s0-4 |"):
         assert row in page
     assert "Failed (see their `error.txt`" in page and "sac__HuskyEvenArrival__cce__s0" in page
     assert "ppo__HuskyEvenArrival__cce__s3" not in page  # still running: neither done nor failed
@@ -218,48 +238,124 @@ def test_results_json_keys_and_shape(grid):
     assert "final_return" not in data["ego-graph / HuskyUneven / ego-graph / arrival"]
 
 
+PAPER_LR = "REINFORCE (paper lr 1e-4), arrival reward"
+
+
 def test_verdicts_for_a_win_a_loss_an_overlap_and_no_data(grid):
     page = page_of(grid)
-    win = verdict_line(page, "T1-even", "reinforce, arrival reward")
-    assert "**supported**" in win and "CCE 92 [90, 93] vs fixed 200 22 [20, 23]: supported" in win
-    assert "**contradicted**" in verdict_line(page, "T1-uneven", "reinforce, arrival reward")
-    assert "**contradicted**" in verdict_line(page, "T2", "reinforce, arrival reward")
-    overlap = verdict_line(page, "T1-even", "ppo, arrival reward")
-    assert "**not resolved**: CCE 55 [35, 75] vs fixed 200 50 [30, 70]: not resolved; " \
-           "fixed 300 50 [30, 70]: not resolved" in overlap
-    assert verdict_line(page, "T1-even", "sac, arrival reward").startswith(
-        "  - sac, arrival reward: **no data yet** (seeds done/planned: CCE 0/5")
-    control = verdict_line(page, "T1-even", "reinforce, paper's reward")
+    win = verdict_line(page, "T1-even", PAPER_LR)
+    assert win.startswith(f"  - {PAPER_LR}: **supported** (old rule: supported); CCE 92 [90, "
+                          "93]; CCE - baseline: fixed 200 +70 [+68, +72], fixed 300 +65")
+    assert "**contradicted** (old rule: contradicted)" in verdict_line(page, "T1-uneven",
+                                                                       PAPER_LR)
+    assert "**contradicted**" in verdict_line(page, "T2", PAPER_LR)
+    # The same spread in both methods, CCE 5 points higher: the difference's CI includes 0.
+    overlap = verdict_line(page, "T1-even", "PPO, arrival reward")
+    assert ("**not resolved** (old rule: not resolved); CCE 55 [35, 75]; CCE - baseline: "
+            "fixed 200 +5 [-22, +32]") in overlap
+    # PPO has fixed-400 cells planned: it is a baseline, still to be run on even terrain ...
+    assert "fixed 400 (K = T): no data yet (0/10 seeds)" in overlap
+    # ... and run on uneven terrain, where CCE loses to every fixed length by 40 points.
+    assert verdict_line(page, "T1-uneven", "PPO, arrival reward").endswith(
+        "fixed 300 + max entropy -40 [-40, -40], fixed 400 (K = T) -40 [-40, -40]")
+    # SAC has no fixed-400 cell planned: it does not wait for one.
+    sac = verdict_line(page, "T1-even", "SAC, arrival reward")
+    assert sac.startswith("  - SAC, arrival reward: **no data yet** (seeds done/planned: CCE "
+                          "0/5") and "fixed 400" not in sac
+    assert "**no data yet**" in verdict_line(page, "T1-even",
+                                             "REINFORCE (script defaults), arrival reward")
+    control = verdict_line(page, "T1-even", "REINFORCE (paper lr 1e-4), paper's reward")
     assert "**no data yet**" in control and "CCE 2/5" in control
-    assert "**supported**" in verdict_line(page, "T3-even", "reinforce, arrival reward")
-    assert "**supported**" in verdict_line(page, "F1-even", "reinforce, arrival reward")
-    assert "**supported**" in verdict_line(page, "F2-even", "reinforce, arrival reward")
-    assert "**supported**" in verdict_line(page, "F3-even", "reinforce, arrival reward")
-    rise = verdict_line(page, "K1-even", "reinforce, arrival reward")
+    for claim in ("T3-even", "F1-even", "F2-even", "F3-even", "K2-even"):
+        assert "**supported**" in verdict_line(page, claim, PAPER_LR)
+    rise = verdict_line(page, "K1-even", PAPER_LR)
     assert "**supported**" in rise and "(K_c 180 [180, 180] -> 300 [300, 300])" in rise
-    assert "**supported**" in verdict_line(page, "K2-even", "reinforce, arrival reward")
-    assert "**supported**" in verdict_line(page, "P1", "reinforce")
-    assert "**no data yet**" in verdict_line(page, "P2", "reinforce")
+    # PointMaze's REINFORCE ran at the paper's PointMaze learning rate.
+    assert "**supported**" in verdict_line(page, "P1", "REINFORCE (paper lr 0.01)")
+    assert "**no data yet**" in verdict_line(page, "P2", "REINFORCE (paper lr 0.01)")
+    # Sample efficiency: CCE's runs never reach 80 % (8000, the budget), fixed ones at 1600.
+    assert verdict_line(page, "S-uneven", "PPO, arrival reward").startswith(
+        "  - PPO, arrival reward: **contradicted** (old rule: contradicted); CCE 8000 [8000, "
+        "8000]; CCE - baseline: fixed 200 +6400 [+6400, +6400]")
+
+
+def test_every_comparison_has_its_row_with_both_rules(grid):
+    page = page_of(grid)
+    assert ("| PPO, arrival reward | fixed 400 (K = T) | 20 [20, 20] | 60 [60, 60] | "
+            "-40 [-40, -40] | 0.00 [0.00, 0.00] | contradicted | contradicted |") in page
+    # P(CCE > fixed 200): of the 9 pairs of {35, 55, 75} and {30, 50, 70}, 6 favour CCE.
+    assert ("| PPO, arrival reward | fixed 200 | 55 [35, 75] | 50 [30, 70] | +5 [-22, +32] | "
+            "0.67 [") in page
+
+
+def test_the_first_lines_say_where_cce_helped_or_hurt(grid):
+    lines = page_of(grid).splitlines()
+    ppo = next(line for line in lines[:12] if line.startswith("- **PPO**"))
+    assert ("uneven, alpha 400: **helped** (better than fixed 200 +10 [+10, +10], fixed 300 "
+            "+10 [+10, +10], fixed 300 + max entropy +10 [+10, +10], fixed 400 (K = T) +10 "
+            "[+10, +10]); samples to 80 % vs fixed 200 +0 [+0, +0]") in ppo
+    assert ("uneven, alpha 3200: **hurt** (worse than fixed 200 -40 [-40, -40]") in ppo
+    assert "samples to 80 % vs fixed 200 +6,400 [+6,400, +6,400]." in ppo
+    assert ("even, alpha 3200: **no resolved difference** (not resolved vs 3 of 3 fixed); no "
+            "run of CCE or the fixed baselines reached 80 % in training") in ppo
+    paper_lr = next(line for line in lines[:12]
+                    if line.startswith("- **REINFORCE (paper lr 1e-4)**"))
+    assert "even, alpha 3200: **helped**" in paper_lr and "uneven, alpha 3200: **hurt**" in paper_lr
+    assert "tally" not in ppo  # the tallies follow, under both rules
+    assert any(line.startswith("- The paper's claims, one verdict per claim and learner, by the "
+                               "difference's CI (pre-registered): ") and "by the old rule" in line
+               for line in lines[:20])
+
+
+def test_sample_efficiency_and_alpha_tables(grid):
+    page = page_of(grid)
+    # First success at episode 1 (100 samples); 80 % over 10 episodes at episode 10:
+    # 8 successes of 100 samples and 2 failures of 400. CCE (3 of 10) never: the budget 8000.
+    assert ("| HuskyUneven | arrival | PPO | fixed 200 | 3 | 100 [100, 100] | 0 | "
+            "1600 [1600, 1600] | 0 |") in page
+    assert ("| HuskyUneven | arrival | PPO | CCE | 3 | 100 [100, 100] | 0 | "
+            "8000 [8000, 8000] | 3 |") in page
+    assert ("| PPO | HuskyUneven | 400 | 3 / 10 | 70 [70, 70] | 180 [180, 180] -> 300 [300, "
+            "300] | 1600 [1600, 1600] | +10 [+10, +10] | 1.00 [1.00, 1.00] |") in page
+    assert "| PPO | HuskyUneven | 800 | 0 / 10 | no data yet | | | | |" in page
+    assert ("| PPO | HuskyUneven | 3200 | 3 / 20 | 20 [20, 20] | 180 [180, 180] -> 300 [300, "
+            "300] | 8000 [8000, 8000] | -40 [-40, -40] | 0.00 [0.00, 0.00] |") in page
+    assert ("| REINFORCE (script defaults) | HuskyEven | 400 | 0 / 10 | no data yet | | | | |"
+            in page)
+    # The third round's cells, seeds done of planned.
+    assert "| PPO | HuskyUnevenArrival | fixed 400 (K = T) | s0-19 | 3 / 20 | s3-19 |" in page
+    assert "| PPO | HuskyUnevenArrival | CCE | s10-19 | 0 / 10 | s10-19 |" in page
+
+
+def test_the_page_regenerates_byte_identically(grid, tmp_path):
+    results, docs, _ = grid
+    assert report.main(["--results", str(results), "--output", str(tmp_path)]) == 0
+    for name in ("results.md", "results.json"):
+        assert (tmp_path / name).read_bytes() == (docs / name).read_bytes()
 
 
 def test_elevation_claim_needs_a_policy_that_reaches_goals():
     methods = ["cce", "fixed-200", "fixed-300", "fixed-300-maxent"]
     records = [RunRecord(name=f"{m}{s}", group="husky", algo="reinforce",
-                                terrain="HuskyUneven", reward="arrival", method=m, seed=s)
+                         terrain="HuskyUneven", reward="arrival", method=m, seed=s)
                for m in methods for s in range(3)]
-    estimates = {("reinforce", "HuskyUneven", m, "arrival"): {
-        "success_rate": (0.0, 0.0, 0.0, 3),
-        "elevation_cost": (0.1, 0.1, 0.1, 3) if m == "cce" else (0.5, 0.4, 0.6, 3)}
+    values = {("reinforce", "HuskyUneven", m, "arrival"): {
+        "success_rate": [0.0] * 3, "elevation_cost": [0.1] * 3 if m == "cce" else [0.5] * 3}
         for m in methods}
+
+    def estimates():
+        return {key: {metric: stats.iqm_with_ci(v) for metric, v in row.items()}
+                for key, row in values.items()}
+
     claim = next(c for c in verdicts.CLAIMS if c.ident == "T4")
-    [(word, line)] = verdicts.claim_lines(claim, estimates, records, plan=None)
+    [(word, line)] = verdicts.claim_lines(claim, estimates(), records, None, values)
     assert word == "not resolved" and "reached no goal" in line
-    estimates[("reinforce", "HuskyUneven", "cce", "arrival")]["success_rate"] = (0.5, 0.4,
-                                                                                 0.6, 3)
-    [(word, line)] = verdicts.claim_lines(claim, estimates, records, plan=None)
+    values[("reinforce", "HuskyUneven", "cce", "arrival")]["success_rate"] = [50.0] * 3
+    [(word, line)] = verdicts.claim_lines(claim, estimates(), records, None, values)
     # Every fixed baseline is beaten, but Ego-graph has neither runs nor a plan: the claim
-    # waits on that comparator's data.
+    # waits on that comparator's data (and fixed 400, with neither, is no baseline).
     assert word == "no data yet" and "Ego-graph (planner): no data yet (0/? seeds)" in line
+    assert "fixed 200 -0.400 [-0.400, -0.400]" in line and "fixed 400" not in line
 
 
 def test_verdict_wording():
@@ -302,12 +398,14 @@ def test_brief_block_is_short_and_links_the_main_figure(grid, capsys):
     assert report.main(argv) == 0
     assert capsys.readouterr().out == first  # generated, and deterministic
     lines = [line for line in first.splitlines() if line.strip()]
-    assert 5 <= len(lines) <= 11
+    assert 8 <= len(lines) <= 13
     assert lines[0].startswith("**Results in brief**")
     assert lines[-1] == (f"![Training curves, arrival reward]({docs}/figures/"
                          "training_arrival.png)")
     assert f"{finished} of" in first and "sac 0/" in first
-    assert "reinforce even 92 [90, 93] vs fixed 300 + max entropy 32 [30, 33]" in first
+    assert "REINFORCE (paper lr 1e-4) even 92 [90, 93] vs fixed 300 + max entropy 32 [30, 33]" \
+        in first
+    assert lines[1].startswith("**Where CCE helped, hurt or made no difference**")
     assert first.strip() in page_of(grid).replace("](figures/", f"]({docs}/figures/") \
         .replace("(results.md)", f"({docs}/results.md)").replace("[results.md]",
                                                                  f"[{docs}/results.md]")
@@ -321,7 +419,7 @@ def test_another_profile_still_reports(tmp_path):
     data = json.loads((tmp_path / "docs" / "results.json").read_text())
     assert list(data) == ["reinforce / HuskyEven / cce / paper"]
     page = (tmp_path / "docs" / "results.md").read_text()
-    assert "| reinforce | HuskyEven | paper | CCE | 1 / 5 | s1-4 |" in page
+    assert "| REINFORCE (paper lr 1e-4) | HuskyEven | paper | CCE | 1 / 5 | s1-4 |" in page
 
 
 def test_statistics():
@@ -371,8 +469,8 @@ def test_onset_table_says_when_k_c_reaches_t_against_the_first_success():
     fixed.trajectory_lengths = np.full(4, 200.0)
     table = tables.onset_table([*runs, fixed])
     assert len(table) == 3  # header, rule, the one CCE cell (the fixed-K run is not CCE's)
-    assert table[2] == ("| HuskyEven | arrival | sac | 3 | 2.5 [2, 3] (2) | 2.5 [2, 3] (2) | "
-                        "2 of 3 |")
+    assert table[2] == ("| HuskyEven | arrival | SAC | 3200 | 3 | 2.5 [2, 3] (2) | "
+                        "2.5 [2, 3] (2) | 2 of 3 |")
     assert tables.onset_table([fixed]) == ["*(No finished CCE run yet.)*"]
 
 
