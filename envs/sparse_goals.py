@@ -1,4 +1,4 @@
-"""Small sparse-reward goal-reaching envs: the learning suite of ``benchmarks/learning_suite.py``.
+"""Small sparse-reward goal-reaching envs: the learning suite of ``examples/learning_suite.py``.
 
 They exist to check that the learners of ``algos/`` learn from a reward that is zero almost
 everywhere, on tasks that nobody tuned the learners' defaults for (the Husky and PointMaze are
@@ -6,7 +6,7 @@ the paper's tasks; these are not). Every env here terminates on success, reports
 ``info["is_success"]`` on every step, and pays reward 1 only on the step that reaches the goal.
 T is chosen so that the initial policy of ``algos/`` (a standard Gaussian, clipped to the action
 box) succeeds rarely; the rates below were measured with such actions (2e5 episodes for the
-point envs, 3500 for the maze; ``python benchmarks/learning_suite.py --random-policy N``
+point envs, 3500 for the maze; ``python examples/learning_suite.py --random-policy N``
 measures them again).
 
 ========================= ====================================== ===== ==================

@@ -87,9 +87,14 @@ def test_every_run_file_reads_back_what_was_written(tmp_path: Path):
         "env_id": "cce/HuskyEven-v0", "policy": "p", "seed": 3, "terrain_seed": None,
         "metrics": {"episodes": 1}, "wall_time_s": 0.5, "episodes": episodes}
     assert "\n" not in (tmp_path / "eval.json").read_text()  # compact: one per committed run
-    formats.write_run_record(tmp_path, {"name": "r", "folder": tmp_path, "seed": 1}, 2.0)
-    assert formats.load_run_record(tmp_path) == {"name": "r", "folder": str(tmp_path),
-                                                 "seed": 1, "seconds": 2.0}
+    run = {"name": "r", "group": "husky", "algo": "ppo", "env_id": "cce/HuskyEven-v0",
+           "method": "cce", "seed": 1, "folder": tmp_path}
+    formats.write_run_record(tmp_path, run, 2.0)
+    assert formats.load_run_record(tmp_path) == run | {"folder": str(tmp_path), "seconds": 2.0}
+    (tmp_path / "run.json").write_text('{"name": "r"}')  # a run record lacks what it names
+    with pytest.raises(formats.UnreadableFileError, match=r"run\.json: not a run record"):
+        formats.load_run_record(tmp_path)
+    formats.write_run_record(tmp_path, run, 2.0)
     assert not formats.is_done(tmp_path)
     formats.mark_done(tmp_path)
     assert formats.is_done(tmp_path)

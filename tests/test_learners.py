@@ -80,6 +80,8 @@ def actor_change(name: str, tmp_path: Path, run_name: str, **overrides: Any) -> 
 
 @pytest.mark.parametrize("name", ON_POLICY)
 def test_no_signal_leaves_the_policy_untouched(name: str, tmp_path: Path) -> None:
+    """Exactly 0.0 with the rule (no update at all). Without it, the actor moved by 0.10-0.70
+    on seeds 0-4 (AVX-512 and AVX2 kernels): asserted > 1e-4. Runs seed 1."""
     settings = {"total_episodes": 8, "learning_rate": 0.01, **CONSTANT}
     assert actor_change(name, tmp_path, "quiet", **settings) == 0.0
     # The same run without the rule moves the policy on pure noise.
@@ -135,7 +137,10 @@ def test_ppo_entropy_bonus_cannot_run_the_log_std_to_nan(tmp_path: Path) -> None
 
 # -- PPO at K = 1, value clipping, minibatches ----------------------------------------------
 def test_ppo_learns_from_one_step_trajectories(tmp_path: Path) -> None:
-    """K = 1: each update sees one transition. Its advantage must still move the policy."""
+    """K = 1: each update sees one transition. Its advantage must still move the policy.
+    Seeds 0-4, AVX-512 and AVX2 kernels: 2-11 successes in 20 episodes (the first comes from
+    the initial policy: no update before it, so no float path decides it), and the entropy
+    changed at every one of the 20 episodes. Runs seed 1."""
     summary = run("ppo", tmp_path, trajectory="fixed", fixed_length=1, total_episodes=20,
                   learning_rate=3e-3, update_epochs=2)
     assert any(summary["per_episode"]["success"]), "no signal reached the learner"
@@ -158,7 +163,11 @@ def critic_value_after(tmp_path: Path, run_name: str, **overrides: Any) -> float
 
 def test_ppo_critic_is_not_clipped_on_raw_returns(tmp_path: Path) -> None:
     """V(s_0) = 10 (1 - 0.9^20) / 0.1 ~ 87.8. The default critic gets there in 15 updates;
-    a value loss clipped at 0.2 around the old values (the old default) lags far behind."""
+    a value loss clipped at 0.2 around the old values (the old default) lags far behind.
+
+    Depends on floating point (a training outcome). Seeds 0-4, AVX-512 and AVX2 kernels (as in
+    test_learns_sparse_goal_reaching_with_defaults): V(s_0) / target 0.910-0.919 by default
+    (asserted within 0.8-1.2), 0.301-0.314 clipped (asserted < 0.5). Runs seed 1."""
     target = 10 * (1 - 0.9 ** 20) / 0.1
     assert critic_value_after(tmp_path, "default") == pytest.approx(target, rel=0.2)
     assert critic_value_after(tmp_path, "clipped", clip_vloss=True) < 0.5 * target

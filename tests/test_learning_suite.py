@@ -1,21 +1,22 @@
-"""benchmarks/learning_suite.py: the runs it builds, a tiny suite end to end (resumed, then
+"""examples/learning_suite.py: the runs it builds, a tiny suite end to end (resumed, then
 reported), CleanRL's stdout as a summary, and CleanRL skipped when its venv is missing."""
 
 from __future__ import annotations
 
 import ast
 import json
+from dataclasses import asdict
 from pathlib import Path
 
 import pytest
 
 from cce_experiments import suite
-from cce_experiments.formats import SUMMARY_FORMAT
+from cce_experiments.formats import EPISODE_KEYS, SUMMARY_FORMAT, write_run_record
 from cce_experiments.suite import SUITE, Selection
 from tests.scripts import script
 
 ROOT = Path(__file__).resolve().parent.parent
-learning_suite = script("benchmarks/learning_suite.py")
+learning_suite = script("examples/learning_suite.py")
 
 
 def selection(**changes) -> Selection:
@@ -91,7 +92,7 @@ def test_cleanrl_stdout_becomes_a_summary(tmp_path):
     (run.folder / "log.txt").write_text(
         "$ python -c ...\nglobal_step=200, episodic_return=[0.]\nSPS: 700\n"
         "global_step=230, episodic_return=[1.]\nglobal_step=250, episodic_return=[1.]\n")
-    (run.folder / "run.json").write_text(json.dumps({"seconds": 10.0}))
+    write_run_record(run.folder, asdict(run), seconds=10.0)
     summary = suite.summarize_cleanrl(run, SUITE["cce/PointGoal-v0"], 6000)
     assert summary["algo"] == "cleanrl-ppo" and summary["seed"] == 3
     assert summary["per_episode"]["length"] == [200, 30, 20]
@@ -127,7 +128,10 @@ def test_report_puts_our_ppo_and_cleanrls_side_by_side(tmp_path):
     successes = {"ppo": [True] * 60, "cleanrl-ppo": [False] * 20 + [True] * 40}
     for run in runs:
         run.folder.mkdir(parents=True)
-        summary = {"format": SUMMARY_FORMAT, "per_episode": {"success": successes[run.algo]},
+        episodes = len(successes[run.algo])
+        per_episode = {key: [None] * episodes for key in EPISODE_KEYS}
+        summary = {"format": SUMMARY_FORMAT,
+                   "per_episode": per_episode | {"success": successes[run.algo]},
                    "samples_used": 1000}
         (run.folder / "summary.json").write_text(json.dumps(summary))
     report = suite.build_report(runs, tmp_path)

@@ -5,6 +5,7 @@ they need), the wheel installed into it. Everything else is an extra."""
 from __future__ import annotations
 
 import importlib.metadata
+import shutil
 import subprocess
 import sys
 import venv
@@ -47,8 +48,15 @@ def closure(names: set[str]) -> set[str]:
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("wheel")
+    # Built from a copy, so that setuptools' build/ and egg-info stay out of the checkout.
+    source = tmp_path_factory.mktemp("source")
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy(ROOT / name, source / name)
+    for package in ("cce_wrappers", "envs", "cce_experiments", "cce_sb3"):
+        shutil.copytree(ROOT / package, source / package,
+                        ignore=shutil.ignore_patterns("__pycache__"))
     subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
-                    "--quiet", "--wheel-dir", str(out), str(ROOT)], check=True, cwd=ROOT,
+                    "--quiet", "--wheel-dir", str(out), str(source)], check=True, cwd=source,
                    timeout=300)
     (built,) = out.glob("cce_rl-*.whl")
     return built

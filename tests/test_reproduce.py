@@ -100,7 +100,7 @@ def test_profiles_hold_the_papers_grid():
                for r in diagnostic)
     full = experiment_grid.build_runs("full", Path("/tmp/unused"))
     assert {r.algo for r in full if r.group == "husky"} == {"reinforce", "ppo", "sac",
-                                                            "ego-graph"}
+                                                            "ego-graph", "reinforce-defaults"}
 
 
 def test_bad_arguments_exit_with_a_message():
@@ -121,7 +121,13 @@ def test_grid_passes_the_papers_settings_explicitly():
         if run.algo == "ego-graph":
             continue
         train = run.commands[0]
-        if run.group == "husky":
+        if run.algo == "reinforce-defaults":  # the script's own settings: none is passed
+            assert not {"--activation", "--hidden-sizes", "--learning-rate",
+                        "--entropy-floor"} & set(train)
+            assert flag_value(train, "--total-episodes") == str(paper.EPISODES)
+            if experiment_grid.cce_alpha(run.method) is not None:
+                assert flag_value(train, "--alpha") == str(experiment_grid.cce_alpha(run.method))
+        elif run.group == "husky":
             assert flag_value(train, "--activation") == "relu"
             widths = train[train.index("--hidden-sizes") + 1:][:5]
             assert widths == ["64", "128", "512", "128", "64"]
@@ -138,7 +144,7 @@ def test_dry_run_projects_the_cost_per_algorithm(tmp_path, capsys):
     assert reproduce.main(["--profile", "full", "--dry-run", "--workers", "4",
                            "--results-dir", str(tmp_path)]) == 0
     out = capsys.readouterr().out
-    assert "profile full: 300 runs to do" in out
+    assert "profile full: 530 runs to do" in out  # 300 of rounds 1-2, 230 of the third
     sac = next(line for line in out.splitlines() if line.strip().startswith("sac"))
     # 40 SAC runs (2 terrains x 4 methods x 5 seeds) x 150 episodes x 400 steps at the
     # measured rate.
@@ -152,7 +158,8 @@ def test_full_profile_is_the_replication_grid():
     """Arrival reward for every algorithm (10 seeds, SAC 5), REINFORCE under the paper's
     reward as the control (5 seeds), each with the paper's four trajectory methods."""
     runs = [run for run in experiment_grid.build_runs("full") if run.group == "husky"
-            and run.algo != "ego-graph"]
+            and run.algo != "ego-graph" and run.method in experiment_grid.HUSKY_METHODS
+            and not (run.algo == "ppo" and run.seed >= 10) and run.algo != "reinforce-defaults"]
     cells: dict[tuple[str, str], set[int]] = {}
     for run in runs:
         cells.setdefault((run.algo, run.env_id), set()).add(run.seed)
@@ -166,12 +173,41 @@ def test_full_profile_is_the_replication_grid():
     assert len(runs) == 4 * (2 * 10 * 2 + 5 * 2 + 5 * 2)
 
 
+def test_the_third_round_holds_the_pre_registered_cells():
+    """docs/preregistration-round3.md: 230 runs, each cell's methods and seeds."""
+    cells: dict[tuple[str, str, str], set[int]] = {}
+    for run in experiment_grid.build_runs("full"):
+        cells.setdefault((run.algo, experiment_grid.short_env(run.env_id), run.method),
+                         set()).add(run.seed)
+    even, uneven = "HuskyEvenArrival", "HuskyUnevenArrival"
+    paper_four = ("fixed-200", "fixed-300", "fixed-300-maxent", "cce")
+    alphas = ("cce-alpha400", "cce-alpha800", "cce-alpha1600")
+    expected = {("reinforce-defaults", env, method): set(range(10)) for env in (even, uneven)
+                for method in (*paper_four, "fixed-400")}
+    expected |= {("reinforce-defaults", even, method): set(range(10)) for method in alphas}
+    expected |= {("ppo", even, "fixed-400"): set(range(10)),
+                 ("ppo", uneven, "fixed-400"): set(range(20))}
+    expected |= {("ppo", uneven, method): set(range(10)) for method in alphas}
+    expected |= {("ppo", uneven, method): set(range(20)) for method in paper_four}
+    assert {key: cells[key] for key in expected} == expected
+    third = sum(len(seeds) for seeds in expected.values()) - 4 * 10  # PPO uneven 0-9: round 1
+    assert third == 230
+    new = {key for key in cells if key[0] == "reinforce-defaults" or key[2] in
+           ("fixed-400", *alphas)}
+    assert new <= set(expected)
+    fixed_t = next(run for run in experiment_grid.build_runs("full")
+                   if run.name == "ppo__HuskyUnevenArrival__fixed-400__s0")
+    assert flag_value(fixed_t.commands[0], "--fixed-length") == str(paper.HUSKY_T) == "400"
+
+
 def test_algos_and_only_select_cells_and_pending_runs_go_seed_major(tmp_path, capsys):
     assert reproduce.main(["--profile", "full", "--algos", "ppo", "ego-graph", "--only",
                            "Husky", "--list", "--results-dir", str(tmp_path)]) == 0
     names = capsys.readouterr().out.split()
     assert names and all(name.startswith(("ppo__Husky", "ego-graph__Husky")) for name in names)
-    assert len(names) == 80 + 20
+    # PPO: 80 runs of rounds 1-2; round 3: fixed 400 (10 + 20), uneven seeds 10-19 of the
+    # four methods (40), alphas (30). Ego-graph: 20.
+    assert len(names) == 80 + 30 + 40 + 30 + 20
     with pytest.raises(SystemExit):
         reproduce.main(["--profile", "full", "--algos", "dqn"])
     assert reproduce.main(["--profile", "full", "--algos", "sac", "--seeds", "1", "3", "--list",
@@ -185,8 +221,8 @@ def test_algos_and_only_select_cells_and_pending_runs_go_seed_major(tmp_path, ca
     assert runs[0] not in pending and len(pending) == len(runs) - 1
     seeds = [run.seed for run in pending]
     assert seeds == sorted(seeds)
-    assert {run.algo for run in pending if run.seed == 0} == {"reinforce", "ppo", "sac",
-                                                              "ego-graph"}
+    assert {run.algo for run in pending if run.seed == 0} == {
+        "reinforce", "ppo", "sac", "ego-graph", "reinforce-defaults"}
 
 
 def test_grids_started_side_by_side_both_stay_in_the_grid_log(tmp_path):

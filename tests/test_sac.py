@@ -109,8 +109,9 @@ def test_no_gradient_step_before_the_first_informative_reward(tmp_path: Path) ->
     assert not any(summary["per_episode"]["success"])
     assert summary["updates"] == summary["trajectories"] >= 5  # boundaries still count
     assert set(scalars(tmp_path, "losses/gradient_steps")) == {0.0}
-    # The policy is the initial one: its entropy stays H_0 (up to the probe states drawn),
-    # so K_c stays K_0; and its weights are the initial ones.
+    # The policy is the initial one: its entropy stays H_0 (up to the probe states drawn:
+    # at most 0.0061 off on seeds 0-4, AVX-512 and AVX2 kernels), so K_c stays K_0; and its
+    # weights are the initial ones.
     entropies = summary["per_episode"]["policy_entropy"][1:]
     assert entropies == pytest.approx([summary["initial_entropy"]] * len(entropies), abs=0.01)
     assert set(summary["per_episode"]["trajectory_length"]) == {TINY["k0"]}
@@ -123,6 +124,8 @@ def test_no_gradient_step_before_the_first_informative_reward(tmp_path: Path) ->
 
 
 def test_gradient_steps_start_with_the_signal(tmp_path: Path) -> None:
+    """Seeds 0-4, AVX-512 and AVX2 kernels: 1-3 successes in 8 episodes, the first by the
+    initial policy (no gradient step before it, so no float path decides it). Runs seed 1."""
     summary = run(tmp_path, total_episodes=8)
     successes = summary["per_episode"]["success"]
     assert any(successes)

@@ -255,3 +255,23 @@ def test_rollouts_longer_than_the_initial_buffer_grow_it() -> None:
 def test_docstring_examples_run(module: str) -> None:
     result = doctest.testmod(importlib.import_module(module))
     assert result.attempted > 0 and result.failed == 0
+
+
+def test_refuses_dict_observations() -> None:
+    env = FixedTrajectoryLength(gym.wrappers.TransformObservation(
+        pendulum(), lambda obs: {"x": obs}, gym.spaces.Dict({"x": pendulum().observation_space})
+    ), 10)
+    with pytest.raises(NotImplementedError, match="Dict observation"):
+        CCEPPO("MultiInputPolicy", env, device="cpu")
+
+
+@pytest.mark.parametrize("learner", [CCEPPO, CCESAC])
+def test_save_and_load_keep_training_at_the_flags(learner, tmp_path) -> None:
+    extra = {"learning_starts": 0, "batch_size": 8} if learner is CCESAC else {"n_epochs": 1}
+    model = learner("MlpPolicy", FixedTrajectoryLength(pendulum(SHORT_T), 10), seed=0,
+                    device="cpu", policy_kwargs=net(), **extra).learn(20)
+    model.save(tmp_path / "model")
+    loaded = learner.load(tmp_path / "model", env=FixedTrajectoryLength(pendulum(SHORT_T), 10),
+                          device="cpu")
+    loaded.learn(20, reset_num_timesteps=False)
+    assert loaded.cce_updates == 4 and loaded.last_rollout_size == 10

@@ -303,10 +303,12 @@ def test_the_length_in_force_follows_the_entropy_after_the_last_update(
     for before_first_step, after_first_step in plan:
         for entropy in before_first_step:
             update(entropy)
-        expected = paper_length(policy["entropy"], 1.0, k0, alpha)
         info = env.step(env.action_space.sample())[4]
-        assert info["trajectory_length"] == expected
         assert info["policy_entropy"] == pytest.approx(policy["entropy"])
+        # K from the entropy the wrapper measured: a probe's mean over its states can differ
+        # from policy["entropy"] in the last bit, which decides a round() at a .5 tie.
+        expected = paper_length(info["policy_entropy"], 1.0, k0, alpha)
+        assert info["trajectory_length"] == expected
         update(after_first_step)  # after the first step: the next trajectory's business
         steps = 1
         while not info["trajectory_boundary"]:

@@ -1,9 +1,9 @@
 """Learning evidence: the learners of ``algos/`` on a suite of sparse-reward goal envs.
 
-    python benchmarks/learning_suite.py --dry-run       # the runs and their projected cost
-    python benchmarks/learning_suite.py --jobs 2        # run what is missing (resumable)
-    python benchmarks/learning_suite.py --report        # docs/learning_suite.md and .json
-    python benchmarks/learning_suite.py --random-policy 2000   # each env's random success
+    python examples/learning_suite.py --dry-run       # the runs and their projected cost
+    python examples/learning_suite.py --jobs 2        # run what is missing (resumable)
+    python examples/learning_suite.py --report        # docs/learning_suite.md and .json
+    python examples/learning_suite.py --random-policy 2000   # each env's random success
 
 Every (env, algorithm, method, seed) trains ``algos/<algo>.py`` in a subprocess with the
 script's defaults except ``--env-id --total-episodes --max-episode-steps --k0 --alpha --seed
