@@ -45,16 +45,21 @@ from gymnasium.envs.registration import WrapperSpec, register, registry
 
 from cce_envs.terrain import TEST_TERRAIN_SEEDS, TRAIN_TERRAIN_SEEDS, is_test_terrain_seed
 
-__all__ = ["ENV_IDS", "TEST_TERRAIN_SEEDS", "TRAIN_TERRAIN_SEEDS", "is_test_terrain_seed"]
+__all__ = ["ENV_IDS", "HUSKY_T", "TEST_TERRAIN_SEEDS", "TRAIN_TERRAIN_SEEDS",
+           "is_test_terrain_seed"]
+
+#: The paper's T on the Husky: the registered time limit of every Husky id (the one place it
+#: is written; ``cce_envs.husky.PAPER_HORIZON`` and ``cce_experiments.paper`` read it).
+HUSKY_T = 400
 
 _ENVS = {
-    "cce/HuskyEven-v0": ("cce_envs.husky:HuskyNavigationEnv", {"terrain": "even"}, 400),
-    "cce/HuskyUneven-v0": ("cce_envs.husky:HuskyNavigationEnv", {"terrain": "uneven"}, 400),
+    "cce/HuskyEven-v0": ("cce_envs.husky:HuskyNavigationEnv", {"terrain": "even"}, HUSKY_T),
+    "cce/HuskyUneven-v0": ("cce_envs.husky:HuskyNavigationEnv", {"terrain": "uneven"}, HUSKY_T),
     "cce/HuskyEvenArrival-v0": (
-        "cce_envs.husky:HuskyNavigationEnv", {"terrain": "even", "reward": "arrival"}, 400
+        "cce_envs.husky:HuskyNavigationEnv", {"terrain": "even", "reward": "arrival"}, HUSKY_T
     ),
     "cce/HuskyUnevenArrival-v0": (
-        "cce_envs.husky:HuskyNavigationEnv", {"terrain": "uneven", "reward": "arrival"}, 400
+        "cce_envs.husky:HuskyNavigationEnv", {"terrain": "uneven", "reward": "arrival"}, HUSKY_T
     ),
     "cce/PointMazeMedium-v0": ("cce_envs.pointmaze:PointMazeEnv", {"maze": "medium"}, 2000),
     "cce/PointMazeLarge-v0": ("cce_envs.pointmaze:PointMazeEnv", {"maze": "large"}, 10_000),

@@ -31,6 +31,7 @@ import numpy as np
 import pybullet_data
 from gymnasium import spaces
 
+from cce_envs import HUSKY_T
 from cce_envs.terrain import (
     TERRAIN_SIZE,
     TRAIN_TERRAIN_SEEDS,
@@ -108,7 +109,7 @@ TERRAINS = ("even", "uneven")
 GOAL_MODES = ("random", "fixed")
 RESET_OPTIONS = ("terrain_seed", "start", "goal")
 REWARDS = ("paper", "arrival")
-PAPER_HORIZON = 400  # the paper's T, the registered time limit
+PAPER_HORIZON = HUSKY_T  # the paper's T, the registered time limit (cce_envs.HUSKY_T)
 
 _SQRT_2PI = math.sqrt(2.0 * math.pi)
 
