@@ -12,6 +12,12 @@ env receives pushed to the wrapper after every update (``report_entropy``).
   to the replay buffer every step; ``gradient_steps x n`` gradient steps run at each boundary
   after an ``n``-step trajectory.
 
+The two ``collect_rollouts`` overrides are adapted from Stable-Baselines3 2.9.2
+(``OnPolicyAlgorithm`` and ``OffPolicyAlgorithm``; MIT License, Copyright (c) 2019 Antonin
+Raffin), changed only where marked ``# CCE:``: bit-identity with plain SB3 at a fixed K
+(``tests/test_sb3.py``) needs the very operations of its loop in its order, and SB3 offers no
+hook to end a rollout at a flag. Everything else is SB3's own code, called, not copied.
+
 The env must carry a ``ConfidenceControlledExploration`` or ``FixedTrajectoryLength``
 wrapper (checked; SB3 adds ``Monitor`` and ``DummyVecEnv`` around it), with one sub-env.
 

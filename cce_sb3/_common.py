@@ -44,7 +44,7 @@ def check_boundary_env(env: VecEnv | None, learner: str) -> None:
         )
 
 
-def check_observation_space(space: spaces.Space, learner: str) -> None:
+def check_observation_space(space: spaces.Space | None, learner: str) -> None:
     if isinstance(space, spaces.Dict):
         raise NotImplementedError(
             f"{learner} does not support Dict observation spaces yet (its variable-length "

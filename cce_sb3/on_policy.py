@@ -104,6 +104,10 @@ class CCEOnPolicyMixin:
       Before the first update, while a CCE wrapper has no ``H_0`` yet, the initial policy's
       entropy over the first rollout's states is reported as ``H_0``.
 
+    Probe states are observations as the policy saw them (after ``VecNormalize``, if any,
+    with the statistics of the time). ``n_envs`` must be 1 (refused otherwise): a boundary is
+    an event of one sub-env, and SB3 trains on all sub-envs' rollouts as one batch.
+
     Attributes set for inspection: ``cce_updates`` (updates made), ``last_entropy`` (the last
     estimate reported), ``next_trajectory_length`` (the wrapper's answer to it),
     ``last_rollout_size``. The logger gets ``cce/*`` keys.
@@ -257,7 +261,10 @@ class CCEOnPolicyMixin:
         return True
 
 
-def _on_policy_kwargs(learner: str, kwargs: dict[str, Any], capacity: int) -> dict[str, Any]:
+def _on_policy_kwargs(learner: str, env: Any, kwargs: dict[str, Any], capacity: int
+                      ) -> dict[str, Any]:
+    # Before SB3 builds its buffer, which would fail on a Dict space less clearly.
+    check_observation_space(getattr(env, "observation_space", None), learner)
     if "n_steps" in kwargs:
         raise TypeError(
             f"{learner} takes no n_steps: its rollouts are the trajectories the boundary "
@@ -304,7 +311,7 @@ class CCEPPO(CCEOnPolicyMixin, PPO):
         probe_seed: int = 0,
         **kwargs: Any,
     ) -> None:
-        kwargs = _on_policy_kwargs(type(self).__name__, kwargs, kwargs.get("batch_size", 64))
+        kwargs = _on_policy_kwargs(type(self).__name__, env, kwargs, kwargs.get("batch_size", 64))
         super().__init__(policy, env, normalize_advantage=normalize_advantage, **kwargs)
         self._cce_init(probe_states, probe_seed)
 
@@ -333,6 +340,6 @@ class CCEA2C(CCEOnPolicyMixin, A2C):
         probe_seed: int = 0,
         **kwargs: Any,
     ) -> None:
-        kwargs = _on_policy_kwargs(type(self).__name__, kwargs, 256)
+        kwargs = _on_policy_kwargs(type(self).__name__, env, kwargs, 256)
         super().__init__(policy, env, **kwargs)
         self._cce_init(probe_states, probe_seed)

@@ -272,18 +272,21 @@ def markdown(report: dict[str, Any]) -> str:
         lines.append(f"| {row['env_id'].split('/')[-1].removesuffix('-v0')} | {row['algo']} "
                      f"| {row['method']} | {len(row['seeds'])} | {percent(row['success_last'])} "
                      f"| {percent(row['success_all'])} | {row['mean_samples']:.0f} | {missing} |")
-    lines += ["", "K_c in force (mean over the last 50 episodes and seeds) and wall time per "
-              "run (one thread, on the shared 2-core machine):", "",
-              "| env | algo | method | K_c last 50 | wall time per run (s) |",
-              "|---|---|---|---|---|"]
+    lines += ["", "Per seed, K_c in force (mean over the last 50 episodes and seeds) and wall "
+              "time per run (one thread, at nice 15 on the shared 2-core machine):", "",
+              "| env | algo | method | success % last 50, per seed | K_c last 50 "
+              "| wall time per run (s) |",
+              "|---|---|---|---|---|---|"]
     for row in report["rows"]:
+        per_seed = ", ".join(f"{100 * v:.0f}" for v in row["per_seed_success_last"])
         lines.append(f"| {row['env_id'].split('/')[-1].removesuffix('-v0')} | {row['algo']} "
-                     f"| {row['method']} | {row['mean_k_last']:.0f} | "
+                     f"| {row['method']} | {per_seed} | {row['mean_k_last']:.0f} | "
                      f"{row['mean_wall_time_s']:.0f} |")
-    envs_run = {row["env_id"] for row in report["rows"]}
-    not_run = [env.env_id for env in SUITE.values() if env.env_id not in envs_run]
+    cells_run = {(row["env_id"], row["algo"]) for row in report["rows"]}
+    not_run = [f"{env.short} {algo}" for env in SUITE.values() for algo in ALGOS
+               if (env.env_id, f"sb3-{algo}") not in cells_run]
     if not_run:
-        lines += ["", "Not run: " + ", ".join(f"`{e}`" for e in not_run) + "."]
+        lines += ["", "Not run (no seed finished): " + ", ".join(not_run) + "."]
     return "\n".join(lines) + "\n"
 
 

@@ -80,7 +80,6 @@ def test_a2c_at_fixed_k_is_bit_identical_to_sb3() -> None:
     assert_bit_identical(plain, cce)
 
 
-@pytest.mark.slow  # ~5 s of CPU, 15 s measured on the shared 2-core machine
 def test_sac_at_fixed_k_is_bit_identical_to_sb3() -> None:
     k, settings = 50, {"batch_size": 16, "learning_starts": 100, "seed": 0, "device": "cpu",
                        "policy_kwargs": net()}
