@@ -9,6 +9,7 @@ push, ``get_attr`` to read, and the step ``infos`` for the flag.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -97,3 +98,56 @@ class EntropyReporter:
         if not env.env_is_wrapped(ConfidenceControlledExploration)[0]:
             return True  # a fixed length needs no H_0
         return env.get_attr("schedule")[0].initial_entropy is not None
+
+
+class CCEMixin:
+    """What the on- and off-policy mixins share: the probe states and the push, the checks,
+    the read-outs, and the order of an update at a boundary (:meth:`_cce_train`)."""
+
+    _cce: EntropyReporter
+    env: VecEnv | None
+
+    def _cce_init(self, probe_states: int, probe_seed: int) -> None:
+        self._cce = EntropyReporter(probe_states, probe_seed)
+        self.last_rollout_size = 0
+        check_observation_space(self.observation_space, type(self).__name__)
+        check_boundary_env(self.env, type(self).__name__)
+
+    @property
+    def cce_updates(self) -> int:
+        """Updates made, one per trajectory boundary."""
+        return self._cce.updates
+
+    @property
+    def last_entropy(self) -> float | None:
+        """The last entropy estimate pushed to the wrapper."""
+        return self._cce.estimate
+
+    @property
+    def next_trajectory_length(self) -> int | None:
+        """The wrapper's answer to the last push: the K of the next trajectory."""
+        return self._cce.next_length
+
+    def _setup_learn(self, *args: Any, **kwargs: Any) -> Any:
+        check_boundary_env(self.env, type(self).__name__)  # set_env() may have changed it
+        return super()._setup_learn(*args, **kwargs)  # type: ignore[misc]
+
+    def policy_entropy(self, observations: np.ndarray) -> np.ndarray:
+        """Per-state entropy of the actions the env receives, shape ``(n,)``."""
+        raise NotImplementedError
+
+    def _cce_report(self) -> None:
+        self.policy.set_training_mode(False)
+        estimate = self._cce.report(self.env, self.policy_entropy(self._cce.probe.states()))
+        self.logger.record("cce/policy_entropy", estimate)
+        self.logger.record("cce/next_trajectory_length", self._cce.next_length)
+
+    def _cce_train(self, update: Callable[[], None]) -> None:
+        """One update at a boundary: first ``H_0`` (the initial policy's entropy on the states
+        seen so far) while a CCE wrapper still waits for it, then ``update``, then the entropy
+        after it, pushed before the next trajectory's first step."""
+        if self._cce.estimate is None and not self._cce.initial_entropy_known(self.env):
+            self._cce_report()
+        update()
+        self._cce.updates += 1
+        self._cce_report()

@@ -11,6 +11,7 @@ plain SB3 with ``train_freq=K, gradient_steps=-1`` (tests/test_sb3.py).
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import numpy as np
@@ -25,17 +26,15 @@ from stable_baselines3.common.utils import obs_as_tensor
 from stable_baselines3.common.vec_env import VecEnv
 
 from cce_sb3._common import (
-    EntropyReporter,
+    CCEMixin,
     boundary_flag,
-    check_boundary_env,
-    check_observation_space,
 )
 from cce_wrappers.entropy import clipped_gaussian_entropy, tanh_gaussian_entropy
 
 __all__ = ["CCESAC", "CCETD3", "CCEOffPolicyMixin"]
 
 
-class CCEOffPolicyMixin:
+class CCEOffPolicyMixin(CCEMixin):
     """Makes an SB3 off-policy algorithm train only at trajectory boundaries.
 
     Mix in before the algorithm (``class CCESAC(CCEOffPolicyMixin, SAC)``). Collection
@@ -53,39 +52,18 @@ class CCEOffPolicyMixin:
     ``next_trajectory_length``, ``last_rollout_size``; the logger gets ``cce/*`` keys.
     """
 
-    _cce: EntropyReporter
-
-    def _cce_init(self, probe_states: int, probe_seed: int) -> None:
-        self._cce = EntropyReporter(probe_states, probe_seed)
-        self.last_rollout_size = 0
-        check_observation_space(self.observation_space, type(self).__name__)
-        check_boundary_env(self.env, type(self).__name__)
-
-    @property
-    def cce_updates(self) -> int:
-        return self._cce.updates
-
-    @property
-    def last_entropy(self) -> float | None:
-        return self._cce.estimate
-
-    @property
-    def next_trajectory_length(self) -> int | None:
-        return self._cce.next_length
-
-    def _setup_learn(self, *args: Any, **kwargs: Any) -> Any:
-        check_boundary_env(self.env, type(self).__name__)
-        return super()._setup_learn(*args, **kwargs)
-
-    def policy_entropy(self, observations: np.ndarray) -> np.ndarray:
-        """Per-state entropy of the actions the env receives, shape ``(n,)``."""
-        raise NotImplementedError
-
-    def _cce_report(self) -> None:
-        self.policy.set_training_mode(False)
-        estimate = self._cce.report(self.env, self.policy_entropy(self._cce.probe.states()))
-        self.logger.record("cce/policy_entropy", estimate)
-        self.logger.record("cce/next_trajectory_length", self._cce.next_length)
+    def __init__(
+        self,
+        policy: str | type,
+        env: Any,
+        *,
+        probe_states: int = 256,
+        probe_seed: int = 0,
+        **kwargs: Any,
+    ) -> None:
+        kwargs, self.cce_gradient_steps = _off_policy_kwargs(type(self).__name__, kwargs)
+        super().__init__(policy, env, **kwargs)  # type: ignore[call-arg]
+        self._cce_init(probe_states, probe_seed)
 
     def train(self, gradient_steps: int, batch_size: int = 256) -> None:
         # SB3's learn() passes the trajectory's n steps (self.gradient_steps is -1, see
@@ -93,11 +71,8 @@ class CCEOffPolicyMixin:
         steps = gradient_steps * self.cce_gradient_steps
         if steps <= 0:
             return
-        if self._cce.estimate is None and not self._cce.initial_entropy_known(self.env):
-            self._cce_report()  # H_0: the initial policy, on the states seen so far
-        super().train(gradient_steps=steps, batch_size=batch_size)
-        self._cce.updates += 1
-        self._cce_report()
+        self._cce_train(functools.partial(super().train, gradient_steps=steps,
+                                          batch_size=batch_size))
 
     def collect_rollouts(
         self,
@@ -213,19 +188,6 @@ class CCESAC(CCEOffPolicyMixin, SAC):
         (2, 100)
     """
 
-    def __init__(
-        self,
-        policy: str | type,
-        env: Any,
-        *,
-        probe_states: int = 256,
-        probe_seed: int = 0,
-        **kwargs: Any,
-    ) -> None:
-        kwargs, self.cce_gradient_steps = _off_policy_kwargs(type(self).__name__, kwargs)
-        super().__init__(policy, env, **kwargs)
-        self._cce_init(probe_states, probe_seed)
-
     def policy_entropy(self, observations: np.ndarray) -> np.ndarray:
         """tanh-Gaussian entropy of SAC's actions, in env units, per state."""
         with th.no_grad():
@@ -277,9 +239,8 @@ class CCETD3(CCEOffPolicyMixin, TD3):
                 f"got {noise!r}: TD3's actor is deterministic, so the entropy CCE reads is "
                 "that of its Gaussian action noise (clipped to the box)"
             )
-        kwargs, self.cce_gradient_steps = _off_policy_kwargs(type(self).__name__, kwargs)
-        super().__init__(policy, env, **kwargs)
-        self._cce_init(probe_states, probe_seed)
+        super().__init__(policy, env, probe_states=probe_states, probe_seed=probe_seed,
+                         **kwargs)
 
     def policy_entropy(self, observations: np.ndarray) -> np.ndarray:
         """Clipped-Gaussian entropy of TD3's noisy actions, in env units, per state."""

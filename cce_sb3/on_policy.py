@@ -21,9 +21,8 @@ from stable_baselines3.common.utils import obs_as_tensor
 from stable_baselines3.common.vec_env import VecEnv
 
 from cce_sb3._common import (
-    EntropyReporter,
+    CCEMixin,
     boundary_flag,
-    check_boundary_env,
     check_observation_space,
 )
 from cce_wrappers.entropy import clipped_gaussian_entropy, tanh_gaussian_entropy
@@ -88,7 +87,7 @@ class VariableLengthRolloutBuffer(RolloutBuffer):
         self.full = True
 
 
-class CCEOnPolicyMixin:
+class CCEOnPolicyMixin(CCEMixin):
     """Makes an SB3 on-policy algorithm update once per trajectory, at every boundary flag.
 
     Mix in before the algorithm (``class CCEPPO(CCEOnPolicyMixin, PPO)``). Per rollout:
@@ -114,30 +113,6 @@ class CCEOnPolicyMixin:
     """
 
     rollout_buffer: VariableLengthRolloutBuffer
-    _cce: EntropyReporter
-
-    def _cce_init(self, probe_states: int, probe_seed: int) -> None:
-        self._cce = EntropyReporter(probe_states, probe_seed)
-        self.last_rollout_size = 0
-        check_observation_space(self.observation_space, type(self).__name__)
-        check_boundary_env(self.env, type(self).__name__)
-
-    @property
-    def cce_updates(self) -> int:
-        return self._cce.updates
-
-    @property
-    def last_entropy(self) -> float | None:
-        return self._cce.estimate
-
-    @property
-    def next_trajectory_length(self) -> int | None:
-        return self._cce.next_length
-
-    def _setup_learn(self, *args: Any, **kwargs: Any) -> Any:
-        check_boundary_env(self.env, type(self).__name__)  # set_env() may have changed it
-        return super()._setup_learn(*args, **kwargs)
-
     def policy_entropy(self, observations: np.ndarray) -> np.ndarray:
         """Per-state entropy of the actions the env receives, shape ``(n,)``.
 
@@ -159,18 +134,8 @@ class CCEOnPolicyMixin:
             return tanh_gaussian_entropy(mean, log_std, action_scale=(high - low) / 2)
         return clipped_gaussian_entropy(mean, log_std, low=low, high=high)
 
-    def _cce_report(self) -> None:
-        self.policy.set_training_mode(False)
-        estimate = self._cce.report(self.env, self.policy_entropy(self._cce.probe.states()))
-        self.logger.record("cce/policy_entropy", estimate)
-        self.logger.record("cce/next_trajectory_length", self._cce.next_length)
-
     def train(self) -> None:
-        if self._cce.estimate is None and not self._cce.initial_entropy_known(self.env):
-            self._cce_report()  # H_0: the initial policy, on the first rollout's states
-        super().train()
-        self._cce.updates += 1
-        self._cce_report()
+        self._cce_train(super().train)
 
     def collect_rollouts(
         self,

@@ -9,14 +9,17 @@ import pkgutil
 
 import pytest
 
-PACKAGES = ("cce_wrappers", "cce_envs", "cce_experiments")
+PACKAGES = ("cce_wrappers", "cce_envs", "cce_experiments", "cce_sb3")
 
 
 def module_names() -> list[str]:
     names = []
     for package in PACKAGES:
         names.append(package)
-        path = importlib.import_module(package).__path__
+        try:
+            path = importlib.import_module(package).__path__
+        except ImportError:  # cce_sb3 without its extra: the package's test skips, below
+            continue
         names += [f"{package}.{info.name}" for info in pkgutil.iter_modules(path)]
     return names
 
