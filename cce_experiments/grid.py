@@ -697,9 +697,11 @@ def run_grid(profile: str, runs: list[Run], pending: list[Run], *, log_path: Pat
             if result.get("skipped"):
                 outcome.not_started += 1
                 return
-            if result.get("interrupted"):
+            if result.get("interrupted"):  # stopped part-way: not done, not ran
                 outcome.interrupted.append(result["name"])
-            elif not result["ok"]:
+                write_log()
+                return
+            if not result["ok"]:
                 outcome.failed.append(result["name"])
             invocation["ran"] += 1
             write_log()
@@ -712,7 +714,7 @@ def run_grid(profile: str, runs: list[Run], pending: list[Run], *, log_path: Pat
         else:
             run_ray(pending, ray_address, workers, report, stop)
         outcome.stopped_by = invocation["stopped_by"] = signal_names[0] if signal_names else None
-    outcome.not_started = len(pending) - invocation["ran"]
+    outcome.not_started = len(pending) - invocation["ran"] - len(outcome.interrupted)
     write_log(finished=True)
     outcome.wall_seconds = invocation["wall_seconds"]
     return outcome

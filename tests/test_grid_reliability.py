@@ -69,6 +69,7 @@ def test_a_signal_stops_the_grid_its_runs_and_their_children(tmp_path, signal_nu
     assert invocation["stopped_by"] == signal.Signals(signal_number).name
     assert sorted(invocation["interrupted"]) == folders
     assert invocation["failed"] == [] and invocation["finished"] is not None
+    assert invocation["ran"] == 0  # an interrupted run did not run
 
 
 def test_a_stopped_grid_skips_queued_runs_without_touching_their_folders(tmp_path):
