@@ -133,6 +133,10 @@ def brief(report: Report, figure_path: str, page_path: str) -> str:
              "the resolved ones named; samples to 80 %: CCE - the fastest fixed baseline, "
              "negative = CCE needed fewer):",
              "",
+             *([f"*Interim: {done} of {total} planned runs are done. A cell with fewer than "
+                "its pre-registered seeds gives an interim verdict, which may change as the "
+                "rest arrive; the final verdicts are those of the complete grid.*", ""]
+               if total and done < total else []),
              *(report.headline or ["- No learner has a CCE cell and a fixed-length cell "
                                    f"with {MIN_SEEDS} evaluated seeds yet."]),
              "",
