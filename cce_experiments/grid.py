@@ -187,7 +187,7 @@ class Cells:
 #    terrains, 10 seeds; 2. fixed 400 for PPO on both terrains; 3. alpha in {400, 800, 1600}
 #    for PPO on uneven and the new REINFORCE on even, 10 seeds; 4. PPO on uneven at 20 seeds
 #    in every method (seeds 10-19 added to the grid's 0-9).
-_PAPER_FOUR = tuple(trajectory_methods(*paper.HUSKY_FIXED_LENGTHS))
+_PAPER_FOUR = tuple(HUSKY_METHODS)
 _FIXED_T = f"fixed-{paper.HUSKY_T}"
 _ALPHA_METHODS = tuple(f"cce-alpha{alpha}" for alpha in ROUND3_ALPHAS)
 ROUND3_CELLS = (
