@@ -52,6 +52,7 @@ from cce_experiments.stats import fmt, iqm_with_ci
 from cce_experiments.tables import replace_between_markers
 
 RESULTS = ROOT / "results" / "learning_suite"
+SB3_RESULTS = ROOT / "results" / "sb3_suite"  # examples/sb3_learning_suite.py's runs
 DOCS = ROOT / "docs"
 CLEANRL_DIR = (ROOT / ".." / "shared" / "peers" / "cleanrl").resolve()
 CLEANRL_PYTHON = ROOT / ".venv-cleanrl" / "bin" / "python"
@@ -71,6 +72,11 @@ METHODS = ("cce", "fixed", SIDE_BY_SIDE)
 SEEDS = (0, 1, 2, 3, 4)
 
 CLEANRL_ALGO = "cleanrl-ppo"
+
+# Stable-Baselines3's PPO and SAC through cce_sb3 (examples/sb3_learning_suite.py runs them).
+SB3_ALGOS = ("sb3-ppo", "sb3-sac")
+
+SB3_METHODS = ("cce", "fixed")
 
 # The flags of algos/ppo.py's docstring, "CleanRL's ppo_continuous_action settings" (a test
 # checks that they still are); its rollouts never span episodes: 2048 = update per episode.
@@ -322,7 +328,40 @@ def estimate(values: list[float]) -> dict[str, float | int | None]:
             "ci_high": high if finite else None, "n": n}
 
 
-def build_report(runs: list[Run], runs_dir: Path) -> dict[str, Any]:
+def sb3_rows(results: Path, env_ids: list[str]) -> tuple[list[dict[str, Any]], list[str]]:
+    """The report's rows for the Stable-Baselines3 learners, ``sb3-ppo`` and ``sb3-sac``, CCE
+    and fixed K, on ``env_ids``, and the names of their missing runs. The runs are
+    ``examples/sb3_learning_suite.py``'s, one ``<algo>__<env>__<method>__s<seed>.json`` per
+    run in ``results``, holding the same ``per_episode`` success list as a ``summary.json``,
+    so the rates and their CIs are computed here exactly as for our own scripts. A cell with
+    no finished run still gets its row (n/a), so what is missing shows."""
+    rows, missing = [], []
+    for env_id in env_ids:
+        for algo in SB3_ALGOS:
+            for method in SB3_METHODS:
+                name = f"{algo.removeprefix('sb3-')}__{SUITE[env_id].short}__{method}"
+                paths = {seed: results / f"{name}__s{seed}.json" for seed in SEEDS}
+                records = [json.loads(path.read_text()) for path in paths.values()
+                           if path.is_file()]
+                rates = [success_rates(record) for record in records]
+                seeds = [record["seed"] for record in records]
+                missing += [f"{algo}__{SUITE[env_id].short}__{method}__s{seed}"
+                            for seed in SEEDS if seed not in seeds]
+                rows.append({
+                    "env_id": env_id, "algo": algo, "method": method, "seeds": seeds,
+                    "success_last": estimate([last for last, _ in rates]),
+                    "success_all": estimate([every for _, every in rates]),
+                    "per_seed_success_last": [last for last, _ in rates],
+                    "mean_samples": (float(np.mean([r["samples_used"] for r in records]))
+                                     if records else None),
+                    "missing": [seed for seed in SEEDS if seed not in seeds]})
+    return rows, missing
+
+
+def build_report(runs: list[Run], runs_dir: Path,
+                 sb3_results: Path | None = None) -> dict[str, Any]:
+    """The learning suite's report: a row per (env, algo, method) of ``runs``, and, from
+    ``sb3_results`` (None: none), the SB3 learners' rows on the same envs, env by env."""
     groups: dict[tuple[str, str, str], list[Run]] = {}
     for run in runs:
         groups.setdefault((run.env_id, run.algo, run.method), []).append(run)
@@ -344,6 +383,12 @@ def build_report(runs: list[Run], runs_dir: Path) -> dict[str, Any]:
                      "per_seed_success_last": last,
                      "mean_samples": float(np.mean(samples)) if samples else None,
                      "missing": [run.seed for run in members if run.seed not in seeds]})
+    if sb3_results is not None:
+        env_ids = list(dict.fromkeys(run.env_id for run in runs))
+        sb3, sb3_missing = sb3_rows(sb3_results, env_ids)
+        rows += sb3
+        missing += sb3_missing
+        rows.sort(key=lambda row: env_ids.index(row["env_id"]))  # stable: ours, then SB3's
     shown = runs_dir.resolve()
     return {"budget": BUDGET, "last_n": LAST_N, "rows": rows, "missing_runs": missing,
             "side_by_side": side_by_side(rows),
@@ -417,6 +462,10 @@ def markdown(report: dict[str, Any]) -> str:
                      f"{len(row['seeds'])} | {percent(row['success_last'])} | "
                      f"{percent(row['success_all'])} | {mean_samples(row)} | {missing} |")
     lines.append("")
+    if any(row["algo"] in SB3_ALGOS for row in report["rows"]):
+        lines += ["`sb3-ppo`, `sb3-sac`: Stable-Baselines3 2.9's PPO and SAC through `cce_sb3` "
+                  "(`CCEPPO`, `CCESAC`), run by `examples/sb3_learning_suite.py` (its "
+                  "docstring: settings) with the same envs, budgets, k0, alpha and fixed K.", ""]
     if report["side_by_side"]:
         lines += [f"Side by side: our PPO at CleanRL's settings (`ppo`, `{SIDE_BY_SIDE}`: E "
                   "episodes, at most 6e4 steps since episodes end at the goal) and CleanRL's "
@@ -452,8 +501,9 @@ def replace_readme_tables(readme: Path, tables: str) -> None:
     replace_between_markers(readme, README_START, README_END, tables)
 
 
-def write_report(runs: list[Run], runs_dir: Path, output: Path) -> str:
-    report = build_report(runs, runs_dir)
+def write_report(runs: list[Run], runs_dir: Path, output: Path,
+                 sb3_results: Path | None = None) -> str:
+    report = build_report(runs, runs_dir, sb3_results)
     output.mkdir(parents=True, exist_ok=True)
     (output / "learning_suite.json").write_text(json.dumps(report, indent=1) + "\n")
     page = markdown(report)

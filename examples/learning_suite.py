@@ -34,7 +34,10 @@ skips finished runs. ``summary.json`` and ``run.json`` are committed (``.gitigno
 The report gives, per (env, algo, method), the success rate over the last 50 training
 episodes and over all of them, as IQM over seeds with a 95 % stratified-bootstrap CI
 (``cce_experiments.stats``), the seeds found, the mean samples used, and the runs still
-missing. The runner and the report are ``cce_experiments.suite``; this is its command line.
+missing. The report also has the Stable-Baselines3 rows (``sb3-ppo``, ``sb3-sac``: ``cce_sb3`` at
+SB3's defaults, CCE and fixed K, same envs, budgets, k0, alpha and fixed K) from
+``examples/sb3_learning_suite.py``'s runs in ``results/sb3_suite`` (``--no-sb3``: without
+them). The runner and the report are ``cce_experiments.suite``; this is its command line.
 """
 
 from __future__ import annotations
@@ -54,6 +57,7 @@ from cce_experiments.suite import (
     DOCS,
     METHODS,
     RESULTS,
+    SB3_RESULTS,
     SEEDS,
     SIDE_BY_SIDE,
     SUITE,
@@ -97,6 +101,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--jobs", type=int, default=1, help="parallel runs (default: 1)")
     parser.add_argument("--results-dir", type=Path, default=RESULTS,
                         help="where runs/ goes (default: results/learning_suite)")
+    parser.add_argument("--sb3", action=argparse.BooleanOptionalAction, default=True,
+                        help="report the Stable-Baselines3 rows (sb3-ppo, sb3-sac) beside "
+                             "ours, from examples/sb3_learning_suite.py's runs (default: on)")
+    parser.add_argument("--sb3-results-dir", type=Path, default=SB3_RESULTS,
+                        help="where those runs are (default: results/sb3_suite)")
     parser.add_argument("--report-dir", type=Path, default=DOCS,
                         help="where --report writes learning_suite.md/.json (default: docs)")
     mode = parser.add_mutually_exclusive_group()
@@ -130,9 +139,11 @@ def main(argv: list[str] | None = None) -> int:
     runs_dir = args.results_dir / "runs"
     runs = build_runs(selection, runs_dir)
     if args.report or args.readme is not None:
-        print(write_report(runs, runs_dir, args.report_dir))
+        sb3_results = args.sb3_results_dir if args.sb3 else None
+        print(write_report(runs, runs_dir, args.report_dir, sb3_results))
         if args.readme is not None:
-            replace_readme_tables(args.readme, readme_tables(build_report(runs, runs_dir)))
+            replace_readme_tables(args.readme,
+                                  readme_tables(build_report(runs, runs_dir, sb3_results)))
         return 0
     reason = cleanrl_missing(selection) if selection.cleanrl else None
     if reason and any(run.algo == CLEANRL_ALGO for run in runs):

@@ -20,10 +20,11 @@ Each finished run writes ``results/sb3_suite/<algo>__<env>__<method>__s<seed>.js
 episode: success, length, K_c in force, entropy) at once; a rerun skips finished runs, so the
 script resumes where it stopped; ``--max-minutes`` starts no run after that much wall time.
 Runs go env by env (``--envs`` order), seed by seed, both methods of a seed together, so
-that a cut leaves whole (env, algo) cells first. The report gives, per (env, algo, method),
-the success rate over the last 50 training episodes and over all of them, IQM over seeds
-with a 95 % percentile-bootstrap CI (seeds resampled, as ``examples/report.py``), the mean
-samples used, the missing seeds, and K_c over the last 50 episodes.
+that a cut leaves whole (env, algo) cells first. Their success rates are in the learning
+suite's table (``python examples/learning_suite.py --report``: rows ``sb3-ppo``,
+``sb3-sac``, computed as for our own scripts' rows); ``--report`` here writes the SB3
+diagnostics beside it: per seed, the success over the last 50 episodes, K_c in force over
+them, the updates made and the wall time.
 """
 
 from __future__ import annotations
@@ -33,7 +34,6 @@ import json
 import math
 import sys
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -44,6 +44,20 @@ import torch
 from stable_baselines3.common.callbacks import BaseCallback
 
 import cce_envs  # noqa: F401  (registers the suite's ids)
+from cce_experiments.formats import atomic_write
+from cce_experiments.suite import (
+    BUDGET,
+    DOCS,
+    LAST_N,
+    SB3_ALGOS,
+    SB3_METHODS,
+    SB3_RESULTS,
+    SEEDS,
+    SUITE,
+    SuiteEnv,
+    percent,
+    sb3_rows,
+)
 from cce_sb3 import CCEPPO, CCESAC
 from cce_wrappers import (
     ConfidenceControlledExploration,
@@ -51,47 +65,11 @@ from cce_wrappers import (
     diagonal_gaussian_entropy,
 )
 
-ROOT = Path(__file__).resolve().parents[1]
-RESULTS = ROOT / "results" / "sb3_suite"
-DOCS = ROOT / "docs"
-BUDGET = 60_000  # steps per run, E * T
-LAST_N = 50
-ALGOS = ("ppo", "sac")
-METHODS = ("cce", "fixed")
-SEEDS = (0, 1, 2, 3, 4)
+RESULTS = SB3_RESULTS
+ALGOS = tuple(algo.removeprefix("sb3-") for algo in SB3_ALGOS)
 FLOOR_LOG_STD = -5.0  # our scripts' log-std floor; its Gaussian entropy is the entropy floor
-BOOTSTRAP_REPS = 2000
-
-
-@dataclass(frozen=True)
-class SuiteEnv:
-    env_id: str
-    T: int
-
-    @property
-    def short(self) -> str:
-        return self.env_id.split("/")[-1].removesuffix("-v0")
-
-    @property
-    def k0(self) -> int:
-        return self.T // 10
-
-    @property
-    def alpha(self) -> int:
-        return 2 * self.T
-
-    @property
-    def episodes(self) -> int:
-        return BUDGET // self.T
-
-
-# The suite of docs/learning_suite.md, cheapest first.
-SUITE = {env.short: env for env in (
-    SuiteEnv("cce/LineGoal-v0", 100),
-    SuiteEnv("cce/PointGoal-v0", 200),
-    SuiteEnv("cce/PointGoalAxis-v0", 200),
-    SuiteEnv("cce/PointMazeUMaze-v0", 300),
-)}
+SUITE_BY_NAME = {env.short: env for env in SUITE.values()}  # cheapest first below
+ORDER = ("LineGoal", "PointGoal", "PointGoalAxis", "PointMazeUMaze")
 
 
 def run_path(algo: str, env: SuiteEnv, method: str, seed: int) -> Path:
@@ -124,14 +102,14 @@ class EpisodeLog(BaseCallback):
 
 def make_model(algo: str, env: SuiteEnv, method: str, seed: int):
     base = gym.make(env.env_id)
-    assert base.spec.max_episode_steps == env.T
+    assert base.spec.max_episode_steps == env.max_episode_steps
     dims = base.action_space.shape[0]
     floor = float(diagonal_gaussian_entropy(np.full(dims, FLOOR_LOG_STD)))
     if method == "cce":
         wrapped = ConfidenceControlledExploration(base, k0=env.k0, alpha=env.alpha,
                                                   entropy_floor=floor)
     else:
-        wrapped = FixedTrajectoryLength(base, env.T)
+        wrapped = FixedTrajectoryLength(base, env.fixed_length)
     if algo == "ppo":
         return CCEPPO("MlpPolicy", wrapped, seed=seed, device="cpu")
     return CCESAC("MlpPolicy", wrapped, seed=seed, device="cpu", batch_size=128,
@@ -142,14 +120,15 @@ def train_one(algo: str, env: SuiteEnv, method: str, seed: int) -> dict[str, Any
     torch.set_num_threads(1)
     started = time.time()
     model = make_model(algo, env, method, seed)
-    log = EpisodeLog(env.episodes)
-    model.learn(total_timesteps=env.episodes * env.T, callback=log)
+    log = EpisodeLog(env.episodes())
+    model.learn(total_timesteps=BUDGET, callback=log)
     per_episode = log.log
     successes = np.asarray(per_episode["success"], dtype=float)
     result = {
         "algo": algo, "env_id": env.env_id, "method": method, "seed": seed,
-        "T": env.T, "episodes_planned": env.episodes, "episodes": len(successes),
-        "k0": env.k0, "alpha": env.alpha, "fixed_length": env.T,
+        "T": env.max_episode_steps, "episodes_planned": env.episodes(),
+        "episodes": len(successes), "k0": env.k0, "alpha": env.alpha,
+        "fixed_length": env.fixed_length,
         "samples_used": int(model.num_timesteps), "updates": model.cce_updates,
         "success_last": float(successes[-LAST_N:].mean()),
         "success_all": float(successes.mean()),
@@ -163,8 +142,8 @@ def train_one(algo: str, env: SuiteEnv, method: str, seed: int) -> dict[str, Any
 
 
 def planned(envs: list[str], algos: list[str], seeds: list[int]) -> list[tuple]:
-    return [(algo, SUITE[name], method, seed) for name in envs for algo in algos
-            for seed in seeds for method in METHODS]
+    return [(algo, SUITE_BY_NAME[name], method, seed) for name in envs for algo in algos
+            for seed in seeds for method in SB3_METHODS]
 
 
 def run_all(runs: list[tuple], max_minutes: float) -> None:
@@ -180,7 +159,7 @@ def run_all(runs: list[tuple], max_minutes: float) -> None:
             return
         result = train_one(*run)
         path = run_path(*run)
-        path.write_text(json.dumps(result) + "\n")
+        atomic_write(path, json.dumps(result) + "\n")  # a stopped run leaves no partial file
         print(f"[{index + 1}/{len(todo)}] {path.stem}: success {result['success_last']:.2f} "
               f"last {LAST_N}, {result['samples_used']} samples, final K "
               f"{result['per_episode']['trajectory_length'][-1]}, "
@@ -188,126 +167,60 @@ def run_all(runs: list[tuple], max_minutes: float) -> None:
     print(f"done in {(time.time() - started) / 60:.1f} min", flush=True)
 
 
-# -- the report -------------------------------------------------------------------------------
-def iqm(values: np.ndarray) -> float:
-    """Interquartile mean: the mean of the middle half (scipy's trim_mean(values, 0.25))."""
-    ordered = np.sort(values, axis=-1)
-    cut = int(0.25 * ordered.shape[-1])
-    return ordered[..., cut: ordered.shape[-1] - cut].mean(axis=-1)
-
-
-def estimate(values: list[float], seed: int = 0) -> dict[str, float | int | None]:
-    """IQM over seeds and its 95 % percentile-bootstrap CI (seeds resampled)."""
-    scores = np.asarray(values, dtype=float)
-    if scores.size == 0:
-        return {"iqm": None, "ci_low": None, "ci_high": None, "n": 0}
-    rng = np.random.default_rng(seed)
-    samples = scores[rng.integers(0, scores.size, size=(BOOTSTRAP_REPS, scores.size))]
-    low, high = np.percentile(iqm(samples), [2.5, 97.5])
-    return {"iqm": float(iqm(scores)), "ci_low": float(low), "ci_high": float(high),
-            "n": int(scores.size)}
-
-
-def percent(value: dict[str, Any]) -> str:
-    if value["iqm"] is None:
-        return "n/a"
-    if value["n"] < 2:
-        return f"{100 * value['iqm']:.0f} (n=1)"
-    return f"{100 * value['iqm']:.0f} [{100 * value['ci_low']:.0f}, {100 * value['ci_high']:.0f}]"
-
-
-def build_report(envs: list[str]) -> dict[str, Any]:
-    rows = []
-    for name in envs:
-        env = SUITE[name]
-        for algo in ALGOS:
-            for method in METHODS:
-                found = [json.loads(run_path(algo, env, method, seed).read_text())
-                         for seed in SEEDS if run_path(algo, env, method, seed).exists()]
-                if not found:
-                    continue
-                last_k = [float(np.mean(r["per_episode"]["trajectory_length"][-LAST_N:]))
-                          for r in found]
-                rows.append({
-                    "env_id": env.env_id, "algo": f"sb3-{algo}", "method": method,
-                    "seeds": [r["seed"] for r in found],
-                    "success_last": estimate([r["success_last"] for r in found]),
-                    "success_all": estimate([r["success_all"] for r in found]),
-                    "per_seed_success_last": [r["success_last"] for r in found],
-                    "mean_samples": float(np.mean([r["samples_used"] for r in found])),
-                    "mean_k_last": float(np.mean(last_k)),
-                    "mean_wall_time_s": float(np.mean([r["wall_time_s"] for r in found])),
-                    "missing": [s for s in SEEDS if s not in {r["seed"] for r in found}],
-                })
-    return {"budget": BUDGET, "last_n": LAST_N, "rows": rows,
-            "runs_dir": str(RESULTS.relative_to(ROOT)),
-            "settings": {"ppo": "CCEPPO, SB3 PPO defaults, normalize_advantage=False",
-                         "sac": "CCESAC, SB3 SAC defaults, net_arch [128, 128], batch 128",
-                         "entropy_floor": f"N * ({FLOOR_LOG_STD} + log(2 pi e) / 2)"},
-            "envs": {SUITE[n].env_id: {"T": SUITE[n].T, "episodes": SUITE[n].episodes,
-                                       "k0": SUITE[n].k0, "alpha": SUITE[n].alpha,
-                                       "fixed_length": SUITE[n].T} for n in envs}}
-
-
-def markdown(report: dict[str, Any]) -> str:
+# -- the diagnostics page ---------------------------------------------------------------------
+def markdown() -> str:
+    """Per seed: success over the last LAST_N episodes, K_c over them, updates, wall time."""
     lines = [
-        "# Learning suite with Stable-Baselines3 (cce_sb3)",
+        "# Learning suite with Stable-Baselines3 (cce_sb3): per-seed diagnostics",
         "",
         "Generated by `python examples/sb3_learning_suite.py --report` from the runs under "
-        f"`{report['runs_dir']}`; how they are run: that script's docstring. Same envs, "
-        "budgets, k0/alpha and fixed K as `docs/learning_suite.md` (our own scripts); "
-        f"{report['settings']['ppo']}; {report['settings']['sac']}; entropy floor "
-        f"{report['settings']['entropy_floor']}.",
+        "`results/sb3_suite`; how they are run: that script's docstring. The success rates "
+        "with their CIs, beside our own scripts', are in `docs/learning_suite.md` (rows "
+        "`sb3-ppo`, `sb3-sac`).",
         "",
-        f"Budget {report['budget']} steps per run (E x T). Success: % of training episodes "
-        f"reaching the goal, over the last {report['last_n']} and over all, IQM over seeds "
-        "[95 % bootstrap CI].",
-        "",
-        "| env | algo | method | seeds | success % last 50 | success % all | mean samples "
-        "| missing seeds |",
-        "|---|---|---|---|---|---|---|---|",
+        f"| env | algo | method | seeds | success % last {LAST_N} (IQM [95 % CI]) | per seed "
+        f"| K_c last {LAST_N} | updates per run | wall time per run (s) |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
-    for row in report["rows"]:
-        missing = ", ".join(map(str, row["missing"])) or "-"
-        lines.append(f"| {row['env_id'].split('/')[-1].removesuffix('-v0')} | {row['algo']} "
-                     f"| {row['method']} | {len(row['seeds'])} | {percent(row['success_last'])} "
-                     f"| {percent(row['success_all'])} | {row['mean_samples']:.0f} | {missing} |")
-    lines += ["", "Per seed, K_c in force (mean over the last 50 episodes and seeds) and wall "
-              "time per run (one thread, at nice 15 on the shared 2-core machine):", "",
-              "| env | algo | method | success % last 50, per seed | K_c last 50 "
-              "| wall time per run (s) |",
-              "|---|---|---|---|---|---|"]
-    for row in report["rows"]:
+    rows, missing = sb3_rows(RESULTS, [SUITE_BY_NAME[name].env_id for name in ORDER])
+    for row in rows:
+        env = SUITE[row["env_id"]]
+        records = [json.loads(run_path(row["algo"].removeprefix("sb3-"), env, row["method"],
+                                       seed).read_text()) for seed in row["seeds"]]
+        if not records:
+            continue
         per_seed = ", ".join(f"{100 * v:.0f}" for v in row["per_seed_success_last"])
-        lines.append(f"| {row['env_id'].split('/')[-1].removesuffix('-v0')} | {row['algo']} "
-                     f"| {row['method']} | {per_seed} | {row['mean_k_last']:.0f} | "
-                     f"{row['mean_wall_time_s']:.0f} |")
-    cells_run = {(row["env_id"], row["algo"]) for row in report["rows"]}
-    not_run = [f"{env.short} {algo}" for env in SUITE.values() for algo in ALGOS
-               if (env.env_id, f"sb3-{algo}") not in cells_run]
-    if not_run:
-        lines += ["", "Not run (no seed finished): " + ", ".join(not_run) + "."]
+        k_last = np.mean([np.mean(r["per_episode"]["trajectory_length"][-LAST_N:])
+                          for r in records])
+        updates = np.mean([r["updates"] for r in records])
+        wall = np.mean([r["wall_time_s"] for r in records])
+        lines.append(f"| {env.short} | {row['algo']} | {row['method']} | {len(records)} | "
+                     f"{percent(row['success_last'])} | {per_seed} | {k_last:.0f} | "
+                     f"{updates:.0f} | {wall:.0f} |")
+    lines += ["", "Wall times: one thread per run, at nice 10 beside other jobs on the shared "
+              "2-core machine, so they are upper bounds."]
+    if missing:
+        lines += ["", f"Missing runs ({len(missing)}): " + ", ".join(missing) + "."]
     return "\n".join(lines) + "\n"
-
-
-def write_report(envs: list[str]) -> None:
-    report = build_report(envs)
-    (DOCS / "sb3_learning_suite.json").write_text(json.dumps(report, indent=1) + "\n")
-    (DOCS / "sb3_learning_suite.md").write_text(markdown(report))
-    print(markdown(report))
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--envs", nargs="+", default=list(SUITE), choices=list(SUITE))
+    parser.add_argument("--envs", nargs="+", default=list(ORDER), choices=list(ORDER))
     parser.add_argument("--algos", nargs="+", default=list(ALGOS), choices=ALGOS)
-    parser.add_argument("--seeds", nargs="+", type=int, default=list(SEEDS))
-    parser.add_argument("--max-minutes", type=float, default=math.inf)
-    parser.add_argument("--dry-run", action="store_true")
-    parser.add_argument("--report", action="store_true")
+    parser.add_argument("--seeds", nargs="+", type=int, default=list(SEEDS), choices=SEEDS)
+    parser.add_argument("--max-minutes", type=float, default=math.inf,
+                        help="start no run after this many minutes (default: no limit)")
+    parser.add_argument("--dry-run", action="store_true", help="list the runs, run nothing")
+    parser.add_argument("--report", action="store_true",
+                        help="write docs/sb3_learning_suite.md, run nothing")
     args = parser.parse_args(argv)
+    if not args.max_minutes > 0:
+        parser.error(f"--max-minutes must be > 0, got {args.max_minutes}")
     if args.report:
-        write_report(list(SUITE))
+        page = markdown()
+        atomic_write(DOCS / "sb3_learning_suite.md", page)
+        print(page)
         return 0
     runs = planned(args.envs, args.algos, args.seeds)
     if args.dry_run:

@@ -51,7 +51,7 @@ def test_runs_pass_only_the_documented_flags(tmp_path):
 def test_tiny_suite_end_to_end_resumes_and_reports(tmp_path, capsys):
     argv = ["--envs", "cce/LineGoal-v0", "--algos", "reinforce", "--seeds", "0",
             "--episodes", "3", "--no-cleanrl", "--results-dir", str(tmp_path / "results"),
-            "--report-dir", str(tmp_path / "docs")]
+            "--report-dir", str(tmp_path / "docs"), "--no-sb3"]
     assert learning_suite.main(argv) == 0
     out = capsys.readouterr().out
     assert "2 runs, 0 already finished, 2 to run" in out
@@ -84,6 +84,36 @@ def test_tiny_suite_end_to_end_resumes_and_reports(tmp_path, capsys):
                                       "reinforce__LineGoal__fixed__s1"]
     assert report["rows"][0]["missing"] == [1]
     assert "Missing runs (2)" in (tmp_path / "docs" / "learning_suite.md").read_text()
+
+
+def test_sb3_runs_become_rows_beside_ours_with_their_missing_seeds(tmp_path):
+    sb3 = tmp_path / "sb3_suite"
+    sb3.mkdir()
+    for seed, successes in ((0, [False, True, True]), (2, [False, False, True])):
+        record = {"algo": "ppo", "env_id": "cce/LineGoal-v0", "method": "cce", "seed": seed,
+                  "samples_used": 100 * (seed + 1), "per_episode": {"success": successes}}
+        (sb3 / f"ppo__LineGoal__cce__s{seed}.json").write_text(json.dumps(record))
+    (sb3 / "ppo__PointGoal__cce__s0.json").write_text(json.dumps(  # not a selected env
+        {"algo": "ppo", "env_id": "cce/PointGoal-v0", "method": "cce", "seed": 0,
+         "samples_used": 1, "per_episode": {"success": [True]}}))
+    runs = suite.build_runs(selection(envs=("cce/LineGoal-v0",), algos=("ppo",),
+                                      methods=("cce",)), tmp_path / "runs")
+    report = suite.build_report(runs, tmp_path / "runs", sb3)
+    rows = {(row["algo"], row["method"]): row for row in report["rows"]}
+    assert list(rows) == [("ppo", "cce"), ("sb3-ppo", "cce"), ("sb3-ppo", "fixed"),
+                          ("sb3-sac", "cce"), ("sb3-sac", "fixed")]
+    found = rows[("sb3-ppo", "cce")]
+    assert found["seeds"] == [0, 2] and found["missing"] == [1, 3, 4]
+    assert found["per_seed_success_last"] == [2 / 3, 1 / 3]  # over the last 50: all three
+    assert found["mean_samples"] == 200.0
+    assert rows[("sb3-sac", "fixed")]["seeds"] == [] and rows[("sb3-sac", "fixed")][
+        "mean_samples"] is None
+    assert "sb3-ppo__LineGoal__cce__s1" in report["missing_runs"]
+    assert "sb3-ppo__PointGoal__cce__s1" not in report["missing_runs"]
+    page = suite.markdown(report)
+    assert "| LineGoal | sb3-ppo | cce | 2 |" in page
+    assert "| LineGoal | sb3-sac | fixed | 0 | n/a" in page
+    assert "`sb3-ppo`, `sb3-sac`: Stable-Baselines3" in page
 
 
 def test_cleanrl_stdout_becomes_a_summary(tmp_path):
