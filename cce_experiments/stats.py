@@ -183,6 +183,16 @@ def fmt_signed(estimate: Estimate | None, decimals: int) -> str:
     """``+2.5 [-1.0, +4.0]``: a difference, its sign always written."""
     if estimate is None or math.isnan(estimate[0]):
         return "n/a"
-    # Rounded first, then + 0.0: a tiny negative difference prints as +0, never -0.
-    point, low, high = (round(v, decimals) + 0.0 for v in estimate[:3])
-    return f"{point:+.{decimals}f} [{low:+.{decimals}f}, {high:+.{decimals}f}]"
+    point, low, high = (_signed(v, decimals) for v in estimate[:3])
+    return f"{point} [{low}, {high}]"
+
+
+def _signed(value: float, decimals: int) -> str:
+    # Rounded first, then + 0.0: a tiny negative difference prints as +0, never -0. A value
+    # that rounds to 0 at `decimals` but not at one more keeps that digit, so a CI bound
+    # shows which side of 0 it is on (whether a CI excludes 0 is the verdict).
+    rounded = round(value, decimals) + 0.0
+    finer = round(value, decimals + 1) + 0.0
+    if rounded == 0 and finer != 0:
+        return f"{finer:+.{decimals + 1}f}"
+    return f"{rounded:+.{decimals}f}"

@@ -85,8 +85,11 @@ def test_the_same_runs_give_the_same_intervals():
     assert stats.compare([1.0, 5.0, 2.0, 8.0], [3.0, 3.0, 4.0]) == first
 
 
-def test_signed_format_never_writes_minus_zero():
-    assert stats.fmt_signed((-0.0001, -0.3, 0.0002, 3), 0) == "+0 [+0, +0]"
+def test_signed_format_never_writes_minus_zero_and_keeps_a_bound_s_side_of_zero():
+    assert stats.fmt_signed((-0.0001, -0.04, 0.0002, 3), 0) == "+0 [+0, +0]"
+    # A resolved CI whose bound rounds to 0 still shows that it excludes 0.
+    assert stats.fmt_signed((-20.1, -47.2, -0.2, 20), 0) == "-20 [-47, -0.2]"
+    assert stats.fmt_signed((5.0, 0.3, 29.4, 10), 0) == "+5 [+0.3, +29]"
     assert stats.fmt_signed((-31.4, -66.0, 3.2, 10), 0) == "-31 [-66, +3]"
     assert stats.fmt_signed(None, 0) == "n/a"
 
