@@ -328,6 +328,12 @@ def estimate(values: list[float]) -> dict[str, float | int | None]:
             "ci_high": high if finite else None, "n": n}
 
 
+def sb3_run_path(results: Path, algo: str, env: SuiteEnv, method: str, seed: int) -> Path:
+    """Where ``examples/sb3_learning_suite.py`` writes one run (``algo``: ``sb3-ppo`` or
+    ``sb3-sac``): ``<results>/<ppo|sac>__<env>__<method>__s<seed>.json``."""
+    return results / f"{run_name(algo.removeprefix('sb3-'), env, method, seed)}.json"
+
+
 def sb3_rows(results: Path, env_ids: list[str]) -> tuple[list[dict[str, Any]], list[str]]:
     """The report's rows for the Stable-Baselines3 learners, ``sb3-ppo`` and ``sb3-sac``, CCE
     and fixed K, on ``env_ids``, and the names of their missing runs. The runs are
@@ -337,15 +343,14 @@ def sb3_rows(results: Path, env_ids: list[str]) -> tuple[list[dict[str, Any]], l
     no finished run still gets its row (n/a), so what is missing shows."""
     rows, missing = [], []
     for env_id in env_ids:
+        env = SUITE[env_id]
         for algo in SB3_ALGOS:
             for method in SB3_METHODS:
-                name = f"{algo.removeprefix('sb3-')}__{SUITE[env_id].short}__{method}"
-                paths = {seed: results / f"{name}__s{seed}.json" for seed in SEEDS}
-                records = [json.loads(path.read_text()) for path in paths.values()
-                           if path.is_file()]
+                paths = [sb3_run_path(results, algo, env, method, seed) for seed in SEEDS]
+                records = [json.loads(path.read_text()) for path in paths if path.is_file()]
                 rates = [success_rates(record) for record in records]
                 seeds = [record["seed"] for record in records]
-                missing += [f"{algo}__{SUITE[env_id].short}__{method}__s{seed}"
+                missing += [run_name(algo, env, method, seed)
                             for seed in SEEDS if seed not in seeds]
                 rows.append({
                     "env_id": env_id, "algo": algo, "method": method, "seeds": seeds,
@@ -501,9 +506,8 @@ def replace_readme_tables(readme: Path, tables: str) -> None:
     replace_between_markers(readme, README_START, README_END, tables)
 
 
-def write_report(runs: list[Run], runs_dir: Path, output: Path,
-                 sb3_results: Path | None = None) -> str:
-    report = build_report(runs, runs_dir, sb3_results)
+def write_report(report: dict[str, Any], output: Path) -> str:
+    """Write ``build_report``'s report as ``learning_suite.json`` and ``.md``; the page."""
     output.mkdir(parents=True, exist_ok=True)
     (output / "learning_suite.json").write_text(json.dumps(report, indent=1) + "\n")
     page = markdown(report)

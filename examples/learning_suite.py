@@ -139,11 +139,10 @@ def main(argv: list[str] | None = None) -> int:
     runs_dir = args.results_dir / "runs"
     runs = build_runs(selection, runs_dir)
     if args.report or args.readme is not None:
-        sb3_results = args.sb3_results_dir if args.sb3 else None
-        print(write_report(runs, runs_dir, args.report_dir, sb3_results))
+        report = build_report(runs, runs_dir, args.sb3_results_dir if args.sb3 else None)
+        print(write_report(report, args.report_dir))
         if args.readme is not None:
-            replace_readme_tables(args.readme,
-                                  readme_tables(build_report(runs, runs_dir, sb3_results)))
+            replace_readme_tables(args.readme, readme_tables(report))
         return 0
     reason = cleanrl_missing(selection) if selection.cleanrl else None
     if reason and any(run.algo == CLEANRL_ALGO for run in runs):

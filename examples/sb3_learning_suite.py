@@ -57,6 +57,7 @@ from cce_experiments.suite import (
     SuiteEnv,
     percent,
     sb3_rows,
+    sb3_run_path,
 )
 from cce_sb3 import CCEPPO, CCESAC
 from cce_wrappers import (
@@ -65,15 +66,15 @@ from cce_wrappers import (
     diagonal_gaussian_entropy,
 )
 
-RESULTS = SB3_RESULTS
 ALGOS = tuple(algo.removeprefix("sb3-") for algo in SB3_ALGOS)
 FLOOR_LOG_STD = -5.0  # our scripts' log-std floor; its Gaussian entropy is the entropy floor
-SUITE_BY_NAME = {env.short: env for env in SUITE.values()}  # cheapest first below
-ORDER = ("LineGoal", "PointGoal", "PointGoalAxis", "PointMazeUMaze")
+# The suite's envs by short name, cheapest (shortest T) first: the order runs go in.
+SUITE_BY_NAME = {env.short: env for env in sorted(SUITE.values(),
+                                                  key=lambda env: env.max_episode_steps)}
 
 
 def run_path(algo: str, env: SuiteEnv, method: str, seed: int) -> Path:
-    return RESULTS / f"{algo}__{env.short}__{method}__s{seed}.json"
+    return sb3_run_path(SB3_RESULTS, f"sb3-{algo}", env, method, seed)
 
 
 class EpisodeLog(BaseCallback):
@@ -147,7 +148,7 @@ def planned(envs: list[str], algos: list[str], seeds: list[int]) -> list[tuple]:
 
 
 def run_all(runs: list[tuple], max_minutes: float) -> None:
-    RESULTS.mkdir(parents=True, exist_ok=True)
+    SB3_RESULTS.mkdir(parents=True, exist_ok=True)
     started = time.time()
     todo = [run for run in runs if not run_path(*run).exists()]
     print(f"{len(runs)} runs, {len(runs) - len(todo)} finished, {len(todo)} to run", flush=True)
@@ -182,11 +183,11 @@ def markdown() -> str:
         f"| K_c last {LAST_N} | updates per run | wall time per run (s) |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
-    rows, missing = sb3_rows(RESULTS, [SUITE_BY_NAME[name].env_id for name in ORDER])
+    rows, missing = sb3_rows(SB3_RESULTS, [env.env_id for env in SUITE_BY_NAME.values()])
     for row in rows:
         env = SUITE[row["env_id"]]
-        records = [json.loads(run_path(row["algo"].removeprefix("sb3-"), env, row["method"],
-                                       seed).read_text()) for seed in row["seeds"]]
+        records = [json.loads(sb3_run_path(SB3_RESULTS, row["algo"], env, row["method"],
+                                           seed).read_text()) for seed in row["seeds"]]
         if not records:
             continue
         per_seed = ", ".join(f"{100 * v:.0f}" for v in row["per_seed_success_last"])
@@ -206,7 +207,8 @@ def markdown() -> str:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--envs", nargs="+", default=list(ORDER), choices=list(ORDER))
+    parser.add_argument("--envs", nargs="+", default=list(SUITE_BY_NAME),
+                        choices=list(SUITE_BY_NAME))
     parser.add_argument("--algos", nargs="+", default=list(ALGOS), choices=ALGOS)
     parser.add_argument("--seeds", nargs="+", type=int, default=list(SEEDS), choices=SEEDS)
     parser.add_argument("--max-minutes", type=float, default=math.inf,
