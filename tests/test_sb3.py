@@ -274,3 +274,24 @@ def test_save_and_load_keep_training_at_the_flags(learner, tmp_path) -> None:
                           device="cpu")
     loaded.learn(20, reset_num_timesteps=False)
     assert loaded.cce_updates == 4 and loaded.last_rollout_size == 10
+
+
+# -- examples/sb3_learning_suite.py's command line ---------------------------------------------
+def test_sb3_suite_lists_its_runs_cheapest_env_first_and_refuses_bad_flags(capsys):
+    from tests.scripts import script
+
+    sb3_suite = script("examples/sb3_learning_suite.py")
+    assert list(sb3_suite.SUITE_BY_NAME) == ["LineGoal", "PointGoal", "PointGoalAxis",
+                                             "PointMazeUMaze"]
+    assert sb3_suite.main(["--dry-run", "--algos", "sac", "--envs", "PointGoal",
+                           "--seeds", "0"]) == 0
+    listed = [line.split()[-1] for line in capsys.readouterr().out.splitlines()]
+    assert listed == ["sac__PointGoal__cce__s0", "sac__PointGoal__fixed__s0"]
+    assert sb3_suite.run_path("sac", sb3_suite.SUITE_BY_NAME["PointGoal"], "cce", 0).name == (
+        "sac__PointGoal__cce__s0.json")
+    for bad, message in ((["--max-minutes", "0"], "--max-minutes must be > 0, got 0.0"),
+                         (["--seeds", "7"], "invalid choice: 7"),
+                         (["--envs", "Pendulum"], "invalid choice: 'Pendulum'")):
+        with pytest.raises(SystemExit) as exit_:
+            sb3_suite.main([*bad, "--dry-run"])
+        assert exit_.value.code == 2 and message in capsys.readouterr().err
