@@ -29,6 +29,7 @@ Example:
 from __future__ import annotations
 
 import contextlib
+import itertools
 import os
 import shutil
 import signal
@@ -155,6 +156,19 @@ SAMPLES_PER_SECOND = {("reinforce", "husky"): 550.0, ("ppo", "husky"): 450.0,
 POINTMAZE_FLAGS = ["--learning-rate", flag(paper.POINTMAZE_LEARNING_RATE),
                    "--hidden-sizes", *map(str, paper.POINTMAZE_NETWORK),
                    "--estimator", "reward-to-go"]
+# PointMaze's REINFORCE settings (issue 20, item 7): the grid's first (above, on the script's
+# trust region, which learned almost nothing on Medium), the same without the trust region,
+# and the script's defaults (the learning suite's). One of them is chosen on UMaze only (the
+# pointmaze-selection profile, examples/select_pointmaze.py), never on Medium or Large.
+POINTMAZE_LEARNERS: dict[str, list[str]] = {
+    "reinforce": POINTMAZE_FLAGS,
+    "reinforce-no-trust-region": [*POINTMAZE_FLAGS, "--max-kl", "0"],
+    "reinforce-defaults": [],
+}
+POINTMAZE_SELECTION_ENV = "cce/PointMazeUMaze-v0"
+POINTMAZE_SELECTION_METHOD = f"fixed-{paper.POINTMAZE_FIXED_LENGTHS[0]}"
+POINTMAZE_SELECTION_EPISODES = 100
+POINTMAZE_SELECTION_SEEDS = 5
 
 
 @dataclass(frozen=True)
@@ -216,6 +230,8 @@ class Profile:
     pointmaze_envs: tuple[str, ...] = ()
     pointmaze_seeds: int = paper.POINTMAZE_SEEDS
     pointmaze_episodes: dict[str, int] | None = None
+    pointmaze_learners: tuple[str, ...] = ("reinforce",)  # keys of POINTMAZE_LEARNERS
+    pointmaze_methods: tuple[str, ...] = tuple(POINTMAZE_METHODS)
     ego_graph: bool = True
     methods: tuple[str, ...] = tuple(HUSKY_METHODS)  # Husky trajectory methods to run
     learning_rate: str | None = None  # overrides the paper's per-algorithm learning rate
@@ -243,6 +259,13 @@ PROFILES: dict[str, Profile] = {
                     test_episodes=100,
                     pointmaze_envs=("cce/PointMazeMedium-v0", "cce/PointMazeLarge-v0"),
                     pointmaze_episodes=POINTMAZE_EPISODES, cells=ROUND3_CELLS),
+    # Issue 20, item 7: REINFORCE's PointMaze settings, each at fixed 100 on UMaze only.
+    "pointmaze-selection": Profile(
+        algos=(), husky_envs=(), seeds=POINTMAZE_SELECTION_SEEDS, test_episodes=0,
+        pointmaze_envs=(POINTMAZE_SELECTION_ENV,), pointmaze_seeds=POINTMAZE_SELECTION_SEEDS,
+        pointmaze_episodes={POINTMAZE_SELECTION_ENV: POINTMAZE_SELECTION_EPISODES},
+        ego_graph=False, pointmaze_learners=tuple(POINTMAZE_LEARNERS),
+        pointmaze_methods=(POINTMAZE_SELECTION_METHOD,)),
 }
 
 
@@ -299,19 +322,20 @@ def build_runs(profile_name: str, results: Path = RESULTS) -> list[Run]:
                             "--seed", str(evaluation_seed(seed))]
                 runs.append(Run(name, "husky", "ego-graph", env_id, "ego-graph", seed,
                                 runs_root / name, [evaluate]))
-    for env_id in profile.pointmaze_envs:
+    for learner, env_id in itertools.product(profile.pointmaze_learners,
+                                             profile.pointmaze_envs):
         episodes = (profile.pointmaze_episodes or {})[env_id]
-        for method, flags in POINTMAZE_METHODS.items():
+        for method in profile.pointmaze_methods:
             for seed in range(profile.pointmaze_seeds):
-                name = f"reinforce__{short_env(env_id)}__{method}__s{seed}"
+                name = f"{learner}__{short_env(env_id)}__{method}__s{seed}"
                 train = [python, f"{ROOT_DIR}/algos/reinforce.py", "--env-id", env_id,
                          "--seed", str(seed), "--total-episodes", str(episodes),
                          "--output-dir", RUNS_DIR, "--run-name", name, "--no-progress",
-                         *POINTMAZE_FLAGS, *flags]
+                         *POINTMAZE_LEARNERS[learner], *POINTMAZE_METHODS[method]]
                 if method == "cce":
                     train += ["--k0", flag(paper.POINTMAZE_K0), "--alpha",
                               flag(paper.POINTMAZE_ALPHA[env_id])]
-                runs.append(Run(name, "pointmaze", "reinforce", env_id, method, seed,
+                runs.append(Run(name, "pointmaze", learner, env_id, method, seed,
                                 runs_root / name, [train]))
     return runs
 
@@ -605,7 +629,7 @@ def print_projection(profile: str, pending: list[Run], workers: int) -> None:
     for algo, group in sorted({(run.algo, run.group) for run in pending}):
         runs = [run for run in pending if (run.algo, run.group) == (algo, group)]
         samples = sum(run_samples(run) for run in runs)
-        script = LEARNERS[algo][0] if algo in LEARNERS else algo
+        script = Path(runs[0].commands[0][1]).stem  # algos/<script>.py
         rate = SAMPLES_PER_SECOND.get((script, group))
         hours = samples / rate / 3600 if rate else 0.0
         total_hours += hours
