@@ -29,6 +29,7 @@ from cce_experiments.records import (
     CellKey,
     RunRecord,
     algo_label,
+    algo_rank,
     cell_order,
     censored_counts,
     label,
@@ -257,12 +258,19 @@ def plot_pointmaze(records: list[RunRecord], path: Path) -> bool:
     if not runs:
         return False
     mazes = sorted({r.terrain for r in runs}, reverse=True)  # Medium, then Large
-    figure, axes = plt.subplots(1, len(mazes), squeeze=False, figsize=(4.5 * len(mazes), 3.3))
-    for axis, maze in zip(axes[0], mazes, strict=True):
-        draw_curves(axis, [r for r in runs if r.terrain == maze], "returns", legend=True)
-        axis.set_title(f"{algo_label('reinforce', maze)}, {maze}", fontsize=9)
-        axis.set_xlabel("training samples used")
-        axis.set_ylabel(f"return (trailing mean, {SMOOTH_EPISODES} episodes)", fontsize=8)
+    learners = sorted({r.algo for r in runs}, key=algo_rank)  # one row each
+    figure, axes = plt.subplots(len(learners), len(mazes), squeeze=False,
+                                figsize=(4.5 * len(mazes), 3.3 * len(learners)))
+    for row, learner in zip(axes, learners, strict=True):
+        for axis, maze in zip(row, mazes, strict=True):
+            cell = [r for r in runs if r.terrain == maze and r.algo == learner]
+            if not cell:
+                axis.set_axis_off()
+                continue
+            draw_curves(axis, cell, "returns", legend=True)
+            axis.set_title(f"{algo_label(learner, maze)}, {maze}", fontsize=9)
+            axis.set_xlabel("training samples used")
+            axis.set_ylabel(f"return (trailing mean, {SMOOTH_EPISODES} episodes)", fontsize=8)
     figure.tight_layout()
     figure.savefig(path, dpi=DPI)
     plt.close(figure)

@@ -187,12 +187,12 @@ class Run:
 
 @dataclass(frozen=True)
 class Cells:
-    """A pre-registered block of Husky runs: one learner on one env, these methods x seeds
+    """A pre-registered block of runs: one learner on one env, these methods x seeds
     (written before any of them ran; none is added after looking at results)."""
 
-    learner: str  # a key of LEARNERS
+    learner: str  # a key of LEARNERS (Husky) or POINTMAZE_LEARNERS (PointMaze)
     env_id: str
-    methods: tuple[str, ...]  # keys of HUSKY_METHODS or ROUND3_METHODS
+    methods: tuple[str, ...]  # keys of HUSKY_METHODS or ROUND3_METHODS, or POINTMAZE_METHODS
     seeds: tuple[int, ...]
 
 
@@ -230,8 +230,7 @@ class Profile:
     pointmaze_envs: tuple[str, ...] = ()
     pointmaze_seeds: int = paper.POINTMAZE_SEEDS
     pointmaze_episodes: dict[str, int] | None = None
-    pointmaze_learners: tuple[str, ...] = ("reinforce",)  # keys of POINTMAZE_LEARNERS
-    pointmaze_methods: tuple[str, ...] = tuple(POINTMAZE_METHODS)
+    pointmaze_cells: tuple[Cells, ...] = ()  # further blocks (learners: POINTMAZE_LEARNERS)
     ego_graph: bool = True
     methods: tuple[str, ...] = tuple(HUSKY_METHODS)  # Husky trajectory methods to run
     learning_rate: str | None = None  # overrides the paper's per-algorithm learning rate
@@ -262,10 +261,10 @@ PROFILES: dict[str, Profile] = {
     # Issue 20, item 7: REINFORCE's PointMaze settings, each at fixed 100 on UMaze only.
     "pointmaze-selection": Profile(
         algos=(), husky_envs=(), seeds=POINTMAZE_SELECTION_SEEDS, test_episodes=0,
-        pointmaze_envs=(POINTMAZE_SELECTION_ENV,), pointmaze_seeds=POINTMAZE_SELECTION_SEEDS,
         pointmaze_episodes={POINTMAZE_SELECTION_ENV: POINTMAZE_SELECTION_EPISODES},
-        ego_graph=False, pointmaze_learners=tuple(POINTMAZE_LEARNERS),
-        pointmaze_methods=(POINTMAZE_SELECTION_METHOD,)),
+        ego_graph=False, pointmaze_cells=tuple(
+            Cells(learner, POINTMAZE_SELECTION_ENV, (POINTMAZE_SELECTION_METHOD,),
+                  tuple(range(POINTMAZE_SELECTION_SEEDS))) for learner in POINTMAZE_LEARNERS)),
 }
 
 
@@ -322,21 +321,22 @@ def build_runs(profile_name: str, results: Path = RESULTS) -> list[Run]:
                             "--seed", str(evaluation_seed(seed))]
                 runs.append(Run(name, "husky", "ego-graph", env_id, "ego-graph", seed,
                                 runs_root / name, [evaluate]))
-    for learner, env_id in itertools.product(profile.pointmaze_learners,
-                                             profile.pointmaze_envs):
-        episodes = (profile.pointmaze_episodes or {})[env_id]
-        for method in profile.pointmaze_methods:
-            for seed in range(profile.pointmaze_seeds):
-                name = f"{learner}__{short_env(env_id)}__{method}__s{seed}"
-                train = [python, f"{ROOT_DIR}/algos/reinforce.py", "--env-id", env_id,
-                         "--seed", str(seed), "--total-episodes", str(episodes),
-                         "--output-dir", RUNS_DIR, "--run-name", name, "--no-progress",
-                         *POINTMAZE_LEARNERS[learner], *POINTMAZE_METHODS[method]]
-                if method == "cce":
-                    train += ["--k0", flag(paper.POINTMAZE_K0), "--alpha",
-                              flag(paper.POINTMAZE_ALPHA[env_id])]
-                runs.append(Run(name, "pointmaze", learner, env_id, method, seed,
-                                runs_root / name, [train]))
+    maze_blocks = [Cells("reinforce", env_id, tuple(POINTMAZE_METHODS),
+                         tuple(range(profile.pointmaze_seeds)))
+                   for env_id in profile.pointmaze_envs] + list(profile.pointmaze_cells)
+    for block in maze_blocks:
+        episodes = (profile.pointmaze_episodes or {})[block.env_id]
+        for method, seed in itertools.product(block.methods, block.seeds):
+            name = f"{block.learner}__{short_env(block.env_id)}__{method}__s{seed}"
+            train = [python, f"{ROOT_DIR}/algos/reinforce.py", "--env-id", block.env_id,
+                     "--seed", str(seed), "--total-episodes", str(episodes),
+                     "--output-dir", RUNS_DIR, "--run-name", name, "--no-progress",
+                     *POINTMAZE_LEARNERS[block.learner], *POINTMAZE_METHODS[method]]
+            if method == "cce":
+                train += ["--k0", flag(paper.POINTMAZE_K0), "--alpha",
+                          flag(paper.POINTMAZE_ALPHA[block.env_id])]
+            runs.append(Run(name, "pointmaze", block.learner, block.env_id, method, seed,
+                            runs_root / name, [train]))
     return runs
 
 

@@ -168,19 +168,20 @@ def brief(report: Report, figure_path: str, page_path: str) -> str:
                for k in sorted(est) if k[0] == "ego-graph" and "success_rate" in est[k]]
     if planner:
         lines.append("- Ego-graph planner, test success rate %: " + "; ".join(planner) + ".")
-    maze = []
+    maze: dict[str, list[str]] = {}  # per learner
     for key in sorted((k for k in est if k[1].startswith("PointMaze") and k[2] == "cce"
                        and "final_return" in est[k]), key=cell_order):
         baselines = {m: est[(key[0], key[1], m, None)]["final_return"]
                      for m in POINTMAZE_BASELINES
                      if "final_return" in est.get((key[0], key[1], m, None), {})}
         best = max(baselines, key=lambda m: baselines[m][0]) if baselines else None
-        maze.append(f"{key[1].removeprefix('PointMaze')} {fmt(est[key]['final_return'], 2)}"
-                    + (f" vs {label(best)} {fmt(baselines[best], 2)}" if best else ""))
-    if maze:
-        lines.append(f"- PointMaze ({algo_label('reinforce', 'PointMaze')}), return of the "
+        maze.setdefault(key[0], []).append(
+            f"{key[1].removeprefix('PointMaze')} {fmt(est[key]['final_return'], 2)}"
+            + (f" vs {label(best)} {fmt(baselines[best], 2)}" if best else ""))
+    for algo, parts in maze.items():
+        lines.append(f"- PointMaze ({algo_label(algo, 'PointMaze')}), return of the "
                      f"last {LAST_EPISODES} training episodes, CCE vs the best baseline: "
-                     + "; ".join(maze) + ".")
+                     + "; ".join(parts) + ".")
     if not report.records:
         lines.append("- No run has finished yet: every verdict waits for data.")
     lines += ["", f"![Training curves, arrival reward]({figure_path})"]

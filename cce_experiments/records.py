@@ -48,12 +48,14 @@ from cce_experiments.stats import (
 CellKey = tuple[str, str, str, str | None]  # algo, terrain, method, reward (None: PointMaze)
 
 
-ALGO_ORDER = ["reinforce", "reinforce-defaults", "ppo", "sac", "ego-graph"]
+ALGO_ORDER = ["reinforce", "reinforce-defaults", "reinforce-no-trust-region", "ppo", "sac",
+              "ego-graph"]
 # Two REINFORCEs ran: the grid's (the paper's lr 1e-4 and network) and, in the third round,
 # algos/reinforce.py at its own defaults; every table, figure and verdict line names which.
 ALGO_LABEL = {"reinforce": "REINFORCE (paper lr 1e-4)",
-              "reinforce-defaults": "REINFORCE (script defaults)", "ppo": "PPO", "sac": "SAC",
-              "ego-graph": "Ego-graph (planner)"}
+              "reinforce-defaults": "REINFORCE (script defaults)",
+              "reinforce-no-trust-region": "REINFORCE (paper lr 0.01, no trust region)",
+              "ppo": "PPO", "sac": "SAC", "ego-graph": "Ego-graph (planner)"}
 
 REWARD_LABEL = {"arrival": "arrival reward", "paper": "paper's reward", None: ""}
 

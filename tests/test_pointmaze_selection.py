@@ -1,0 +1,43 @@
+"""Issue 20, item 7: REINFORCE's PointMaze settings are chosen on UMaze by a fixed rule."""
+
+from __future__ import annotations
+
+from cce_experiments.grid import POINTMAZE_LEARNERS, build_runs
+from tests.scripts import script
+
+select = script("examples/select_pointmaze.py")
+SEEDS = range(5)
+
+
+def test_selection_runs_every_candidate_at_fixed_100_on_umaze_only(tmp_path):
+    runs = build_runs("pointmaze-selection", tmp_path)
+    assert {(r.algo, r.env_id, r.method, r.seed) for r in runs} == {
+        (name, "cce/PointMazeUMaze-v0", "fixed-100", seed)
+        for name in POINTMAZE_LEARNERS for seed in SEEDS}
+    for run in runs:
+        train = run.commands[0]
+        assert train[train.index("--total-episodes") + 1] == "100"
+        assert train[train.index("--fixed-length") + 1] == "100"
+        assert ("--max-kl" in train) == (run.algo == "reinforce-no-trust-region")
+
+
+def scores(means: dict[str, float]) -> dict[str, dict[int, tuple[float, int | None]]]:
+    return {name: {seed: (rate, None) for seed in SEEDS} for name, rate in means.items()}
+
+
+def test_the_highest_mean_wins_and_a_tie_goes_to_the_candidate_listed_first():
+    assert select.choose(scores({"reinforce": 0.2, "reinforce-no-trust-region": 0.9,
+                                 "reinforce-defaults": 0.5})) == "reinforce-no-trust-region"
+    assert select.choose(scores({"reinforce": 0.5, "reinforce-no-trust-region": 0.5,
+                                 "reinforce-defaults": 0.5})) == "reinforce"
+
+
+def test_nothing_is_chosen_while_a_seed_is_missing_and_the_page_says_what_to_run():
+    partial = scores({name: 1.0 for name in POINTMAZE_LEARNERS})
+    del partial["reinforce-defaults"][3]
+    assert select.choose(partial) is None
+    text = select.page(partial)
+    assert "not run" in text and "--profile pointmaze-selection" in text
+    assert "Chosen" not in text
+    partial["reinforce-defaults"][3] = (0.0, None)
+    assert "**Chosen: `reinforce`.**" in select.page(partial)
