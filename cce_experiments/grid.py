@@ -216,6 +216,13 @@ ROUND3_CELLS = (
     Cells("reinforce-defaults", "cce/HuskyEvenArrival-v0", _ALPHA_METHODS, tuple(range(10))),
 )
 
+# Issue 20, item 7: the PointMaze setting chosen on UMaze (docs/pointmaze_selection.md, by the
+# pre-registered rule) x Medium and Large x the paper's four methods x 5 seeds.
+POINTMAZE_CHOSEN = "reinforce-defaults"
+ROUND3_POINTMAZE_CELLS = tuple(
+    Cells(POINTMAZE_CHOSEN, env_id, tuple(POINTMAZE_METHODS), tuple(range(paper.POINTMAZE_SEEDS)))
+    for env_id in ("cce/PointMazeMedium-v0", "cce/PointMazeLarge-v0"))
+
 
 @dataclass(frozen=True)
 class Profile:
@@ -257,7 +264,8 @@ PROFILES: dict[str, Profile] = {
                     algo_seeds={"sac": 5}, control_envs=PAPER_REWARD_ENVS, control_seeds=5,
                     test_episodes=100,
                     pointmaze_envs=("cce/PointMazeMedium-v0", "cce/PointMazeLarge-v0"),
-                    pointmaze_episodes=POINTMAZE_EPISODES, cells=ROUND3_CELLS),
+                    pointmaze_episodes=POINTMAZE_EPISODES, cells=ROUND3_CELLS,
+                    pointmaze_cells=ROUND3_POINTMAZE_CELLS),
     # Issue 20, item 7: REINFORCE's PointMaze settings, each at fixed 100 on UMaze only.
     "pointmaze-selection": Profile(
         algos=(), husky_envs=(), seeds=POINTMAZE_SELECTION_SEEDS, test_episodes=0,

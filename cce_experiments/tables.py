@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cce_experiments.grid import ROUND3_CELLS, cce_alpha, short_env
+from cce_experiments.grid import ROUND3_CELLS, ROUND3_POINTMAZE_CELLS, cce_alpha, short_env
 from cce_experiments.paper import PAPER_TABLE
 from cce_experiments.records import (
     EVAL_METRICS,
@@ -263,13 +263,13 @@ def round3_table(plan: dict[CellKey, list[int]] | None, records: list[RunRecord]
     """The pre-registered cells of the third round: seeds done of planned per cell."""
     done = done_seeds(records)
     lines = table_head("learner", "env", "method", "seeds", "done / planned", "missing")
-    for cells in ROUND3_CELLS:
+    for cells in (*ROUND3_CELLS, *ROUND3_POINTMAZE_CELLS):
         terrain, reward = split_env(cells.env_id)
         for method in cells.methods:
             key = (cells.learner, terrain, method, reward)
             have = set(done.get(key, [])) & set(cells.seeds)
             missing = sorted(set(cells.seeds) - have)
-            lines.append(f"| {algo_label(cells.learner)} | "
+            lines.append(f"| {algo_label(cells.learner, terrain)} | "
                          f"{short_env(cells.env_id)} | {label(method)} | "
                          f"{seed_ranges(cells.seeds)} | {len(have)} / {len(cells.seeds)} | "
                          f"{seed_ranges(missing) or '-'} |")

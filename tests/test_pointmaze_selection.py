@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
-from cce_experiments.grid import POINTMAZE_LEARNERS, build_runs
+from cce_experiments.grid import (
+    POINTMAZE_CHOSEN,
+    POINTMAZE_LEARNERS,
+    POINTMAZE_METHODS,
+    RESULTS,
+    build_runs,
+)
 from tests.scripts import script
 
 select = script("examples/select_pointmaze.py")
@@ -41,3 +47,15 @@ def test_nothing_is_chosen_while_a_seed_is_missing_and_the_page_says_what_to_run
     assert "Chosen" not in text
     partial["reinforce-defaults"][3] = (0.0, None)
     assert "**Chosen: `reinforce`.**" in select.page(partial)
+
+
+def test_the_full_grid_runs_the_setting_the_committed_selection_chose_on_medium_and_large():
+    assert select.choose(select.candidate_scores(RESULTS)) == POINTMAZE_CHOSEN
+    chosen = [r for r in build_runs("full") if r.algo == POINTMAZE_CHOSEN
+              and r.group == "pointmaze"]
+    assert {(r.env_id, r.method, r.seed) for r in chosen} == {
+        (env_id, method, seed) for env_id in ("cce/PointMazeMedium-v0", "cce/PointMazeLarge-v0")
+        for method in POINTMAZE_METHODS for seed in SEEDS}
+    for run in chosen:  # the chosen flags, then the method's: nothing else changes
+        train = run.commands[0]
+        assert train[train.index("--no-progress") + 1:][:2] == POINTMAZE_METHODS[run.method][:2]

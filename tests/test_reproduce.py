@@ -124,8 +124,10 @@ def test_grid_passes_the_papers_settings_explicitly():
         if run.algo == "reinforce-defaults":  # the script's own settings: none is passed
             assert not {"--activation", "--hidden-sizes", "--learning-rate",
                         "--entropy-floor"} & set(train)
-            assert flag_value(train, "--total-episodes") == str(paper.EPISODES)
-            if experiment_grid.cce_alpha(run.method) is not None:
+            episodes = (paper.EPISODES if run.group == "husky"
+                        else experiment_grid.POINTMAZE_EPISODES[run.env_id])
+            assert flag_value(train, "--total-episodes") == str(episodes)
+            if run.group == "husky" and experiment_grid.cce_alpha(run.method) is not None:
                 assert flag_value(train, "--alpha") == str(experiment_grid.cce_alpha(run.method))
         elif run.group == "husky":
             assert flag_value(train, "--activation") == "relu"
@@ -144,7 +146,8 @@ def test_dry_run_projects_the_cost_per_algorithm(tmp_path, capsys):
     assert reproduce.main(["--profile", "full", "--dry-run", "--workers", "4",
                            "--results-dir", str(tmp_path)]) == 0
     out = capsys.readouterr().out
-    assert "profile full: 530 runs to do" in out  # 300 of rounds 1-2, 230 of the third
+    # 300 of rounds 1-2, 270 of the third (230 on the Husky, 40 on PointMaze)
+    assert "profile full: 570 runs to do" in out
     sac = next(line for line in out.splitlines() if line.strip().startswith("sac"))
     # 40 SAC runs (2 terrains x 4 methods x 5 seeds) x 150 episodes x 400 steps at the
     # measured rate.
@@ -174,7 +177,8 @@ def test_full_profile_is_the_replication_grid():
 
 
 def test_the_third_round_holds_the_pre_registered_cells():
-    """docs/preregistration-round3.md: 230 runs, each cell's methods and seeds."""
+    """docs/preregistration-round3.md: 230 Husky runs and 40 PointMaze runs, each cell's
+    methods and seeds."""
     cells: dict[tuple[str, str, str], set[int]] = {}
     for run in experiment_grid.build_runs("full"):
         cells.setdefault((run.algo, experiment_grid.short_env(run.env_id), run.method),
@@ -189,9 +193,12 @@ def test_the_third_round_holds_the_pre_registered_cells():
                  ("ppo", uneven, "fixed-400"): set(range(20))}
     expected |= {("ppo", uneven, method): set(range(10)) for method in alphas}
     expected |= {("ppo", uneven, method): set(range(20)) for method in paper_four}
+    husky = sum(len(seeds) for seeds in expected.values()) - 4 * 10  # PPO uneven 0-9: round 1
+    assert husky == 230
+    expected |= {("reinforce-defaults", maze, method): set(range(5))
+                 for maze in ("PointMazeMedium", "PointMazeLarge")
+                 for method in ("fixed-100", "fixed-280", "fixed-280-maxent", "cce")}
     assert {key: cells[key] for key in expected} == expected
-    third = sum(len(seeds) for seeds in expected.values()) - 4 * 10  # PPO uneven 0-9: round 1
-    assert third == 230
     new = {key for key in cells if key[0] == "reinforce-defaults" or key[2] in
            ("fixed-400", *alphas)}
     assert new <= set(expected)
