@@ -165,7 +165,7 @@ def plot_training(records: list[RunRecord], reward: str, path: Path) -> bool:
             what = "success rate %" if value == "successes" else "return"
             if value == "successes":  # one 0-100 scale in every row: an all-zero row reads 0 %
                 axis.set_ylim(-3, 103)
-            axis.set_title(f"{algo_label(algo)}, {terrain}: {what}", fontsize=9)
+            axis.set_title(f"{algo_label(algo, terrain)}, {terrain}: {what}", fontsize=9)
             finish_panel(axis, drawn, "training samples used" if row == len(algos) - 1
                          else None)
     figure.suptitle(f"Training on the Husky, {REWARD_LABEL[reward]}: trailing mean over "
@@ -202,7 +202,7 @@ def plot_schedule(records: list[RunRecord], path: Path) -> bool:
                              label="T = 400 (above: one trajectory per episode)")
                 axis.legend(fontsize=6, loc="best")
             what = "CCE's K_c" if value == "trajectory_lengths" else "policy entropy H"
-            axis.set_title(f"{algo_label(algo)} ({reward}), {terrain}: {what}", fontsize=8)
+            axis.set_title(f"{algo_label(algo, terrain)} ({reward}), {terrain}: {what}", fontsize=8)
             finish_panel(axis, drawn, "episode" if i == len(rows) - 1 else None)
     figure.suptitle("CCE's schedule: K_c rises as the entropy falls (mean over seeds, 95 % "
                     "bootstrap band)", fontsize=10)
@@ -242,7 +242,7 @@ def plot_budget_saved(estimates: dict[CellKey, dict[str, Estimate]], path: Path)
         top = np.nanmax([c["budget_saved"][2] for c in cells])
         axis.set_ylim(0, 1.35 * top if top > 0 else 1.0)  # room for the legend
         axis.set_xticks(x, [label(m) for m in methods], rotation=25, ha="right", fontsize=7)
-        axis.set_title(f"{algo_label(algo)} ({reward}), {terrain}", fontsize=8)
+        axis.set_title(f"{algo_label(algo, terrain)} ({reward}), {terrain}", fontsize=8)
         axis.set_ylabel("% of budget saved", fontsize=8)
         axis.grid(alpha=0.3, axis="y")
     for axis in list(axes.flat)[len(panels):]:
@@ -309,7 +309,7 @@ def plot_test_paths(records: list[RunRecord], terrain: str, path: Path) -> bool:
         for line in lines[3 * index: 3 * index + 3]:
             line.set_color(METHOD_COLOR.get(method, "black"))
     axis.legend(loc="best", fontsize="small")
-    axis.set_title(f"{terrain}: test trial 0 of seed {seed}, {algo_label(algo)} ({reward})"
+    axis.set_title(f"{terrain}: test trial 0 of seed {seed}, {algo_label(algo, terrain)} ({reward})"
                    + (f", terrain {terrain_seed}" if terrain_seed is not None else ""),
                    fontsize=9)
     figure.colorbar(axis.images[0], ax=axis, shrink=0.7, label="height (m)")
@@ -354,7 +354,7 @@ def plot_sample_intervals(estimates: dict[CellKey, dict[str, Estimate]], budget:
             axis.set_ylim(-0.7, max(len(methods), 1) - 0.3)
             if math.isfinite(budget):
                 axis.axvline(budget, color="black", ls=":", lw=0.8)
-            axis.set_title(f"{algo_label(algo)}, {terrain}", fontsize=8)
+            axis.set_title(f"{algo_label(algo, terrain)}, {terrain}", fontsize=8)
             axis.grid(alpha=0.3, axis="x")
             axis.tick_params(axis="x", labelsize=7)
             if not methods:
@@ -399,7 +399,7 @@ def plot_alpha(records: list[RunRecord], estimates: dict[CellKey, dict[str, Esti
         if drawn:
             axis.axhline(400, color="black", ls=":", lw=0.8, label="T = 400")
             axis.legend(fontsize=6, loc="best")
-        axis.set_title(f"{algo_label(algo)}, {terrain}: CCE's K_c per alpha", fontsize=8)
+        axis.set_title(f"{algo_label(algo, terrain)}, {terrain}: CCE's K_c per alpha", fontsize=8)
         finish_panel(axis, drawn, "episode")
         axis = axes[i, 1]
         alphas = [(cce_alpha(m), estimates.get((algo, terrain, m, reward), {}).get(
@@ -423,7 +423,7 @@ def plot_alpha(records: list[RunRecord], estimates: dict[CellKey, dict[str, Esti
         axis.set_ylim(-3, 103)
         axis.set_xlabel("alpha", fontsize=8)
         axis.set_ylabel("test SR %", fontsize=8)
-        axis.set_title(f"{algo_label(algo)}, {terrain}: test SR against alpha", fontsize=8)
+        axis.set_title(f"{algo_label(algo, terrain)}, {terrain}: test SR against alpha", fontsize=8)
         axis.grid(alpha=0.3)
         axis.tick_params(labelsize=7)
         axis.legend(fontsize=6, loc="best")

@@ -69,6 +69,7 @@ from cce_experiments.verdicts import (
 )
 
 PREREGISTRATION = "preregistration-round3.md"  # beside results.md in docs/
+POINTMAZE_SELECTION = "pointmaze_selection.md"  # examples/select_pointmaze.py writes it there
 
 
 def continue_commands(profile: str) -> list[str]:
@@ -158,7 +159,7 @@ def brief(report: Report, figure_path: str, page_path: str) -> str:
                          for m in (*HUSKY_BASELINES, FIXED_T)
                          if "success_rate" in est.get((algo, terrain, m, reward), {})}
             best = max(baselines, key=lambda m: baselines[m][0]) if baselines else None
-            parts.append(f"{algo_label(algo)} {terrain.removeprefix('Husky').lower()} "
+            parts.append(f"{algo_label(algo, terrain)} {terrain.removeprefix('Husky').lower()} "
                          f"{fmt(est[key]['success_rate'], 0)}"
                          + (f" vs {label(best)} {fmt(baselines[best], 0)}" if best else ""))
         if parts:
@@ -350,6 +351,11 @@ def write_page(report: Report, output: Path, grid_log: Path | None = None) -> Pa
         *onset_table(report.records),
         "",
         "## PointMaze (paper Fig. PointMaze)",
+        "",
+        "Two REINFORCEs: the grid's, at the paper's PointMaze lr 0.01 and 256-256 network on "
+        "the script's trust region, and (the third round) the script's defaults, the setting "
+        "chosen on UMaze by the pre-registered rule, never on Medium or Large "
+        f"([{POINTMAZE_SELECTION}]({POINTMAZE_SELECTION})).",
         "",
         *training_table(report.estimates, done, pointmaze=True),
         "",

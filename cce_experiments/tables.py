@@ -104,7 +104,7 @@ def navigation_table(estimates: dict[CellKey, dict[str, Estimate]],
         paper = PAPER_TABLE.get((terrain, method))
         paper_text = " / ".join("-" if v is None else str(v) for v in paper) if paper else ""
         metrics = " | ".join(fmt(row[m], d) for m, _, _, d in EVAL_METRICS)
-        lines.append(f"| {reward} | {terrain} | {algo_label(algo)} | {label(method)} | "
+        lines.append(f"| {reward} | {terrain} | {algo_label(algo, terrain)} | {label(method)} | "
                      f"{len(done.get(key, []))} | {metrics} | {paper_text} |")
     return lines
 
@@ -142,7 +142,8 @@ def schedule_table(estimates: dict[CellKey, dict[str, Estimate]],
     for key in sorted(keys, key=cell_order):
         algo, terrain, method, reward = key
         row = estimates[key]
-        lines.append(f"| {terrain} | {reward or '-'} | {algo_label(algo)} | {label(method)} | "
+        lines.append(f"| {terrain} | {reward or '-'} | {algo_label(algo, terrain)} | "
+                     f"{label(method)} | "
                      f"{len(done.get(key, []))} | {fmt(row['k_first'], 0)} -> "
                      f"{fmt(row['k_last'], 0)} | {fmt(row['entropy_first'], 3)} -> "
                      f"{fmt(row['entropy_last'], 3)} | {fmt(row['entropy_drop'], 3)} |")
@@ -183,7 +184,7 @@ def onset_table(records: list[RunRecord]) -> list[str]:
         # still came before it.
         before = sum(k is not None and (s is None or k <= s)
                      for k, s in zip(reach, success, strict=True))
-        lines.append(f"| {terrain} | {reward or '-'} | {algo_label(algo)} | "
+        lines.append(f"| {terrain} | {reward or '-'} | {algo_label(algo, terrain)} | "
                      f"{cce_alpha(method)} | {len(runs)} | "
                      f"{episode_range([k for k in reach if k is not None])} | "
                      f"{episode_range([s for s in success if s is not None])} | "
@@ -205,7 +206,7 @@ def sample_table(estimates: dict[CellKey, dict[str, Estimate]],
     for key in sorted(keys, key=cell_order):
         algo, terrain, method, reward = key
         row, cut = estimates[key], censored.get(key, {})
-        lines.append(f"| {terrain} | {reward} | {algo_label(algo)} | {label(method)} | "
+        lines.append(f"| {terrain} | {reward} | {algo_label(algo, terrain)} | {label(method)} | "
                      f"{len(done.get(key, []))} | {fmt(row['samples_first_success'], 0)} | "
                      f"{cut.get('samples_first_success', 0)} | {fmt(row['samples_to_80'], 0)} | "
                      f"{cut.get('samples_to_80', 0)} |")
@@ -243,13 +244,14 @@ def alpha_table(estimates: dict[CellKey, dict[str, Estimate]],
             want = len(set((plan or {}).get(key, []))) if plan else "?"
             row = estimates.get(key, {})
             if have < min_seeds:
-                lines.append(f"| {algo_label(algo)} | {terrain} | {cce_alpha(method)} | "
+                lines.append(f"| {algo_label(algo, terrain)} | {terrain} | {cce_alpha(method)} | "
                              f"{have} / {want} | no data yet | | | | |")
                 continue
             mine = values.get(key, {}).get("success_rate", [])
             comparison = (compare(mine, fixed) if len(fixed) >= min_seeds and mine else None)
             lines.append(
-                f"| {algo_label(algo)} | {terrain} | {cce_alpha(method)} | {have} / {want} | "
+                f"| {algo_label(algo, terrain)} | {terrain} | {cce_alpha(method)} | "
+                f"{have} / {want} | "
                 f"{fmt(row.get('success_rate'), 0)} | {fmt(row.get('k_first'), 0)} -> "
                 f"{fmt(row.get('k_last'), 0)} | {fmt(row.get('samples_to_80'), 0)} | "
                 + (f"{fmt_signed(comparison.difference, 0)} | "
