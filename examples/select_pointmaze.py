@@ -1,6 +1,6 @@
 """Choose REINFORCE's PointMaze settings on UMaze (issue 20, item 7), by the pre-registered rule.
 
-    python examples/reproduce.py --profile pointmaze-selection    # 15 runs, ~10 min on 2 cores
+    python examples/reproduce.py --profile pointmaze-selection    # 15 runs, ~4 min on one core
     python examples/select_pointmaze.py                           # -> docs/pointmaze_selection.md
 
 Each candidate of ``cce_experiments.grid.POINTMAZE_LEARNERS`` trains at fixed K = 100 on
