@@ -424,6 +424,36 @@ def _samples(value: float) -> str:
     return f"{value:+,.0f}"
 
 
+def _effect(values: dict[CellKey, dict[str, list[float]]], key: CellKey,
+            baselines: list[str], metric: str, decimals: int) -> str:
+    """``**hurt** (worse than fixed 200 -20 [-47, -0.3]; not resolved vs 3 of 4 fixed)``:
+    CCE's cell ``key`` against each baseline of its learner and env on ``metric`` (higher is
+    better), by the difference's CI; only the resolved differences are named."""
+    better, worse = [], []
+    for base in baselines:
+        comparison = compare(values[key][metric], values[(*key[:2], base, key[3])][metric])
+        word = difference_verdict(comparison.difference, True).split(":")[0]
+        item = f"{label(base)} {fmt_signed(comparison.difference, decimals)}"
+        (better if word == "supported" else
+         worse if word == "contradicted" else []).append(item)
+    if len(better) == len(baselines):
+        word = "helped"
+    elif better and worse:
+        word = "mixed"
+    elif worse:
+        word = "hurt"
+    elif better:
+        word = f"helped against {len(better)} of {len(baselines)}"
+    else:
+        word = "no resolved difference"
+    resolved = [f"better than {', '.join(better)}"] if better else []
+    resolved += [f"worse than {', '.join(worse)}"] if worse else []
+    open_ = len(baselines) - len(better) - len(worse)
+    if open_:
+        resolved.append(f"not resolved vs {open_} of {len(baselines)} fixed")
+    return f"**{word}** ({'; '.join(resolved)})"
+
+
 def headline(values: dict[CellKey, dict[str, list[float]]],
              estimates: dict[CellKey, dict[str, Estimate]],
              censored: dict[CellKey, dict[str, int]] | None = None, reward: str = "arrival"
@@ -449,31 +479,8 @@ def headline(values: dict[CellKey, dict[str, list[float]]],
                 continue
             for method in methods:
                 key = (algo, terrain, method, reward)
-                better, worse = [], []
-                for base in bases:
-                    comparison = compare(values[key]["success_rate"],
-                                         values[(algo, terrain, base, reward)]["success_rate"])
-                    word = difference_verdict(comparison.difference, True).split(":")[0]
-                    item = f"{label(base)} {fmt_signed(comparison.difference, 0)}"
-                    (better if word == "supported" else
-                     worse if word == "contradicted" else []).append(item)
-                if len(better) == len(bases):
-                    word = "helped"
-                elif better and worse:
-                    word = "mixed"
-                elif worse:
-                    word = "hurt"
-                elif better:
-                    word = f"helped against {len(better)} of {len(bases)}"
-                else:
-                    word = "no resolved difference"
-                text = f"{_short(terrain)}, alpha {cce_alpha(method)}: **{word}**"
-                resolved = [f"better than {', '.join(better)}"] if better else []
-                resolved += [f"worse than {', '.join(worse)}"] if worse else []
-                open_ = len(bases) - len(better) - len(worse)
-                if open_:
-                    resolved.append(f"not resolved vs {open_} of {len(bases)} fixed")
-                text += f" ({'; '.join(resolved)})"
+                text = (f"{_short(terrain)}, alpha {cce_alpha(method)}: "
+                        + _effect(values, key, bases, "success_rate", 0))
                 speed = [m for m in bases if "samples_to_80" in values.get(
                     (algo, terrain, m, reward), {})]
 
@@ -496,4 +503,27 @@ def headline(values: dict[CellKey, dict[str, list[float]]],
                 parts.append(text)
         if parts:
             out.append(f"- **{algo_label(algo)}**: " + "; ".join(parts) + ".")
+    return out + maze_headline(values)
+
+
+def maze_headline(values: dict[CellKey, dict[str, list[float]]]) -> list[str]:
+    """One line per PointMaze learner: per maze, CCE's training return (the share of the last
+    LAST_EPISODES episodes that reached the goal) against each baseline, as :func:`headline`
+    does for the Husky's test SR."""
+    def seeds(key: CellKey) -> int:
+        return len(values.get(key, {}).get("final_return", []))
+
+    cce_cells = sorted((k for k in values if k[1].startswith("PointMaze") and k[2] == "cce"
+                        and seeds(k) >= MIN_SEEDS), key=cell_order)
+    out = []
+    for algo in rank({k[0] for k in cce_cells}, ["reinforce", "reinforce-defaults"]):
+        parts = []
+        for key in (k for k in cce_cells if k[0] == algo):
+            bases = [m for m in POINTMAZE_BASELINES if seeds((*key[:2], m, None)) >= MIN_SEEDS]
+            if bases:
+                parts.append(f"{key[1].removeprefix('PointMaze')}: "
+                             + _effect(values, key, bases, "final_return", 2))
+        if parts:
+            out.append(f"- **{algo_label(algo, 'PointMaze')}, PointMaze** (training return, "
+                       f"last {LAST_EPISODES} episodes): " + "; ".join(parts) + ".")
     return out

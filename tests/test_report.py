@@ -500,3 +500,29 @@ def test_grid_wall_time_counts_side_by_side_invocations_once():
         {"wall_seconds": 60.0},  # no start time logged
     ]
     assert results_page.grid_wall_seconds(invocations) == 5400.0 + 600.0 + 60.0
+
+
+def test_the_brief_says_per_pointmaze_learner_and_maze_whether_cce_helped_or_hurt():
+    """PointMaze has no test trials: its line compares the training return, by the
+    difference's CI, against each baseline with enough seeds."""
+    def cell(algo: str, maze: str, method: str) -> tuple:
+        return (algo, f"PointMaze{maze}", method, None)
+
+    values = {cell("reinforce-defaults", "Medium", "cce"): {"final_return": [1.0] * 5},
+              cell("reinforce-defaults", "Medium", "fixed-100"): {"final_return": [0.0] * 5},
+              cell("reinforce-defaults", "Medium", "fixed-280"): {"final_return": [0.0] * 5},
+              cell("reinforce-defaults", "Medium", "fixed-280-maxent"):
+                  {"final_return": [0.0] * 2},  # too few seeds: left out
+              cell("reinforce-defaults", "Large", "cce"): {"final_return": [0.0] * 5},
+              cell("reinforce-defaults", "Large", "fixed-100"): {"final_return": [1.0] * 5},
+              cell("reinforce-defaults", "Large", "fixed-280"):
+                  {"final_return": [0.0, 1.0, 0.0, 1.0, 0.0]}}
+    [line] = verdicts.maze_headline(values)
+    assert line.startswith("- **REINFORCE (script defaults), PointMaze** (training return")
+    medium = line.split("Medium: ")[1]
+    assert medium.startswith("**helped** (better than fixed 100 +1.00 [+1.00, +1.00], "
+                             "fixed 280 +1.00 [+1.00, +1.00])")
+    large = line.split("Large: ")[1]
+    assert large.startswith("**hurt** (worse than fixed 100 -1.00 [-1.00, -1.00]; "
+                            "not resolved vs 1 of 2 fixed)")
+    assert verdicts.maze_headline({}) == []
