@@ -11,7 +11,8 @@ Every run trains with one of the single-file scripts in ``algos/`` at the paper'
 (150 episodes x 400 steps on the Husky) and is then evaluated on held-out terrain by
 ``examples/evaluate.py`` (100 test episodes, the paper's count). The Ego-graph planner is
 evaluated on the same test episodes without training. PointMaze Medium/Large runs train
-REINFORCE with the paper's PointMaze settings (learning curves only, as in the paper).
+REINFORCE with the paper's PointMaze settings and, in the third round, with the setting chosen
+on UMaze (``--profile pointmaze-selection``; learning curves only, as in the paper).
 
 Runs go to ``results/<profile>/runs/<run name>/`` (the training script's summary, scalars,
 args and policy; ``eval.json``; ``log.txt`` with everything the run printed). A finished run
