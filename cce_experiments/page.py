@@ -51,6 +51,7 @@ from cce_experiments.stats import (
 )
 from cce_experiments.tables import (
     alpha_table,
+    maze_learning_lines,
     navigation_table,
     onset_table,
     progress_summary,
@@ -356,6 +357,8 @@ def write_page(report: Report, output: Path, grid_log: Path | None = None) -> Pa
         "the script's trust region, and (the third round) the script's defaults, the setting "
         "chosen on UMaze by the pre-registered rule, never on Medium or Large "
         f"([{POINTMAZE_SELECTION}]({POINTMAZE_SELECTION})).",
+        "",
+        *maze_learning_lines(report.records),
         "",
         *training_table(report.estimates, done, pointmaze=True),
         "",

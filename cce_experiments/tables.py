@@ -131,6 +131,31 @@ def training_table(estimates: dict[CellKey, dict[str, Estimate]],
     return lines
 
 
+# Issue 20, item 7's bar (docs/preregistration-round3.md): a PointMaze learner "learns Medium"
+# when, at fixed 100, its training success over the last 50 of its 100 episodes averages at
+# least 50 % over the seeds.
+MAZE_BAR_CELL = ("PointMazeMedium", "fixed-100")
+MAZE_BAR_EPISODES = 50
+MAZE_BAR_LEVEL = 0.5
+
+
+def maze_learning_lines(records: list[RunRecord]) -> list[str]:
+    """Per PointMaze learner: does it learn Medium at fixed 100, by the pre-registered bar?"""
+    lines = []
+    for key, runs in sorted(runs_per_cell(records).items(), key=lambda item: cell_order(item[0])):
+        if key[1:3] != MAZE_BAR_CELL or not runs:
+            continue
+        rates = [float(np.nanmean(r.successes[-MAZE_BAR_EPISODES:])) if r.successes.size
+                 else 0.0 for r in sorted(runs, key=lambda r: r.seed)]
+        mean = float(np.mean(rates))
+        learns = "learns" if mean >= MAZE_BAR_LEVEL else "does not learn"
+        lines.append(f"- {algo_label(key[0], key[1])}: training success over the last "
+                     f"{MAZE_BAR_EPISODES} Medium episodes at fixed 100, per seed "
+                     f"{', '.join(f'{r:.2f}' for r in rates)} (mean {mean:.2f}): **{learns} "
+                     f"Medium** by the pre-registered bar (mean >= {MAZE_BAR_LEVEL:.2f}).")
+    return lines
+
+
 def schedule_table(estimates: dict[CellKey, dict[str, Estimate]],
                    done: dict[CellKey, list[int]]) -> list[str]:
     """K_c and the policy entropy at the first and last episode (IQM over seeds)."""

@@ -526,3 +526,20 @@ def test_the_brief_says_per_pointmaze_learner_and_maze_whether_cce_helped_or_hur
     assert large.startswith("**hurt** (worse than fixed 100 -1.00 [-1.00, -1.00]; "
                             "not resolved vs 1 of 2 fixed)")
     assert verdicts.maze_headline({}) == []
+
+
+def test_the_page_says_whether_a_maze_learner_learns_medium_at_fixed_100():
+    """Issue 20 item 7's bar: mean over seeds of the success over the last 50 episodes."""
+    def run(algo: str, seed: int, last_50: int, method: str = "fixed-100") -> RunRecord:
+        successes = np.r_[np.zeros(50), np.ones(last_50), np.zeros(50 - last_50)]
+        return RunRecord(name=f"{algo}-{seed}", group="pointmaze", algo=algo,
+                         terrain="PointMazeMedium", reward=None, method=method, seed=seed,
+                         successes=successes)
+
+    records = [run("reinforce-defaults", 0, 50), run("reinforce-defaults", 1, 0),  # mean 0.5
+               run("reinforce", 0, 24), run("reinforce", 1, 25),  # mean 0.49
+               run("reinforce", 2, 50, method="cce")]  # another method: not the bar's cell
+    grid_learner, defaults = tables.maze_learning_lines(records)
+    assert "per seed 0.48, 0.50 (mean 0.49): **does not learn Medium**" in grid_learner
+    assert defaults.startswith("- REINFORCE (script defaults):")
+    assert "per seed 1.00, 0.00 (mean 0.50): **learns Medium**" in defaults
