@@ -203,6 +203,17 @@ SUCCESS_WINDOW = 10  # episodes of the trailing training success rate
 SUCCESS_LEVEL = 0.8  # "learned": the trailing success rate first reaches 80 %
 
 
+def late_success(successes: np.ndarray, episodes: int) -> float:
+    """Share of the last ``episodes`` training episodes that reached the goal (an episode
+    without a success flag counts as a failure; 0 for a run with no episode).
+
+    >>> late_success(np.array([0.0, 1.0, 1.0, np.nan]), 3), late_success(np.zeros(0), 50)
+    (0.6666666666666666, 0.0)
+    """
+    flags = np.nan_to_num(np.asarray(successes, dtype=float))[-episodes:]
+    return float(flags.mean()) if flags.size else 0.0
+
+
 def first_success_episode(successes: np.ndarray) -> int | None:
     """0-based index of the first episode that reached the goal, or None."""
     hits = np.flatnonzero(np.nan_to_num(successes) == 1)

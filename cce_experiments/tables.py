@@ -29,6 +29,7 @@ from cce_experiments.records import (
     cell_order,
     done_seeds,
     label,
+    late_success,
     runs_per_cell,
     split_env,
 )
@@ -145,8 +146,8 @@ def maze_learning_lines(records: list[RunRecord]) -> list[str]:
     for key, runs in sorted(runs_per_cell(records).items(), key=lambda item: cell_order(item[0])):
         if key[1:3] != MAZE_BAR_CELL or not runs:
             continue
-        rates = [float(np.nanmean(r.successes[-MAZE_BAR_EPISODES:])) if r.successes.size
-                 else 0.0 for r in sorted(runs, key=lambda r: r.seed)]
+        rates = [late_success(r.successes, MAZE_BAR_EPISODES)
+                 for r in sorted(runs, key=lambda r: r.seed)]
         mean = float(np.mean(rates))
         learns = "learns" if mean >= MAZE_BAR_LEVEL else "does not learn"
         lines.append(f"- {algo_label(key[0], key[1])}: training success over the last "

@@ -28,7 +28,7 @@ from cce_experiments.grid import (
     RESULTS,
     build_runs,
 )
-from cce_experiments.records import first_window_episode
+from cce_experiments.records import first_window_episode, late_success
 
 PROFILE = "pointmaze-selection"
 LAST_EPISODES = 50  # the rule's success rate is over this many last training episodes
@@ -44,7 +44,7 @@ def candidate_scores(results: Path) -> dict[str, dict[int, tuple[float, int | No
         success = np.asarray(formats.load_summary(run.folder)["per_episode"]["success"],
                              dtype=float)
         level = first_window_episode(success)
-        scores[run.algo][run.seed] = (float(success[-LAST_EPISODES:].mean()),
+        scores[run.algo][run.seed] = (late_success(success, LAST_EPISODES),
                                       None if level is None else level + 1)
     return scores
 
