@@ -50,8 +50,10 @@ CellKey = tuple[str, str, str, str | None]  # algo, terrain, method, reward (Non
 
 ALGO_ORDER = ["reinforce", "reinforce-defaults", "reinforce-no-trust-region", "ppo", "sac",
               "ego-graph"]
-# Two REINFORCEs ran: the grid's (the paper's lr 1e-4 and network) and, in the third round,
-# algos/reinforce.py at its own defaults; every table, figure and verdict line names which.
+# Several REINFORCEs ran: the grid's (the paper's lr 1e-4 and network; on PointMaze its lr
+# 0.01, see algo_label), in the third round algos/reinforce.py at its own defaults, and on
+# UMaze only the PointMaze candidate without a trust region; every table, figure and verdict
+# line names which.
 ALGO_LABEL = {"reinforce": "REINFORCE (paper lr 1e-4)",
               "reinforce-defaults": "REINFORCE (script defaults)",
               "reinforce-no-trust-region": "REINFORCE (paper lr 0.01, no trust region)",

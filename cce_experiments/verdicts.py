@@ -37,6 +37,7 @@ from cce_experiments.records import (
     CellKey,
     RunRecord,
     algo_label,
+    algo_rank,
     cell_order,
     done_seeds,
     label,
@@ -516,7 +517,7 @@ def maze_headline(values: dict[CellKey, dict[str, list[float]]]) -> list[str]:
     cce_cells = sorted((k for k in values if k[1].startswith("PointMaze") and k[2] == "cce"
                         and seeds(k) >= MIN_SEEDS), key=cell_order)
     out = []
-    for algo in rank({k[0] for k in cce_cells}, ["reinforce", "reinforce-defaults"]):
+    for algo in sorted({k[0] for k in cce_cells}, key=algo_rank):
         parts = []
         for key in (k for k in cce_cells if k[0] == algo):
             bases = [m for m in POINTMAZE_BASELINES if seeds((*key[:2], m, None)) >= MIN_SEEDS]
