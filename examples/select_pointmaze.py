@@ -98,6 +98,10 @@ def main(argv: list[str] | None = None) -> int:
                         help="where reproduce.py wrote its runs (results/<profile>/runs)")
     parser.add_argument("--output", type=Path, default=ROOT / "docs" / "pointmaze_selection.md")
     args = parser.parse_args(argv)
+    runs_dir = args.results / PROFILE / "runs"
+    if not runs_dir.is_dir():  # a wrong --results must not overwrite the page with no runs
+        parser.error(f"no runs at {runs_dir}: run examples/reproduce.py --profile {PROFILE} "
+                     "first")
     text = page(candidate_scores(args.results))
     formats.atomic_write(args.output, text)
     print(text)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pytest
+
 from cce_experiments.grid import (
     POINTMAZE_CHOSEN,
     POINTMAZE_LEARNERS,
@@ -59,3 +61,12 @@ def test_the_full_grid_runs_the_setting_the_committed_selection_chose_on_medium_
     for run in chosen:  # the chosen flags, then the method's: nothing else changes
         train = run.commands[0]
         assert train[train.index("--no-progress") + 1:][:2] == POINTMAZE_METHODS[run.method][:2]
+
+
+def test_a_results_folder_without_the_selection_runs_is_refused_and_nothing_written(
+        tmp_path, capsys):
+    output = tmp_path / "page.md"
+    with pytest.raises(SystemExit) as exit_:
+        select.main(["--results", str(tmp_path), "--output", str(output)])
+    assert exit_.value.code == 2
+    assert "no runs at" in capsys.readouterr().err and not output.exists()
