@@ -94,6 +94,9 @@ from cce_experiments.formats import (
     write_summary,
 )
 from cce_wrappers import (
+    POLICY_ENTROPY,
+    TRAJECTORY_BOUNDARY,
+    TRAJECTORY_LENGTH,
     ConfidenceControlledExploration,
     FixedTrajectoryLength,
     ReservoirProbeStates,
@@ -540,7 +543,7 @@ def main(args: Args) -> dict[str, Any]:
             optimizer.param_groups[0]["lr"] = (1.0 - episode / args.total_episodes) * \
                 args.learning_rate
         obs, info = env.reset(seed=args.seed if episode == 0 else None)
-        k_c, h_c = info["trajectory_length"], info.get("policy_entropy")
+        k_c, h_c = info[TRAJECTORY_LENGTH], info.get(POLICY_ENTROPY)
         initial_entropy = h_c if initial_entropy is None else initial_entropy
         n = 0  # transitions since the previous trajectory boundary
         while True:
@@ -560,7 +563,7 @@ def main(args: Args) -> dict[str, Any]:
             n += 1
 
             # CCE: one update at every flagged step, on the n transitions since the last.
-            if info["trajectory_boundary"]:
+            if info[TRAJECTORY_BOUNDARY]:
                 obs_buf[n] = obs  # s_next: bootstrapped unless the episode terminated
                 rewards = rew_buf[:n]
                 first_reward = float(raw_rew_buf[0]) if first_reward is None else first_reward

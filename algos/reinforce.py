@@ -117,6 +117,9 @@ from cce_experiments.formats import (
     write_summary,
 )
 from cce_wrappers import (
+    POLICY_ENTROPY,
+    TRAJECTORY_BOUNDARY,
+    TRAJECTORY_LENGTH,
     ConfidenceControlledExploration,
     FixedTrajectoryLength,
     ReservoirProbeStates,
@@ -683,7 +686,7 @@ def main(args: Args) -> dict[str, Any]:
                disable=not (args.progress and sys.stderr.isatty()))
     for episode in bar:
         obs, info = env.reset(seed=args.seed if episode == 0 else None)
-        k_c, h_c = info["trajectory_length"], info.get("policy_entropy")
+        k_c, h_c = info[TRAJECTORY_LENGTH], info.get(POLICY_ENTROPY)
         initial_entropy = h_c if initial_entropy is None else initial_entropy
         n = 0  # transitions since the previous trajectory boundary
         while True:
@@ -697,7 +700,7 @@ def main(args: Args) -> dict[str, Any]:
             n += 1
 
             # CCE: one update at every flagged step, from the n transitions since the last.
-            if info["trajectory_boundary"]:
+            if info[TRAJECTORY_BOUNDARY]:
                 obs_buf[n] = obs  # s_next: bootstrapped unless the episode terminated
                 b_obs, b_actions = torch.from_numpy(obs_buf[:n]), torch.from_numpy(act_buf[:n])
                 weights, stats, returns = sample_weights(

@@ -129,6 +129,9 @@ from cce_experiments.formats import (
     write_summary,
 )
 from cce_wrappers import (
+    POLICY_ENTROPY,
+    TRAJECTORY_BOUNDARY,
+    TRAJECTORY_LENGTH,
     ConfidenceControlledExploration,
     FixedTrajectoryLength,
     tanh_gaussian_entropy,
@@ -604,7 +607,7 @@ def main(args: Args) -> dict[str, Any]:
                disable=not (args.progress and sys.stderr.isatty()))
     for episode in bar:
         obs, info = env.reset(seed=args.seed if episode == 0 else None)
-        k_c, h_c = info["trajectory_length"], info.get("policy_entropy")
+        k_c, h_c = info[TRAJECTORY_LENGTH], info.get(POLICY_ENTROPY)
         # CCE: the replay capacity follows the trajectory length in force.
         capacity = budget if args.buffer_trajectories == 0 else args.buffer_trajectories * k_c
         episode_noise = colored_noise(noise, args.noise_color, (act_dim,), T)
@@ -635,7 +638,7 @@ def main(args: Args) -> dict[str, Any]:
             pending += signal and stored > args.learning_starts
 
             # CCE: one update (utd_ratio * n gradient steps) at every flagged step.
-            if info["trajectory_boundary"]:
+            if info[TRAJECTORY_BOUNDARY]:
                 clock = time.perf_counter()
                 if updates == 0:
                     initial_entropy = policy_entropy(actor, probe_observations(

@@ -3,7 +3,7 @@
 Stable-Baselines3 collects a fixed number of steps per update (``n_steps``, ``train_freq``)
 and declined variable-length rollouts upstream (DLR-RM/stable-baselines3 #1059, #1273). These
 classes make its algorithms honour the boundary flag of ``cce_wrappers`` instead: one update
-per trajectory, at every ``info["trajectory_boundary"]``, with the entropy of the actions the
+per trajectory, at every ``info[TRAJECTORY_BOUNDARY]``, with the entropy of the actions the
 env receives pushed to the wrapper after every update (``report_entropy``).
 
 - On-policy (:class:`CCEPPO`, :class:`CCEA2C`; :class:`CCEOnPolicyMixin`): the rollout is

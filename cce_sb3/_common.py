@@ -16,10 +16,14 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv
 
-from cce_wrappers import ConfidenceControlledExploration, TrajectoryBoundaryWrapper
+from cce_wrappers import (
+    TRAJECTORY_BOUNDARY,
+    ConfidenceControlledExploration,
+    TrajectoryBoundaryWrapper,
+)
 from cce_wrappers.probes import ReservoirProbeStates
 
-_FLAG = "trajectory_boundary"
+_FLAG = TRAJECTORY_BOUNDARY
 
 
 def check_boundary_env(env: VecEnv | None, learner: str) -> None:

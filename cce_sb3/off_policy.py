@@ -30,6 +30,7 @@ from cce_sb3._common import (
     boundary_flag,
 )
 from cce_wrappers.entropy import clipped_gaussian_entropy, tanh_gaussian_entropy
+from cce_wrappers.keys import TRAJECTORY_LENGTH
 
 __all__ = ["CCESAC", "CCETD3", "CCEOffPolicyMixin"]
 
@@ -135,7 +136,7 @@ class CCEOffPolicyMixin(CCEMixin):
 
         self.last_rollout_size = num_collected_steps
         self.logger.record("cce/rollout_size", num_collected_steps)
-        self.logger.record("cce/trajectory_length", infos[0].get("trajectory_length"))
+        self.logger.record("cce/trajectory_length", infos[0].get(TRAJECTORY_LENGTH))
         callback.on_rollout_end()
         return RolloutReturn(num_collected_steps * env.num_envs, num_collected_episodes,
                              continue_training)

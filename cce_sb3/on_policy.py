@@ -1,7 +1,7 @@
 """CCE for Stable-Baselines3's on-policy algorithms (PPO, A2C): one rollout per trajectory.
 
 A rollout is exactly the transitions between two trajectory boundaries: collection stops at
-the first step whose ``info["trajectory_boundary"]`` is True, the rollout buffer is cut to
+the first step whose ``info[TRAJECTORY_BOUNDARY]`` is True, the rollout buffer is cut to
 those transitions, and ``train()`` runs on them (paper: "PPO adaptively changes the size of
 its buffer" with K_c). Everything else is Stable-Baselines3's own code path, so at a fixed
 length K the parameters are bit-identical to plain SB3 with ``n_steps=K`` (tests/test_sb3.py).
@@ -26,6 +26,7 @@ from cce_sb3._common import (
     check_observation_space,
 )
 from cce_wrappers.entropy import clipped_gaussian_entropy, tanh_gaussian_entropy
+from cce_wrappers.keys import TRAJECTORY_LENGTH
 
 __all__ = ["CCEA2C", "CCEPPO", "CCEOnPolicyMixin", "VariableLengthRolloutBuffer"]
 
@@ -213,7 +214,7 @@ class CCEOnPolicyMixin(CCEMixin):
         rollout_buffer.cut()  # CCE: the rollout is this trajectory
         self.last_rollout_size = n_steps
         self.logger.record("cce/rollout_size", n_steps)
-        self.logger.record("cce/trajectory_length", infos[0].get("trajectory_length"))
+        self.logger.record("cce/trajectory_length", infos[0].get(TRAJECTORY_LENGTH))
 
         with th.no_grad():
             # A cut (no done) bootstraps from V(s_next); after a done SB3 masks it out.

@@ -12,6 +12,7 @@ from cce_wrappers.entropy import (
     gaussian_entropy,
     tanh_gaussian_entropy,
 )
+from cce_wrappers.keys import POLICY_ENTROPY, TRAJECTORY_BOUNDARY, TRAJECTORY_LENGTH
 from cce_wrappers.outcomes import budget_saved_by_success, episode_success
 from cce_wrappers.probes import (
     FixedProbeStates,
@@ -30,6 +31,9 @@ from cce_wrappers.wrappers import (
 __version__ = "0.1.0"
 
 __all__ = [
+    "POLICY_ENTROPY",
+    "TRAJECTORY_BOUNDARY",
+    "TRAJECTORY_LENGTH",
     "ConfidenceControlledExploration",
     "EntropyMapping",
     "EntropyToLength",

@@ -3,7 +3,7 @@
 Gymnasium's vector envs batch each info key into an array plus a ``_key`` mask of the
 sub-envs that set it. Where the boundary flag ends up depends on the autoreset mode:
 
-- ``NEXT_STEP`` (default) and ``DISABLED``: in ``infos["trajectory_boundary"]``. The step
+- ``NEXT_STEP`` (default) and ``DISABLED``: in ``infos[TRAJECTORY_BOUNDARY]``. The step
   after a done is a reset step whose info holds no flag, so it is masked out.
 - ``SAME_STEP``: a done sub-env is reset within the same step; its last step's info moves
   to ``infos["final_info"]`` and the top level holds the reset info.
@@ -20,9 +20,11 @@ from typing import Any
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 
+from cce_wrappers.keys import TRAJECTORY_BOUNDARY
+
 __all__ = ["trajectory_boundaries"]
 
-_KEY = "trajectory_boundary"
+_KEY = TRAJECTORY_BOUNDARY
 
 
 def _flags(infos: dict[str, Any], num_envs: int) -> np.ndarray:

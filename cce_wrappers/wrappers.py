@@ -1,7 +1,7 @@
 """Wrappers that mark trajectory boundaries in ``info`` for any learner to honour.
 
 A learner that honours the flag performs one policy update at every step where
-``info["trajectory_boundary"]`` is True, using exactly the transitions since the previous
+``info[TRAJECTORY_BOUNDARY]`` is True, using exactly the transitions since the previous
 boundary. The wrappers never touch observations, actions or rewards.
 """
 
@@ -15,6 +15,7 @@ import gymnasium as gym
 import numpy as np
 
 from cce_wrappers._checks import as_numpy, require_finite, require_length
+from cce_wrappers.keys import POLICY_ENTROPY, TRAJECTORY_BOUNDARY, TRAJECTORY_LENGTH
 from cce_wrappers.outcomes import episode_success
 from cce_wrappers.probes import FixedProbeStates, GridProbeStates, ProbeStates, ReservoirProbeStates
 from cce_wrappers.schedule import EntropyMapping, EntropyToLength, linear_mapping
@@ -30,15 +31,18 @@ class TrajectoryBoundaryWrapper(gym.Wrapper):
 
     At every step ``info`` gets:
 
-    - ``"trajectory_boundary"`` (``bool``): True at the K-th step of a trajectory and at the
-      last step of an episode (terminated or truncated). Counters restart after it.
-    - ``"trajectory_length"`` (``int``): the K in force for the current trajectory.
-    - ``"policy_entropy"`` (``float``): the entropy that chose that K; absent until the
-      learner first reports one (a NaN placeholder would break ``check_env``: nan != nan).
+    - :data:`~cce_wrappers.keys.TRAJECTORY_BOUNDARY` (``bool``): True at the K-th step of a
+      trajectory and at the last step of an episode (terminated or truncated). Counters
+      restart after it.
+    - :data:`~cce_wrappers.keys.TRAJECTORY_LENGTH` (``int``): the K in force for the current
+      trajectory.
+    - :data:`~cce_wrappers.keys.POLICY_ENTROPY` (``float``): the entropy that chose that K;
+      absent until the learner first reports one (a NaN placeholder would break
+      ``check_env``: nan != nan).
 
     **When the length is chosen.** A trajectory's length is fixed at its first step, from the
     latest entropy: the one after the learner's last update. ``reset`` chooses it (and puts
-    it in its info as ``"trajectory_length"``, with ``"policy_entropy"``) from the entropy
+    it in its info as ``TRAJECTORY_LENGTH``, with ``POLICY_ENTROPY``) from the entropy
     known then; an entropy that arrives after ``reset`` but before the first step revises it:
     a :meth:`report_entropy` then re-chooses the current length, and a probe
     (:meth:`set_entropy_probe`) is evaluated again at the first step. This is what a learner
@@ -133,9 +137,9 @@ class TrajectoryBoundaryWrapper(gym.Wrapper):
         if self._probe_states is not None:
             self._probe_states.observe(observation)
         self._open_trajectory()
-        info["trajectory_length"] = self._trajectory_length
+        info[TRAJECTORY_LENGTH] = self._trajectory_length
         if self._policy_entropy is not None:
-            info["policy_entropy"] = self._policy_entropy
+            info[POLICY_ENTROPY] = self._policy_entropy
         return observation, info
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
@@ -148,13 +152,13 @@ class TrajectoryBoundaryWrapper(gym.Wrapper):
         observation, reward, terminated, truncated, info = self.env.step(action)
         samples = self.samples_used + 1
         self.samples_used = samples
-        info["trajectory_length"] = self._trajectory_length
+        info[TRAJECTORY_LENGTH] = self._trajectory_length
         if self._policy_entropy is not None:
-            info["policy_entropy"] = self._policy_entropy
+            info[POLICY_ENTROPY] = self._policy_entropy
         if self._probe_states is not None:
             self._probe_states.observe(observation)
         if samples >= self._boundary_at or terminated or truncated:
-            info["trajectory_boundary"] = True
+            info[TRAJECTORY_BOUNDARY] = True
             self.trajectories_completed += 1
             episode_over = self._episode_bookkeeping(samples, terminated or truncated, info)
             if self._choose_at_every_trajectory and not episode_over:
@@ -162,7 +166,7 @@ class TrajectoryBoundaryWrapper(gym.Wrapper):
             else:  # at an episode end the next reset chooses
                 self._boundary_at = min(samples + self._trajectory_length, self._deadline)
         else:
-            info["trajectory_boundary"] = False
+            info[TRAJECTORY_BOUNDARY] = False
         return observation, reward, terminated, truncated, info
 
     def _episode_bookkeeping(self, samples: int, ended: bool, info: dict[str, Any]) -> bool:
@@ -268,7 +272,7 @@ class TrajectoryBoundaryWrapper(gym.Wrapper):
         """Pull protocol: the wrapper measures entropy itself at every episode start.
 
         CCE chooses the length from the measurement; a fixed length only records it
-        (``info["policy_entropy"]``), so that CCE and its baselines log the same quantity.
+        (``info[POLICY_ENTROPY]``), so that CCE and its baselines log the same quantity.
         The probe is evaluated at ``reset`` (for its info) and again at the episode's first
         step, which fixes the length, so that an update in between counts (autoreset resets
         an episode before the update of the step that ended it). A probe set (or replaced)
@@ -407,21 +411,21 @@ class ConfidenceControlledExploration(TrajectoryBoundaryWrapper, gym.utils.Recor
         >>> from cce_wrappers import ConfidenceControlledExploration
         >>> env = ConfidenceControlledExploration(gym.make("Pendulum-v1"), k0=50, alpha=500)
         >>> _, info = env.reset(seed=0)
-        >>> info["trajectory_length"]
+        >>> info[TRAJECTORY_LENGTH]
         50
         >>> env.report_entropy(2.0)  # the first report is H_0: the length stays k0
         50
         >>> _, _, _, _, info = env.step(env.action_space.sample())
-        >>> info["trajectory_length"], info["trajectory_boundary"]
+        >>> info[TRAJECTORY_LENGTH], info[TRAJECTORY_BOUNDARY]
         (50, False)
         >>> env.report_entropy(1.0)  # half the entropy: longer trajectories, next episode
         275
         >>> _, info = env.reset()
-        >>> info["trajectory_length"], info["policy_entropy"]
+        >>> info[TRAJECTORY_LENGTH], info[POLICY_ENTROPY]
         (275, 1.0)
         >>> env.report_entropy(0.0)  # before the episode's first step: this episode's K
         500
-        >>> env.step(env.action_space.sample())[4]["trajectory_length"]
+        >>> env.step(env.action_space.sample())[4][TRAJECTORY_LENGTH]
         500
         >>> env.report_entropy(-1e6), env.report_entropy(5.0)  # the ratio is clipped to [0, 1]
         (500, 50)
@@ -482,7 +486,7 @@ class FixedTrajectoryLength(TrajectoryBoundaryWrapper, gym.utils.RecordConstruct
     """A constant trajectory length ``k``: the fixed-K baselines, on the same code path.
 
     Entropy reports are accepted so that one learner serves CCE and the baselines: they
-    are validated (NaN/inf still raise) and recorded in ``info["policy_entropy"]`` with the
+    are validated (NaN/inf still raise) and recorded in ``info[POLICY_ENTROPY]`` with the
     timing CCE would give them (from the next episode on; from this one if it has taken no
     step yet), but they never change the length.
 
@@ -491,7 +495,7 @@ class FixedTrajectoryLength(TrajectoryBoundaryWrapper, gym.utils.RecordConstruct
         >>> from cce_wrappers import FixedTrajectoryLength
         >>> env = FixedTrajectoryLength(gym.make("Pendulum-v1"), k=2)
         >>> _ = env.reset(seed=0)
-        >>> [env.step(env.action_space.sample())[4]["trajectory_boundary"] for _ in range(4)]
+        >>> [env.step(env.action_space.sample())[4][TRAJECTORY_BOUNDARY] for _ in range(4)]
         [False, True, False, True]
         >>> env.report_entropy(1.5)
         2

@@ -14,7 +14,12 @@ import argparse
 import gymnasium as gym
 import numpy as np
 
-from cce_wrappers import ConfidenceControlledExploration, diagonal_gaussian_entropy
+from cce_wrappers import (
+    POLICY_ENTROPY,
+    TRAJECTORY_BOUNDARY,
+    ConfidenceControlledExploration,
+    diagonal_gaussian_entropy,
+)
 
 
 def main() -> None:
@@ -39,11 +44,11 @@ def main() -> None:
             _, _, terminated, truncated, info = env.step(action)
             step += 1
             done = terminated or truncated
-            if info["trajectory_boundary"]:
+            if info[TRAJECTORY_BOUNDARY]:
                 boundaries.append(step)
                 log_std -= 0.05  # the stand-in update: the policy grows more confident
                 env.report_entropy(diagonal_gaussian_entropy(log_std))
-        entropy = info.get("policy_entropy", float("nan"))
+        entropy = info.get(POLICY_ENTROPY, float("nan"))
         print(f"{episode:>7} {entropy:>8.3f} {info['trajectory_length']:>5} {step:>6}  "
               f"{boundaries}")
     print(f"samples used {env.samples_used} of {env.episodes_started * env.max_episode_steps}"

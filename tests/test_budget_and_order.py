@@ -17,6 +17,7 @@ from cce_envs import evaluation
 from cce_experiments.formats import build_summary
 from cce_experiments.formats import episode_success as reexported_episode_success
 from cce_wrappers import (
+    TRAJECTORY_BOUNDARY,
     ConfidenceControlledExploration,
     FixedTrajectoryLength,
     TrajectoryBoundaryWrapper,
@@ -168,7 +169,7 @@ def test_an_outer_time_limit_that_cannot_fire_is_allowed():
         *_, truncated, info = env.step(env.action_space.sample())
         if truncated:
             break
-    assert steps == 50 and info["trajectory_boundary"] is True
+    assert steps == 50 and info[TRAJECTORY_BOUNDARY] is True
 
 
 def test_gym_make_of_the_spec_puts_the_time_limit_inside():
@@ -180,8 +181,8 @@ def test_gym_make_of_the_spec_puts_the_time_limit_inside():
     assert isinstance(env, FixedTrajectoryLength) and env.max_episode_steps == 30
     env.reset(seed=0)
     flags = [env.step(env.action_space.sample()) for _ in range(30)]
-    assert flags[-1][3] is True and flags[-1][4]["trajectory_boundary"] is True
-    assert [t for t, step in enumerate(flags, 1) if step[4]["trajectory_boundary"]] == [
+    assert flags[-1][3] is True and flags[-1][4][TRAJECTORY_BOUNDARY] is True
+    assert [t for t, step in enumerate(flags, 1) if step[4][TRAJECTORY_BOUNDARY]] == [
         7, 14, 21, 28, 30]
 
 
@@ -199,12 +200,12 @@ def test_vector_construction_puts_the_time_limit_inside():
 def test_without_a_limit_inside_the_t_th_step_is_a_boundary_and_the_next_raises(kind):
     env = wrap(kind, ScheduledEpisodeEnv(), max_episode_steps=8)
     env.reset(seed=0)
-    flags = [env.step(env.action_space.sample())[4]["trajectory_boundary"] for _ in range(8)]
+    flags = [env.step(env.action_space.sample())[4][TRAJECTORY_BOUNDARY] for _ in range(8)]
     assert flags == [False, False, True, False, False, True, False, True]
     with pytest.raises(RuntimeError, match=r"step 9 of an episode, past the step limit T=8 of "
                                            r"the sample budget: nothing inside this wrapper "
                                            r"ends episodes at T"):
         env.step(env.action_space.sample())
     env.reset()  # a new episode may run to T again
-    assert sum(env.step(env.action_space.sample())[4]["trajectory_boundary"]
+    assert sum(env.step(env.action_space.sample())[4][TRAJECTORY_BOUNDARY]
                for _ in range(8)) == 3

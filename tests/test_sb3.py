@@ -25,6 +25,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 from cce_sb3 import CCEA2C, CCEPPO, CCESAC, CCETD3
 from cce_wrappers import (
+    TRAJECTORY_BOUNDARY,
     ConfidenceControlledExploration,
     FixedTrajectoryLength,
     clipped_gaussian_entropy,
@@ -119,7 +120,7 @@ class Recorder(BaseCallback):
             self.episode_starts.append((info.get("policy_entropy"), self.model.last_entropy,
                                         info["trajectory_length"],
                                         self.model.next_trajectory_length))
-        self.flags.append(info["trajectory_boundary"])
+        self.flags.append(info[TRAJECTORY_BOUNDARY])
         self.lengths.append(info["trajectory_length"])
         self.steps_in_episode.append(self._step_in_episode)
         if done:

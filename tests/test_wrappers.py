@@ -14,6 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cce_wrappers import (
+    TRAJECTORY_BOUNDARY,
     ConfidenceControlledExploration,
     EntropyToLength,
     FixedTrajectoryLength,
@@ -104,8 +105,8 @@ def test_boundaries_match_algorithm_1(k0, alpha_gap, horizon, plan):
                     # later it must not change this episode's K
             _, _, terminated, truncated, info = env.step(env.action_space.sample())
             assert info["trajectory_length"] == expected_lengths[-1]
-            assert type(info["trajectory_boundary"]) is bool
-            if info["trajectory_boundary"]:
+            assert type(info[TRAJECTORY_BOUNDARY]) is bool
+            if info[TRAJECTORY_BOUNDARY]:
                 episode_flags.append(t)
             assert (terminated or truncated) == (t == natural_end)
         flagged.append(episode_flags)
@@ -138,11 +139,11 @@ def test_trajectory_update_mode_applies_new_length_at_next_trajectory(k0, alpha_
         # The current trajectory keeps its K until its boundary.
         while True:
             info = env.step(env.action_space.sample())[4]
-            if info["trajectory_boundary"]:
+            if info[TRAJECTORY_BOUNDARY]:
                 break
         assert env.trajectory_length == expected
         flags = [env.step(env.action_space.sample())[4] for _ in range(expected)]
-        assert [f["trajectory_boundary"] for f in flags] == [False] * (expected - 1) + [True]
+        assert [f[TRAJECTORY_BOUNDARY] for f in flags] == [False] * (expected - 1) + [True]
         assert all(f["trajectory_length"] == expected for f in flags)
 
 
@@ -311,7 +312,7 @@ def test_the_length_in_force_follows_the_entropy_after_the_last_update(
         assert info["trajectory_length"] == expected
         update(after_first_step)  # after the first step: the next trajectory's business
         steps = 1
-        while not info["trajectory_boundary"]:
+        while not info[TRAJECTORY_BOUNDARY]:
             info = env.step(env.action_space.sample())[4]
             assert info["trajectory_length"] == expected
             steps += 1
@@ -374,7 +375,7 @@ def test_fixed_length_ignores_entropy_for_the_length_but_records_it():
     env.report_entropy(0.2)  # before the first step: this episode's, as CCE's K would be
     assert env.step(env.action_space.sample())[4]["policy_entropy"] == 0.2
     env.reset()
-    flags = [env.step(env.action_space.sample())[4]["trajectory_boundary"] for _ in range(7)]
+    flags = [env.step(env.action_space.sample())[4][TRAJECTORY_BOUNDARY] for _ in range(7)]
     assert flags == [False, False, True, False, False, True, False]
 
 
@@ -429,7 +430,7 @@ def test_wrappers_pickle_with_their_state():
     assert clone.trajectory_length == env.trajectory_length == 16
     assert clone.samples_used == 1
     assert clone.schedule.initial_entropy == 2.0
-    flags = [clone.step(clone.action_space.sample())[4]["trajectory_boundary"]
+    flags = [clone.step(clone.action_space.sample())[4][TRAJECTORY_BOUNDARY]
              for _ in range(15)]
     assert flags == [False] * 14 + [True]
     fixed = pickle.loads(pickle.dumps(FixedTrajectoryLength(gym.make("CartPole-v1"), k=4)))
