@@ -20,7 +20,12 @@ from cce_wrappers.probes import (
     ProbeStates,
     ReservoirProbeStates,
 )
-from cce_wrappers.schedule import EntropyMapping, EntropyToLength, linear_mapping
+from cce_wrappers.schedule import (
+    EntropyMapping,
+    EntropyToLength,
+    linear_mapping,
+    schedule_for_horizon,
+)
 from cce_wrappers.vector import trajectory_boundaries
 from cce_wrappers.wrappers import (
     ConfidenceControlledExploration,
@@ -50,6 +55,7 @@ __all__ = [
     "episode_success",
     "gaussian_entropy",
     "linear_mapping",
+    "schedule_for_horizon",
     "tanh_gaussian_entropy",
     "trajectory_boundaries",
 ]

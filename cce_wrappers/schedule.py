@@ -53,6 +53,24 @@ def linear_mapping(entropy_ratio: float, k0: int, alpha: float) -> float:
     return float(alpha - entropy_ratio * (alpha - k0))
 
 
+def schedule_for_horizon(max_episode_steps: int) -> tuple[int, int]:
+    """The project's rule for ``(k0, alpha)`` on an env with episode step limit ``T``.
+
+    ``k0 = max(1, T // 10)`` and ``alpha = 2 * T``: short trajectories while the policy is
+    uncertain, and ``K_c`` reaches ``T`` only when the entropy ratio has fallen to one half
+    (``alpha - r (alpha - k0) = T`` at ``r = T / (2 T - k0)``, about 0.53). These are the
+    settings of the learning suite, where every learner in ``algos/`` learned sparse goals it
+    was not tuned on; the evidence, and what other choices did, is on the "Choosing k0 and
+    alpha" page of the docs.
+
+    Example:
+        >>> schedule_for_horizon(400), schedule_for_horizon(200), schedule_for_horizon(5)
+        ((40, 800), (20, 400), (1, 10))
+    """
+    horizon = require_length("max_episode_steps", max_episode_steps)
+    return max(1, horizon // 10), 2 * horizon
+
+
 class EntropyToLength:
     """Maps a policy entropy to a trajectory length; the first entropy seen becomes ``H_0``.
 
