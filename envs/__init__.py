@@ -24,6 +24,8 @@ id                              environment                                    t
                                 (the learning suite)
 ``cce/PointMazeUMaze-v0``       :class:`~cce_envs.sparse_goals.PointUMazeEnv`  300
                                 (the learning suite)
+``cce/GridWorld5x5-v0``         :class:`~cce_envs.gridworld.GridWorldEnv`      200
+                                (the paper's actor-critic gridworld)
 =============================== ============================================== ===========
 
 The time limits are the paper's T (the learning suite's envs are not the paper's). The Husky
@@ -68,6 +70,7 @@ _ENVS = {
     "cce/PointGoalAxis-v0": ("cce_envs.sparse_goals:PointGoalEnv", {"angle": 0.0}, 200),
     "cce/LineGoal-v0": ("cce_envs.sparse_goals:LineGoalEnv", {}, 100),
     "cce/PointMazeUMaze-v0": ("cce_envs.sparse_goals:PointUMazeEnv", {}, 300),
+    "cce/GridWorld5x5-v0": ("cce_envs.gridworld:GridWorldEnv", {"size": 5}, 200),
 }
 ENV_IDS = tuple(_ENVS)
 """The ids registered by this package."""
