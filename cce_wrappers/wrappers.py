@@ -32,13 +32,31 @@ class TrajectoryBoundaryWrapper(gym.Wrapper):
     At every step ``info`` gets:
 
     - :data:`~cce_wrappers.keys.TRAJECTORY_BOUNDARY` (``bool``): True at the K-th step of a
-      trajectory and at the last step of an episode (terminated or truncated). Counters
-      restart after it.
+      trajectory and, by default, at the last step of an episode (terminated or truncated).
+      Counters restart after it.
     - :data:`~cce_wrappers.keys.TRAJECTORY_LENGTH` (``int``): the K in force for the current
       trajectory.
     - :data:`~cce_wrappers.keys.POLICY_ENTROPY` (``float``): the entropy that chose that K;
       absent until the learner first reports one (a NaN placeholder would break
       ``check_env``: nan != nan).
+
+    **Two modes.** ``boundary_at_episode_end=True`` (default) is the paper's Algorithm 1: a
+    boundary at every K-th step of an episode and at its last step, so no update sees two
+    episodes. ``boundary_at_episode_end=False`` counts the K steps across episode ends and
+    resets, so a trajectory spans episodes, as CleanRL's and Stable-Baselines3's ``n_steps``
+    rollouts do; the length is then chosen at every trajectory's first step (episodes and
+    trajectories no longer align), from the latest entropy. Which steps each update sees,
+    with K = 3 and episodes of 5, 4 and 2 steps (``|`` an episode end, ``[...]`` the steps of
+    one update)::
+
+        episode steps:     1  2  3  4  5 | 1  2  3  4 | 1  2 | ...
+        Algorithm 1:      [1  2  3][4  5]|[1  2  3][4]|[1  2]| ...   6 updates
+        spanning:         [1  2  3][4  5 | 1][2  3  4]|[1  2 | ...   3 updates, one open
+
+    A spanning trajectory goes on through ``reset`` (the autoreset of a vector env, or the
+    learner's own), except for a seeded ``reset(seed=...)``, which starts a new one (seeding
+    restarts the run, so that the steps after it are deterministic, as ``check_env`` asks).
+    The sample accounting stays per episode in both modes.
 
     **When the length is chosen.** A trajectory's length is fixed at its first step, from the
     latest entropy: the one after the learner's last update. ``reset`` chooses it (and puts
@@ -69,10 +87,23 @@ class TrajectoryBoundaryWrapper(gym.Wrapper):
         env: the environment to wrap.
         max_episode_steps: ``T`` of the sample budget ``E * T``; by default read from
             ``env.spec.max_episode_steps``. Only :attr:`budget_saved` needs it.
+        boundary_at_episode_end: True (Algorithm 1): a boundary at every episode end too;
+            False: only every K steps, counted across episodes.
     """
 
-    def __init__(self, env: gym.Env, *, max_episode_steps: int | None = None) -> None:
+    def __init__(
+        self,
+        env: gym.Env,
+        *,
+        max_episode_steps: int | None = None,
+        boundary_at_episode_end: bool = True,
+    ) -> None:
         super().__init__(env)
+        if not isinstance(boundary_at_episode_end, bool):
+            raise TypeError(f"boundary_at_episode_end must be True (Algorithm 1: a boundary at "
+                            f"every episode end) or False (trajectories span episodes), got "
+                            f"{boundary_at_episode_end!r}")
+        self.boundary_at_episode_end = boundary_at_episode_end
         spec_steps = env.spec.max_episode_steps if env.spec is not None else None
         if max_episode_steps is not None:
             max_episode_steps = require_length("max_episode_steps", max_episode_steps)
@@ -92,8 +123,10 @@ class TrajectoryBoundaryWrapper(gym.Wrapper):
         self._horizon = self.max_episode_steps or sys.maxsize
         self._episode_offset = 0  # samples_used when the episode started
         self._deadline = self._horizon  # samples_used at the episode's T-th step
-        # samples_used at the current trajectory's last step: min(start + K, deadline); set
-        # at every trajectory start (reset or boundary) and whenever K is chosen again.
+        # samples_used at the current trajectory's K-th step (start + K), and the next step
+        # that needs a look, min(that, deadline); set at every trajectory start and whenever
+        # K is chosen again.
+        self._trajectory_end = self._deadline
         self._boundary_at = self._deadline
         self._trajectory_length = 1
         self._policy_entropy: float | None = None
@@ -105,7 +138,10 @@ class TrajectoryBoundaryWrapper(gym.Wrapper):
         # Evaluate the probe again at that first step (it was evaluated at the start).
         self._measure_at_first_step = False
         # Does every trajectory (not only every episode) start with a new choice of length?
-        self._choose_at_every_trajectory = False
+        # Always when trajectories span episodes: there is no episode start to choose at.
+        self._choose_at_every_trajectory = not boundary_at_episode_end
+        # False until the first trajectory starts (spanning mode: at the first reset).
+        self._trajectory_started = False
 
     # -- hook for subclasses --------------------------------------------------------------
     def _apply_entropy(self) -> None:
@@ -115,6 +151,7 @@ class TrajectoryBoundaryWrapper(gym.Wrapper):
     def _open_trajectory(self) -> None:
         """A trajectory starts: choose its length now; it may change until its first step."""
         self._length_open = True
+        self._trajectory_started = True
         self._measure_at_first_step = self._probe is not None
         self._choose_length()
 
@@ -123,7 +160,8 @@ class TrajectoryBoundaryWrapper(gym.Wrapper):
         if self._probe is not None:
             self._record_entropy(self.measure_entropy())
         self._apply_entropy()
-        self._boundary_at = min(self.samples_used + self._trajectory_length, self._deadline)
+        self._trajectory_end = self.samples_used + self._trajectory_length
+        self._boundary_at = min(self._trajectory_end, self._deadline)
 
     # -- gymnasium API ----------------------------------------------------------------------
     def reset(
@@ -136,7 +174,11 @@ class TrajectoryBoundaryWrapper(gym.Wrapper):
         self._deadline = self.samples_used + self._horizon
         if self._probe_states is not None:
             self._probe_states.observe(observation)
-        self._open_trajectory()
+        if (self.boundary_at_episode_end or seed is not None or self._length_open
+                or not self._trajectory_started):
+            self._open_trajectory()
+        else:  # spanning: the trajectory goes on into this episode
+            self._boundary_at = min(self._trajectory_end, self._deadline)
         info[TRAJECTORY_LENGTH] = self._trajectory_length
         if self._policy_entropy is not None:
             info[POLICY_ENTROPY] = self._policy_entropy
@@ -158,16 +200,27 @@ class TrajectoryBoundaryWrapper(gym.Wrapper):
         if self._probe_states is not None:
             self._probe_states.observe(observation)
         if samples >= self._boundary_at or terminated or truncated:
-            info[TRAJECTORY_BOUNDARY] = True
-            self.trajectories_completed += 1
-            episode_over = self._episode_bookkeeping(samples, terminated or truncated, info)
-            if self._choose_at_every_trajectory and not episode_over:
-                self._open_trajectory()
-            else:  # at an episode end the next reset chooses
-                self._boundary_at = min(samples + self._trajectory_length, self._deadline)
+            self._trajectory_or_episode_end(samples, terminated or truncated, info)
         else:
             info[TRAJECTORY_BOUNDARY] = False
         return observation, reward, terminated, truncated, info
+
+    def _trajectory_or_episode_end(self, samples: int, ended: bool, info: dict[str, Any]) -> None:
+        """The step reached K, ``T`` or an episode end: flag it or not, and go on."""
+        reached_length = samples >= self._trajectory_end
+        episode_over = self._episode_bookkeeping(samples, ended, info)
+        boundary = reached_length or (episode_over and self.boundary_at_episode_end)
+        info[TRAJECTORY_BOUNDARY] = boundary
+        if not boundary:  # spanning: the trajectory goes on past the episode end
+            self._boundary_at = min(self._trajectory_end, self._deadline)
+            return
+        self.trajectories_completed += 1
+        if self._choose_at_every_trajectory and not (episode_over and
+                                                     self.boundary_at_episode_end):
+            self._open_trajectory()
+        else:  # Algorithm 1: the next reset chooses (or the episode's K goes on)
+            self._trajectory_end = samples + self._trajectory_length
+            self._boundary_at = min(self._trajectory_end, self._deadline)
 
     def _episode_bookkeeping(self, samples: int, ended: bool, info: dict[str, Any]) -> bool:
         """At a boundary step: success accounting and the step limit; True if the episode is
@@ -384,7 +437,9 @@ class ConfidenceControlledExploration(TrajectoryBoundaryWrapper, gym.utils.Recor
     first step, so an update made after ``reset`` (autoreset) still counts; see
     :class:`TrajectoryBoundaryWrapper`. ``K_c`` stays fixed for the episode, as in
     Algorithm 1; ``update_length_at="trajectory"`` chooses a new length at every trajectory
-    instead, by the same rule.
+    instead, by the same rule. With ``boundary_at_episode_end=False`` trajectories span
+    episodes (a boundary only every ``K_c`` steps) and ``K_c`` is chosen at every
+    trajectory's first step, as the authors' code recomputes K after every rollout.
 
     **K_c never leaves [k0, alpha].** Because the ratio is clipped, an entropy above ``H_0``
     (SAC's unbounded log-std can grow more uncertain than it started) gives ``k0``, not a
@@ -403,8 +458,12 @@ class ConfidenceControlledExploration(TrajectoryBoundaryWrapper, gym.utils.Recor
             Default: the paper's linear eq. 5.
         k_min, k_max: clip range of the length (default ``[1, no limit]``).
         entropy_floor: entropy measured from (default 0); ``H_0`` must lie above it.
-        update_length_at: ``"episode"`` (Algorithm 1) or ``"trajectory"``.
+        update_length_at: ``"episode"`` (Algorithm 1) or ``"trajectory"``; by default
+            ``"episode"``, and ``"trajectory"`` when trajectories span episodes (the only
+            choice then).
         max_episode_steps: ``T`` for :attr:`budget_saved`; default ``env.spec``'s.
+        boundary_at_episode_end: True (Algorithm 1) or False (trajectories span episodes);
+            see :class:`TrajectoryBoundaryWrapper`.
 
     Example:
         >>> import gymnasium as gym
@@ -429,6 +488,22 @@ class ConfidenceControlledExploration(TrajectoryBoundaryWrapper, gym.utils.Recor
         500
         >>> env.report_entropy(-1e6), env.report_entropy(5.0)  # the ratio is clipped to [0, 1]
         (500, 50)
+
+    Trajectories that span episodes (``T = 5`` here, ``K = 3``): the boundary comes every
+    third step, whatever the episode ends in between:
+
+        >>> env = ConfidenceControlledExploration(
+        ...     gym.make("Pendulum-v1", max_episode_steps=5), k0=3, alpha=30,
+        ...     boundary_at_episode_end=False)
+        >>> _ = env.reset(seed=0)
+        >>> flags = []
+        >>> for _ in range(12):
+        ...     *_, truncated, info = env.step(env.action_space.sample())
+        ...     flags.append("B" if info[TRAJECTORY_BOUNDARY] else "|" if truncated else ".")
+        ...     if truncated:
+        ...         _ = env.reset()
+        >>> "".join(flags)
+        '..B.|B..B|.B'
     """
 
     def __init__(
@@ -442,18 +517,29 @@ class ConfidenceControlledExploration(TrajectoryBoundaryWrapper, gym.utils.Recor
         k_min: int = 1,
         k_max: int | None = None,
         entropy_floor: float = 0.0,
-        update_length_at: Literal["episode", "trajectory"] = "episode",
+        update_length_at: Literal["episode", "trajectory"] | None = None,
         max_episode_steps: int | None = None,
+        boundary_at_episode_end: bool = True,
     ) -> None:
+        if update_length_at is None:  # the only choice that makes sense in each mode
+            update_length_at = "episode" if boundary_at_episode_end is True else "trajectory"
         gym.utils.RecordConstructorArgs.__init__(
             self, k0=k0, alpha=alpha, initial_entropy=initial_entropy, mapping=mapping,
             k_min=k_min, k_max=k_max, entropy_floor=entropy_floor,
             update_length_at=update_length_at, max_episode_steps=max_episode_steps,
+            boundary_at_episode_end=boundary_at_episode_end,
         )
-        TrajectoryBoundaryWrapper.__init__(self, env, max_episode_steps=max_episode_steps)
+        TrajectoryBoundaryWrapper.__init__(self, env, max_episode_steps=max_episode_steps,
+                                           boundary_at_episode_end=boundary_at_episode_end)
         if update_length_at not in ("episode", "trajectory"):
             raise ValueError(f"update_length_at must be 'episode' or 'trajectory', got "
                              f"{update_length_at!r}")
+        if update_length_at == "episode" and not boundary_at_episode_end:
+            raise ValueError(
+                "update_length_at='episode' needs boundary_at_episode_end=True: when "
+                "trajectories span episodes, K is chosen at each trajectory's first step; "
+                "leave update_length_at unset"
+            )
         self.update_length_at = update_length_at
         self._choose_at_every_trajectory = update_length_at == "trajectory"
         self.schedule = EntropyToLength(
@@ -490,6 +576,10 @@ class FixedTrajectoryLength(TrajectoryBoundaryWrapper, gym.utils.RecordConstruct
     timing CCE would give them (from the next episode on; from this one if it has taken no
     step yet), but they never change the length.
 
+    ``boundary_at_episode_end=False`` gives the fixed-length rollouts of CleanRL and
+    Stable-Baselines3 (``n_steps = k``), spanning episodes; see
+    :class:`TrajectoryBoundaryWrapper`.
+
     Example:
         >>> import gymnasium as gym
         >>> from cce_wrappers import FixedTrajectoryLength
@@ -503,9 +593,20 @@ class FixedTrajectoryLength(TrajectoryBoundaryWrapper, gym.utils.RecordConstruct
         {'trajectory_length': 2, 'policy_entropy': 1.5}
     """
 
-    def __init__(self, env: gym.Env, k: int, *, max_episode_steps: int | None = None) -> None:
-        gym.utils.RecordConstructorArgs.__init__(self, k=k, max_episode_steps=max_episode_steps)
-        TrajectoryBoundaryWrapper.__init__(self, env, max_episode_steps=max_episode_steps)
+    def __init__(
+        self,
+        env: gym.Env,
+        k: int,
+        *,
+        max_episode_steps: int | None = None,
+        boundary_at_episode_end: bool = True,
+    ) -> None:
+        gym.utils.RecordConstructorArgs.__init__(
+            self, k=k, max_episode_steps=max_episode_steps,
+            boundary_at_episode_end=boundary_at_episode_end,
+        )
+        TrajectoryBoundaryWrapper.__init__(self, env, max_episode_steps=max_episode_steps,
+                                           boundary_at_episode_end=boundary_at_episode_end)
         self._trajectory_length = require_length("k", k)
         self._next_entropy: float | None = None
 

@@ -442,3 +442,193 @@ def test_spec_records_constructor_arguments():
     assert env.spec.additional_wrappers[-1].kwargs["k_max"] == 25
     assert FixedTrajectoryLength(gym.make("CartPole-v1"), k=4).spec.additional_wrappers[
         -1].kwargs["k"] == 4
+
+
+# -- trajectories that span episodes (boundary_at_episode_end=False) ---------------------
+def spanning_boundaries(total_steps: int, length_at) -> list[int]:
+    """The steps (1-based, counted over the whole run) that end a trajectory when
+    trajectories span episodes: each starts after the previous one's last step and runs
+    ``length_at(start)`` steps, ``start`` being the steps taken before its first one."""
+    boundaries, start = [], 0
+    while start + length_at(start) <= total_steps:
+        start += length_at(start)
+        boundaries.append(start)
+    return boundaries
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    k0=st.integers(1, 12),
+    alpha_gap=st.integers(0, 60),
+    horizon=st.integers(1, 30),
+    plan=st.lists(st.tuples(st.integers(1, 40), st.integers(1, 40)), min_size=1, max_size=8),
+    reports=st.lists(st.tuples(st.integers(0, 150), st.floats(0.05, 3.0)), max_size=12),
+)
+def test_spanning_boundaries_come_every_k_steps_across_episodes(k0, alpha_gap, horizon, plan,
+                                                                 reports):
+    """With boundary_at_episode_end=False a boundary comes exactly every K steps counted over
+    the whole run, through episode ends and (unseeded) resets; each trajectory's K comes from
+    the last entropy reported before its first step."""
+    alpha = k0 + alpha_gap
+    env = ConfidenceControlledExploration(
+        TimeLimit(ScheduledEpisodeEnv([p[0] for p in plan]), max_episode_steps=horizon),
+        k0=k0, alpha=alpha, boundary_at_episode_end=False)
+    reports_at: dict[int, list[float]] = {}
+    for step, entropy in sorted(reports, key=lambda r: r[0]):
+        reports_at.setdefault(step, []).append(entropy)
+    initial = reports_at[min(reports_at)][0] if reports_at else None
+
+    def length_at(start: int) -> int:
+        made = [h for step in sorted(reports_at) if step <= start for h in reports_at[step]]
+        return paper_length(made[-1], initial, k0, alpha) if made else k0
+
+    flagged, lengths_in_force, total, episode_lengths = [], [], 0, []
+    env.reset(seed=0)
+    for episode, (terminate_at, reset_at) in enumerate(plan):
+        if episode:
+            env.reset()
+        natural_end = min(terminate_at, horizon)
+        steps = min(natural_end, reset_at)
+        for t in range(1, steps + 1):
+            for entropy in reports_at.get(total, []):
+                env.report_entropy(entropy)
+            _, _, terminated, truncated, info = env.step(env.action_space.sample())
+            total += 1
+            assert (terminated or truncated) == (t == natural_end)
+            assert type(info[TRAJECTORY_BOUNDARY]) is bool
+            lengths_in_force.append(info["trajectory_length"])
+            if info[TRAJECTORY_BOUNDARY]:
+                flagged.append(total)
+        episode_lengths.append(steps)
+    expected = spanning_boundaries(total, length_at)
+    assert flagged == expected
+    starts = [0, *expected]
+    for step, length in enumerate(lengths_in_force, start=1):  # the K of the step's trajectory
+        start = max(s for s in starts if s < step)
+        assert length == length_at(start)
+    assert env.samples_used == total and env.episodes_started == len(plan)
+    assert env.trajectories_completed == len(expected)
+
+
+@pytest.mark.parametrize("k", [1, 3, 7])
+def test_fixed_spanning_rollouts_are_n_steps_rollouts(k):
+    """FixedTrajectoryLength(k, boundary_at_episode_end=False) flags every k-th step of the
+    run, as a CleanRL or SB3 rollout of n_steps = k does; Algorithm 1 also flags episode ends."""
+    lengths = [4, 9, 2, 5]
+    spanning = FixedTrajectoryLength(gym.make("ScheduledEpisode-v0").unwrapped, k=k,
+                                     boundary_at_episode_end=False)
+    spanning.unwrapped.episode_lengths = lengths
+    algorithm_1 = FixedTrajectoryLength(ScheduledEpisodeEnv(lengths), k=k)
+    flags = {spanning: [], algorithm_1: []}
+    for env, seen in flags.items():
+        env.reset(seed=0)
+        for _ in range(sum(lengths)):
+            _, _, terminated, _, info = env.step(env.action_space.sample())
+            seen.append(info[TRAJECTORY_BOUNDARY])
+            if terminated:
+                env.reset()
+    run = np.arange(1, sum(lengths) + 1)
+    assert [int(t) for t in run[flags[spanning]]] == list(range(k, sum(lengths) + 1, k))
+    episode_ends = set(np.cumsum(lengths).tolist())
+    assert {int(t) for t in run[flags[algorithm_1]]} >= episode_ends
+
+
+def test_spanning_reset_with_a_seed_starts_a_new_trajectory():
+    env = FixedTrajectoryLength(gym.make("ScheduledEpisode-v0"), k=4,
+                                boundary_at_episode_end=False)
+    env.reset(seed=0)
+    env.step(env.action_space.sample())
+    env.reset()  # unseeded (autoreset): the trajectory goes on
+    assert [env.step(env.action_space.sample())[4][TRAJECTORY_BOUNDARY]
+            for _ in range(3)] == [False, False, True]
+    env.step(env.action_space.sample())
+    env.reset(seed=1)  # seeded: the run restarts, and the count with it
+    assert [env.step(env.action_space.sample())[4][TRAJECTORY_BOUNDARY]
+            for _ in range(4)] == [False, False, False, True]
+
+
+def test_spanning_k_follows_a_report_made_after_the_boundary_and_before_the_first_step():
+    """SAME_STEP autoreset: a boundary that is also an episode end is followed by the reset,
+    then the update; the report after it sets the K of the trajectory that starts next."""
+    env = ConfidenceControlledExploration(gym.make("ScheduledEpisode-v0", max_episode_steps=3),
+                                          k0=3, alpha=103, boundary_at_episode_end=False)
+    env.report_entropy(1.0)
+    env.reset(seed=0)
+    assert [env.step(env.action_space.sample())[4][TRAJECTORY_BOUNDARY]
+            for _ in range(3)] == [False, False, True]
+    assert env.reset()[1]["trajectory_length"] == 3  # the K known at reset
+    assert env.report_entropy(0.5) == 53 == env.next_trajectory_length
+    info = env.step(env.action_space.sample())[4]
+    assert info["trajectory_length"] == 53 and info["policy_entropy"] == 0.5
+    assert env.report_entropy(0.0) == 103  # after the first step: the next trajectory's K
+    lengths = []
+    for _ in range(52):
+        *_, truncated, info = env.step(env.action_space.sample())
+        lengths.append(info["trajectory_length"])
+        if truncated:
+            env.reset()
+    assert lengths == [53] * 52 and info[TRAJECTORY_BOUNDARY]
+    assert env.step(env.action_space.sample())[4]["trajectory_length"] == 103
+
+
+def test_spanning_budget_is_still_counted_per_episode():
+    env = FixedTrajectoryLength(TimeLimit(ScheduledEpisodeEnv([10, 20, None]), 50), k=7,
+                                max_episode_steps=50, boundary_at_episode_end=False)
+    for _ in range(3):
+        env.reset()
+        while not any(env.step(env.action_space.sample())[2:4]):
+            pass
+    assert (env.samples_used, env.episodes_started) == (80, 3)
+    assert env.budget_saved == pytest.approx(1 - 80 / 150)
+    assert env.trajectories_completed == 80 // 7
+
+
+def test_spanning_without_a_limit_inside_steps_past_t_still_raise():
+    env = FixedTrajectoryLength(ScheduledEpisodeEnv(), k=3, max_episode_steps=8,
+                                boundary_at_episode_end=False)
+    env.reset(seed=0)
+    flags = [env.step(env.action_space.sample())[4][TRAJECTORY_BOUNDARY] for _ in range(8)]
+    assert flags == [False, False, True, False, False, True, False, False]  # T: no boundary
+    with pytest.raises(RuntimeError, match=r"step 9 of an episode, past the step limit T=8"):
+        env.step(env.action_space.sample())
+    env.reset()  # the trajectory (steps 7, 8) goes on into the new episode
+    assert env.step(env.action_space.sample())[4][TRAJECTORY_BOUNDARY] is True
+
+
+def test_spanning_mode_chooses_k_per_trajectory_and_refuses_per_episode():
+    env = ConfidenceControlledExploration(gym.make("CartPole-v1"), k0=3, alpha=30,
+                                          boundary_at_episode_end=False)
+    assert env.update_length_at == "trajectory"
+    with pytest.raises(ValueError, match=r"update_length_at='episode' needs "
+                                         r"boundary_at_episode_end=True"):
+        ConfidenceControlledExploration(gym.make("CartPole-v1"), k0=3, alpha=30,
+                                        update_length_at="episode",
+                                        boundary_at_episode_end=False)
+    with pytest.raises(TypeError, match=r"boundary_at_episode_end must be True"):
+        FixedTrajectoryLength(gym.make("CartPole-v1"), k=3, boundary_at_episode_end="no")
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+@pytest.mark.parametrize("env_id", ["Pendulum-v1", "CartPole-v1", "ScheduledEpisode-v0"])
+@pytest.mark.parametrize("entropy", ["none", "pushed", "probed"])
+def test_check_env_passes_when_trajectories_span_episodes(env_id, entropy):
+    for env in (ConfidenceControlledExploration(gym.make(env_id).unwrapped, k0=2, alpha=20,
+                                                boundary_at_episode_end=False),
+                FixedTrajectoryLength(gym.make(env_id).unwrapped, k=2,
+                                      boundary_at_episode_end=False)):
+        if entropy == "pushed":
+            env.report_entropy(1.0)
+        elif entropy == "probed":
+            env.set_entropy_probe(lambda obs: np.ones(len(obs)))
+        check_env(env, skip_render_check=True)
+
+
+def test_spec_records_the_mode_and_rebuilds_it():
+    env = FixedTrajectoryLength(gym.make("ScheduledEpisode-v0"), k=4,
+                                boundary_at_episode_end=False)
+    assert env.spec.additional_wrappers[-1].kwargs["boundary_at_episode_end"] is False
+    rebuilt = gym.make(env.spec)
+    assert isinstance(rebuilt, FixedTrajectoryLength)
+    assert rebuilt.boundary_at_episode_end is False
+    cce = ConfidenceControlledExploration(gym.make("ScheduledEpisode-v0"), k0=2, alpha=9)
+    assert cce.spec.additional_wrappers[-1].kwargs["update_length_at"] == "episode"
