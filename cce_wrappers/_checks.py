@@ -69,3 +69,33 @@ def require_finite(name: str, value: Any) -> float:
     if not math.isfinite(number):
         raise ValueError(f"{name} must be a finite real number, got {number!r}")
     return number
+
+
+def callable_name(function: Any) -> str:
+    """A readable name for a user's callable (a lambda's is ``<lambda>``)."""
+    return getattr(function, "__name__", None) or repr(function)
+
+
+def per_state_entropies(probe: Any, states: np.ndarray) -> np.ndarray:
+    """``probe(states)`` as a finite float64 array of shape ``(len(states),)``.
+
+    Anything but numbers (strings, objects, bools, None) is refused with the probe's name.
+    """
+    value = probe(states)
+    array = value.detach().cpu().numpy() if hasattr(value, "detach") else np.asarray(value)
+    name = callable_name(probe)
+    if array.dtype.kind not in "iuf":
+        raise TypeError(
+            f"the entropy probe {name} must return numbers (a numpy array or CPU torch tensor "
+            f"of float entropies, one per state), but returned {value!r:.200} (dtype "
+            f"{array.dtype})"
+        )
+    if array.shape != (len(states),):
+        raise ValueError(
+            f"the entropy probe {name} must return one entropy per state, shape "
+            f"({len(states)},), but returned shape {array.shape}"
+        )
+    entropies = array.astype(np.float64)
+    if not np.all(np.isfinite(entropies)):
+        raise ValueError(f"the entropy probe {name} returned non-finite entropies: {entropies}")
+    return entropies

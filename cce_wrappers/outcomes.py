@@ -1,35 +1,62 @@
 """How an episode ended, read from the ``info`` of its last step, and the budget it saved.
 
-The one documented key is ``info["is_success"]`` (the gymnasium-robotics and
-Stable-Baselines3 convention): an env whose episodes can reach a goal puts a bool there. This
-module knows no env's own info layout. One definition shared by the wrappers' sample
-accounting (:attr:`~cce_wrappers.TrajectoryBoundaryWrapper.budget_saved_by_success`), the
-training summaries (:mod:`cce_experiments.formats`) and the report. Imports nothing beyond the
+An env whose episodes can reach a goal puts a bool in its ``info``: ``info["is_success"]``
+(the Stable-Baselines3 convention, and gymnasium-robotics' goal envs) or ``info["success"]``
+(gymnasium-robotics' Maze envs, e.g. PointMaze). Both are read by default, ``is_success``
+first; the wrappers take ``success_key=`` for any other key. This module knows no env's own
+info layout. One definition shared by the wrappers' sample accounting
+(:attr:`~cce_wrappers.TrajectoryBoundaryWrapper.budget_saved_by_success`), the training
+summaries (:mod:`cce_experiments.formats`) and the report. Imports nothing beyond the
 standard library.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
-__all__ = ["budget_saved_by_success", "episode_success"]
+__all__ = ["DEFAULT_SUCCESS_KEYS", "budget_saved_by_success", "episode_success"]
+
+#: The info keys read for an episode's success when no ``success_key`` is given, in order.
+DEFAULT_SUCCESS_KEYS: tuple[str, ...] = ("is_success", "success")
+
+#: One info key, or several read in order (the first one present counts).
+SuccessKey = str | Sequence[str]
 
 
-def episode_success(info: Mapping[str, Any]) -> bool | None:
+def success_keys(success_key: SuccessKey | None) -> tuple[str, ...]:
+    """``success_key`` as a tuple of keys (``None``: :data:`DEFAULT_SUCCESS_KEYS`)."""
+    if success_key is None:
+        return DEFAULT_SUCCESS_KEYS
+    keys = (success_key,) if isinstance(success_key, str) else tuple(success_key)
+    if not keys or not all(isinstance(key, str) and key for key in keys):
+        raise TypeError(f"success_key must be an info key (a non-empty str) or a sequence of "
+                        f"them, read in order, got {success_key!r}")
+    return keys
+
+
+def episode_success(info: Mapping[str, Any],
+                    success_key: SuccessKey | None = None) -> bool | None:
     """Whether the episode that ended with this step's ``info`` reached its goal.
 
-    Reads ``info["is_success"]``; returns ``None`` when the env reports none.
+    Reads the first of ``success_key`` present in ``info`` (default
+    :data:`DEFAULT_SUCCESS_KEYS`: ``"is_success"``, then ``"success"``); returns ``None``
+    when the env reports none of them.
 
     Example:
         >>> import numpy as np
         >>> episode_success({"is_success": np.bool_(True)}), episode_success({"is_success": 0})
         (True, False)
-        >>> print(episode_success({"success": True}))  # no other key counts
+        >>> episode_success({"success": True})  # gymnasium-robotics' Maze envs
+        True
+        >>> print(episode_success({"goal_reached": True}))  # no key it reads
         None
+        >>> episode_success({"goal_reached": True}, success_key="goal_reached")
+        True
     """
-    if "is_success" in info:
-        return bool(info["is_success"])
+    for key in (DEFAULT_SUCCESS_KEYS if success_key is None else success_keys(success_key)):
+        if key in info:
+            return bool(info[key])
     return None
 
 

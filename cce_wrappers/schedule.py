@@ -18,16 +18,21 @@ Why the extra parameters:
   (``H_c = -1e6`` with ``k0=50, alpha=100`` gave 50,000,100 before the clip);
 - ``k_min``/``k_max`` (default ``[1, no limit]``) bound what a custom mapping returns;
 - NaN/inf entropy raises, it never becomes a silent K; so does a mapping that returns
-  anything but one real number.
+  anything but one real number;
+- the linear mapping is exact at both ends for any finite ``alpha``: ``alpha - r (alpha -
+  k0)`` loses ``k0`` once ``alpha`` passes about ``2**53`` (``alpha=1e300`` gave a first K of
+  1, not ``k0``), so there it is computed as ``r k0 + (1 - r) alpha``.
 """
 
 from __future__ import annotations
 
+import importlib
+import math
 from collections.abc import Callable
 
 import numpy as np
 
-from cce_wrappers._checks import real_number, require_finite, require_length
+from cce_wrappers._checks import callable_name, real_number, require_finite, require_length
 
 #: A mapping ``(entropy_ratio, k0, alpha) -> length``, monotonically non-increasing in the
 #: ratio, returning one real number. The ratio is 1 at the initial entropy and 0 at the
@@ -44,13 +49,58 @@ def linear_mapping(entropy_ratio: float, k0: int, alpha: float) -> float:
     :class:`EntropyToLength` passes the ratio clipped to ``[0, 1]``, so the length lies in
     ``[k0, alpha]``: ``k0`` at (and above) ``H_0``, ``alpha`` at (and below) the floor.
 
+    Exact at ratio 1 (``k0``) and 0 (``alpha``) for any finite ``alpha``: where ``alpha - k0``
+    is not exact in floating point (``alpha`` beyond about ``2**53``), the length is computed
+    as ``ratio * k0 + (1 - ratio) * alpha`` instead.
+
     Example:
         >>> linear_mapping(1.0, 180, 3200)  # at H_0 the length is k0
         180.0
         >>> round(linear_mapping(0.96, 180, 3200))
         301
+        >>> linear_mapping(1.0, 50, 1e300), linear_mapping(0.0, 50, 1e300)
+        (50.0, 1e+300)
     """
-    return float(alpha - entropy_ratio * (alpha - k0))
+    gap = alpha - k0
+    if alpha - gap == k0:  # the subtraction was exact: eq. 5 as written, the committed runs'
+        return float(alpha - entropy_ratio * gap)
+    return float(entropy_ratio * k0 + (1.0 - entropy_ratio) * alpha)
+
+
+def resolve_mapping(mapping: EntropyMapping | str | None) -> EntropyMapping:
+    """A wrapper's ``mapping`` argument as a function: ``None`` is :func:`linear_mapping`, a
+    string ``"module:function"`` is imported (what an ``env.spec`` records)."""
+    if mapping is None:
+        return linear_mapping
+    if isinstance(mapping, str):
+        module_name, _, qualname = mapping.partition(":")
+        try:
+            target: object = importlib.import_module(module_name)
+            for part in qualname.split("."):
+                target = getattr(target, part)
+        except (ImportError, AttributeError, ValueError) as error:
+            raise ValueError(f"mapping {mapping!r} does not name an importable function "
+                             f"'module:function': {error}") from error
+        mapping = target  # type: ignore[assignment]
+    if not callable(mapping):
+        raise TypeError(f"mapping must be callable (ratio, k0, alpha) -> length, an import path "
+                        f"'module:function', or None (linear), got {mapping!r}")
+    return mapping
+
+
+def mapping_for_spec(mapping: EntropyMapping) -> EntropyMapping | str | None:
+    """What ``env.spec`` records for ``mapping``: ``None`` for the linear default, the import
+    path ``"module:function"`` for a function importable by that path, else the callable
+    itself (``spec.to_json()`` then fails on it; define the mapping at module level)."""
+    if mapping is linear_mapping:
+        return None
+    path = f"{getattr(mapping, '__module__', None)}:{getattr(mapping, '__qualname__', '')}"
+    try:
+        if "<" not in path and resolve_mapping(path) is mapping:
+            return path
+    except (ValueError, TypeError):
+        pass
+    return mapping
 
 
 def schedule_for_horizon(max_episode_steps: int) -> tuple[int, int]:
@@ -102,7 +152,7 @@ class EntropyToLength:
         k0: int,
         alpha: float,
         *,
-        mapping: EntropyMapping = linear_mapping,
+        mapping: EntropyMapping | str | None = linear_mapping,
         k_min: int = 1,
         k_max: int | None = None,
         entropy_floor: float = 0.0,
@@ -122,10 +172,8 @@ class EntropyToLength:
                 f"k0={k0!r} lies outside [k_min, k_max] = [{k_min!r}, {k_max!r}]: "
                 "the initial length would be clipped away"
             )
-        if not callable(mapping):
-            raise TypeError(f"mapping must be callable (ratio, k0, alpha) -> length, got "
-                            f"{mapping!r}")
-        self.mapping = mapping
+        self.mapping = resolve_mapping(mapping)
+        mapping = self.mapping
         if mapping is not linear_mapping:
             self._check_monotone(mapping)
         self.entropy_floor = require_finite("entropy_floor", entropy_floor)
@@ -135,8 +183,22 @@ class EntropyToLength:
 
     @property
     def initial_entropy(self) -> float | None:
-        """``H_0``: given, or the first entropy passed to :meth:`length`; None before."""
+        """``H_0``: given, or the first entropy passed to :meth:`length`; None before.
+
+        Settable while unknown (to restore a saved run's ``H_0`` before its next report); once
+        known it anchors every length, and setting another value raises.
+        """
         return self._initial_entropy
+
+    @initial_entropy.setter
+    def initial_entropy(self, value: float) -> None:
+        if self._initial_entropy is not None:
+            if require_finite("initial_entropy", value) == self._initial_entropy:
+                return
+            raise ValueError(f"H_0 is already {self._initial_entropy!r} and anchors every "
+                             f"length so far; it cannot become {value!r}. Build a new wrapper "
+                             "(initial_entropy=) to start from another H_0")
+        self._set_initial_entropy(value, "initial_entropy")
 
     def _set_initial_entropy(self, value: float, name: str) -> None:
         initial_entropy = require_finite(name, value)
@@ -154,7 +216,7 @@ class EntropyToLength:
         value = self.mapping(ratio, self.k0, self.alpha)
         number = real_number(value)
         if number is None:
-            name = getattr(self.mapping, "__name__", None) or repr(self.mapping)
+            name = callable_name(self.mapping)
             raise TypeError(
                 f"mapping {name} must return one real number of steps (a python or numpy "
                 f"int or float, or a 0-d array), but {name}({ratio!r}, k0={self.k0!r}, "
@@ -182,7 +244,11 @@ class EntropyToLength:
         if self._initial_entropy is None:
             raise ValueError("the initial entropy H_0 is not known yet: pass initial_entropy "
                              "or call length() once")
-        return (entropy - self.entropy_floor) / (self._initial_entropy - self.entropy_floor)
+        floor = self.entropy_floor
+        above, initial_above = entropy - floor, self._initial_entropy - floor
+        if not (math.isfinite(above) and math.isfinite(initial_above)):  # past 1.8e308: halve
+            above, initial_above = entropy / 2 - floor / 2, self._initial_entropy / 2 - floor / 2
+        return above / initial_above
 
     def length(self, entropy: float) -> int:
         """The trajectory length for policy entropy ``entropy`` (sets ``H_0`` the first time).

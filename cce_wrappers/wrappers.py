@@ -2,41 +2,63 @@
 
 A learner that honours the flag performs one policy update at every step where
 ``info[TRAJECTORY_BOUNDARY]`` is True, using exactly the transitions since the previous
-boundary. The wrappers never touch observations, actions or rewards.
+boundary. The wrappers never touch observations, actions or rewards. Three length rules on
+one code path: CCE's (:class:`ConfidenceControlledExploration`), a constant one
+(:class:`FixedTrajectoryLength`) and a random one (:class:`RandomTrajectoryLength`); their
+vector forms are in :mod:`cce_wrappers.vector`.
 """
 
 from __future__ import annotations
 
 import sys
-from collections.abc import Callable
-from typing import Any, Literal, SupportsFloat
+import warnings
+from typing import Any, Generic, Literal, SupportsFloat
 
 import gymnasium as gym
-import numpy as np
+from gymnasium import spaces
+from gymnasium.core import ActType, ObsType
 
-from cce_wrappers._checks import as_numpy, require_finite, require_length
+from cce_wrappers._accounting import EpisodeAccounting
+from cce_wrappers._checks import require_length
+from cce_wrappers._lengths import (
+    ConstantLength,
+    EntropyScheduled,
+    LengthChoice,
+    LengthRule,
+    RandomDistribution,
+    random_length_rule,
+    scheduled_length_rule,
+)
+from cce_wrappers.diagnostics import AbandonedTrajectoryWarning
 from cce_wrappers.keys import POLICY_ENTROPY, TRAJECTORY_BOUNDARY, TRAJECTORY_LENGTH
-from cce_wrappers.outcomes import episode_success
-from cce_wrappers.probes import FixedProbeStates, GridProbeStates, ProbeStates, ReservoirProbeStates
-from cce_wrappers.schedule import EntropyMapping, EntropyToLength, linear_mapping
+from cce_wrappers.outcomes import SuccessKey
+from cce_wrappers.schedule import EntropyMapping, mapping_for_spec, resolve_mapping
 
-__all__ = ["ConfidenceControlledExploration", "FixedTrajectoryLength", "TrajectoryBoundaryWrapper"]
+__all__ = [
+    "ConfidenceControlledExploration",
+    "FixedTrajectoryLength",
+    "RandomTrajectoryLength",
+    "TrajectoryBoundaryWrapper",
+]
 
-#: ``fn(observations) -> per-state entropies``: a batch of probe states in, shape ``(n,)`` out.
-EntropyProbe = Callable[[np.ndarray], Any]
 
+class TrajectoryBoundaryWrapper(
+    gym.Wrapper[ObsType, ActType, ObsType, ActType], LengthChoice, EpisodeAccounting,
+    Generic[ObsType, ActType],
+):
+    """Base class: counts steps and emits the boundary keys; a length rule chooses K.
 
-class TrajectoryBoundaryWrapper(gym.Wrapper):
-    """Base class: counts steps and emits the boundary keys; subclasses choose the length.
+    At every step ``info`` gets three keys; in the middle of a trajectory of K = 3 it looks
+    like this (``reset``'s info carries the first two)::
 
-    At every step ``info`` gets:
+        {'trajectory_length': 3, 'policy_entropy': 1.42, 'trajectory_boundary': False}
 
     - :data:`~cce_wrappers.keys.TRAJECTORY_BOUNDARY` (``bool``): True at the K-th step of a
-      trajectory and, by default, at the last step of an episode (terminated or truncated).
-      Counters restart after it.
+      trajectory and, by default, at the last step of an episode (terminated or truncated):
+      the learner updates here, on the steps since the previous boundary.
     - :data:`~cce_wrappers.keys.TRAJECTORY_LENGTH` (``int``): the K in force for the current
       trajectory.
-    - :data:`~cce_wrappers.keys.POLICY_ENTROPY` (``float``): the entropy that chose that K;
+    - :data:`~cce_wrappers.keys.POLICY_ENTROPY` (``float``): the entropy recorded for it;
       absent until the learner first reports one (a NaN placeholder would break
       ``check_env``: nan != nan).
 
@@ -59,29 +81,31 @@ class TrajectoryBoundaryWrapper(gym.Wrapper):
     The sample accounting stays per episode in both modes.
 
     **When the length is chosen.** A trajectory's length is fixed at its first step, from the
-    latest entropy: the one after the learner's last update. ``reset`` chooses it (and puts
-    it in its info as ``TRAJECTORY_LENGTH``, with ``POLICY_ENTROPY``) from the entropy
-    known then; an entropy that arrives after ``reset`` but before the first step revises it:
-    a :meth:`report_entropy` then re-chooses the current length, and a probe
-    (:meth:`set_entropy_probe`) is evaluated again at the first step. This is what a learner
-    needs under autoreset, where an episode is reset inside the step that ends it, before the
-    update that step triggers (gymnasium's ``SAME_STEP``, Stable-Baselines3), or before the
-    updates of other sub-envs (``NEXT_STEP``). So ``reset``'s info carries the length known
-    at reset, possibly revised before the first step; the step infos always carry the one in
-    force. Once the first step is taken the length stays fixed until the trajectory ends.
+    latest entropy: the one after the learner's last update. It is chosen when the trajectory
+    starts (at ``reset``, whose info carries it, or at the boundary before it), and an entropy
+    that arrives before the first step revises it: a :meth:`report_entropy` re-chooses the
+    current length, and a probe (:meth:`set_entropy_probe`) is evaluated again at the first
+    step. This is what a learner needs under autoreset, where an episode is reset inside the
+    step that ends it, before the update that step triggers (gymnasium's ``SAME_STEP``,
+    Stable-Baselines3), or before the updates of other sub-envs (``NEXT_STEP``). So
+    ``reset``'s info carries the length known at reset, possibly revised before the first
+    step; the step infos always carry the one in force.
 
-    The wrapper also keeps the sample accounting of the paper: :attr:`samples_used`,
-    :attr:`episodes_started`, :attr:`trajectories_completed` and :attr:`budget_saved`, split
-    into :attr:`budget_saved_by_success` and :attr:`budget_saved_by_failure`.
+    **Sample accounting** (the paper's): :attr:`samples_used`, :attr:`episodes_started`,
+    :attr:`episodes_finished`, :attr:`trajectories_completed` and :attr:`budget_saved`, split
+    into :attr:`budget_saved_by_success` and :attr:`budget_saved_by_failure`. The budget
+    counts finished episodes only (ended, or abandoned by a ``reset``): the episode in
+    progress is left out, so its steps not yet taken are never "saved".
 
     **Wrapper order.** The time limit must be *inside* the wrapper (``gym.make`` puts its
     ``TimeLimit`` innermost, and ``gym.make(env.spec)`` rebuilds any stack in that order): a
     ``TimeLimit`` outside truncates where this wrapper cannot see it, and the last trajectory
-    of every truncated episode would go without its boundary. ``reset`` raises when it finds
-    such a ``TimeLimit`` that can fire (shorter than any limit inside). When ``T`` is known but
-    nothing inside ends the episode at ``T``, the ``T``-th step is flagged as a boundary all
-    the same, and a step past ``T`` raises (the budget ``E * T`` would no longer bound the
-    samples).
+    of every truncated episode goes without its boundary. A learner checks the stack it was
+    given with :func:`~cce_wrappers.check_wrapper_order`; the wrapper itself warns once
+    (:class:`~cce_wrappers.AbandonedTrajectoryWarning`) at a ``reset`` that abandons an episode
+    in mid-trajectory. When ``T`` is known but nothing inside ends the episode at ``T``, the
+    ``T``-th step is an episode end all the same (a boundary in Algorithm 1), and a step past
+    ``T`` raises (the budget ``E * T`` would no longer bound the samples).
 
     Args:
         env: the environment to wrap.
@@ -89,16 +113,20 @@ class TrajectoryBoundaryWrapper(gym.Wrapper):
             ``env.spec.max_episode_steps``. Only :attr:`budget_saved` needs it.
         boundary_at_episode_end: True (Algorithm 1): a boundary at every episode end too;
             False: only every K steps, counted across episodes.
+        success_key: the ``info`` key (or keys, read in order) that reports an episode's
+            success at its last step; default ``("is_success", "success")``. Used by
+            :attr:`budget_saved_by_success` and :attr:`episodes_succeeded`.
     """
 
     def __init__(
         self,
-        env: gym.Env,
+        env: gym.Env[ObsType, ActType],
         *,
         max_episode_steps: int | None = None,
         boundary_at_episode_end: bool = True,
+        success_key: SuccessKey | None = None,
     ) -> None:
-        super().__init__(env)
+        gym.Wrapper.__init__(self, env)
         if not isinstance(boundary_at_episode_end, bool):
             raise TypeError(f"boundary_at_episode_end must be True (Algorithm 1: a boundary at "
                             f"every episode end) or False (trajectories span episodes), got "
@@ -113,84 +141,69 @@ class TrajectoryBoundaryWrapper(gym.Wrapper):
                     f"limit spec.max_episode_steps={spec_steps}; pass the env's value or "
                     "leave max_episode_steps unset"
                 )
-        self.max_episode_steps: int | None = max_episode_steps or spec_steps
-        self.samples_used = 0
-        self.episodes_started = 0
+        self._init_accounting(max_episode_steps or spec_steps, success_key)
+        #: Trajectories that ended with a boundary.
         self.trajectories_completed = 0
-        #: Episodes that ended in success (:func:`~cce_wrappers.outcomes.episode_success`).
-        self.episodes_succeeded = 0
-        self._samples_in_successes = 0
-        self._horizon = self.max_episode_steps or sys.maxsize
-        self._episode_offset = 0  # samples_used when the episode started
-        self._deadline = self._horizon  # samples_used at the episode's T-th step
-        # samples_used at the current trajectory's K-th step (start + K), and the next step
-        # that needs a look, min(that, deadline); set at every trajectory start and whenever
-        # K is chosen again.
-        self._trajectory_end = self._deadline
-        self._boundary_at = self._deadline
-        self._trajectory_length = 1
-        self._policy_entropy: float | None = None
-        # Probe states see every observation passed on (set by the pull protocol).
-        self._probe_states: ProbeStates | None = None
-        self._probe: EntropyProbe | None = None
-        # True from a trajectory's start until its first step: its length may still change.
-        self._length_open = False
-        # Evaluate the probe again at that first step (it was evaluated at the start).
-        self._measure_at_first_step = False
+        self._episode_step_limit = self.max_episode_steps or sys.maxsize
+        self._episode_start = 0  # samples_used when the episode started
+        self._episode_limit_at = self._episode_step_limit  # samples_used at its T-th step
+        self._episode_open = False  # from reset until the episode ends
+        # samples_used at the current trajectory's start and at its K-th step, and the next
+        # step count at which step() must look past its fast path: min(K-th, T-th step).
+        self._trajectory_start = 0
+        self._trajectory_end = self._episode_limit_at
+        self._next_check_at = self._episode_limit_at
+        self._warned_abandoned = False
+
+    def _init_length_choice(self, lengths: LengthRule) -> None:
+        LengthChoice._init_length_choice(self, lengths)
         # Does every trajectory (not only every episode) start with a new choice of length?
         # Always when trajectories span episodes: there is no episode start to choose at.
-        self._choose_at_every_trajectory = not boundary_at_episode_end
-        # False until the first trajectory starts (spanning mode: at the first reset).
-        self._trajectory_started = False
+        self._choose_at_every_trajectory = not self.boundary_at_episode_end
 
-    # -- hook for subclasses --------------------------------------------------------------
-    def _apply_entropy(self) -> None:
-        """Put the latest recorded entropy (and the length it chose) in force."""
+    #: The probe runs where the env runs: refused in a vector-env worker (see
+    #: :meth:`set_entropy_probe`).
+    _probe_runs_in_env_process = True
 
-    # -- choosing the length ----------------------------------------------------------------
-    def _open_trajectory(self) -> None:
-        """A trajectory starts: choose its length now; it may change until its first step."""
-        self._length_open = True
-        self._trajectory_started = True
-        self._measure_at_first_step = self._probe is not None
-        self._choose_length()
-
-    def _choose_length(self) -> None:
-        """The length (and entropy) of the current trajectory, from the latest entropy."""
-        if self._probe is not None:
-            self._record_entropy(self.measure_entropy())
-        self._apply_entropy()
+    def _length_chosen(self) -> None:
+        self._trajectory_start = self.samples_used
         self._trajectory_end = self.samples_used + self._trajectory_length
-        self._boundary_at = min(self._trajectory_end, self._deadline)
+        self._next_check_at = min(self._trajectory_end, self._episode_limit_at)
+
+    @property
+    def _probe_space(self) -> spaces.Space:
+        return self.observation_space
 
     # -- gymnasium API ----------------------------------------------------------------------
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[Any, dict[str, Any]]:
-        _refuse_outer_time_limit(self)
+    ) -> tuple[ObsType, dict[str, Any]]:
         observation, info = self.env.reset(seed=seed, options=options)
+        if self._episode_open:  # the learner (or a wrapper outside) abandons the episode
+            self._finish_episode(self.samples_used - self._episode_start, None)
+            if self.boundary_at_episode_end and self.samples_used > self._trajectory_start:
+                self._warn_abandoned()
         self.episodes_started += 1
-        self._episode_offset = self.samples_used
-        self._deadline = self.samples_used + self._horizon
+        self._episode_open = True
+        self._episode_start = self.samples_used
+        self._episode_limit_at = self.samples_used + self._episode_step_limit
         if self._probe_states is not None:
             self._probe_states.observe(observation)
         if (self.boundary_at_episode_end or seed is not None or self._length_open
                 or not self._trajectory_started):
             self._open_trajectory()
         else:  # spanning: the trajectory goes on into this episode
-            self._boundary_at = min(self._trajectory_end, self._deadline)
+            self._next_check_at = min(self._trajectory_end, self._episode_limit_at)
         info[TRAJECTORY_LENGTH] = self._trajectory_length
         if self._policy_entropy is not None:
             info[POLICY_ENTROPY] = self._policy_entropy
         return observation, info
 
-    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+    def step(self, action: ActType) -> tuple[ObsType, SupportsFloat, bool, bool, dict[str, Any]]:
         # The hot path of every learner: kept to a few attribute reads and dict writes
         # (benchmarks/wrapper_overhead.py).
         if self._length_open:  # the trajectory's first step: its length is fixed now
-            self._length_open = False
-            if self._measure_at_first_step:  # the policy may have changed since the start
-                self._choose_length()
+            self._fix_length()
         observation, reward, terminated, truncated, info = self.env.step(action)
         samples = self.samples_used + 1
         self.samples_used = samples
@@ -199,7 +212,7 @@ class TrajectoryBoundaryWrapper(gym.Wrapper):
             info[POLICY_ENTROPY] = self._policy_entropy
         if self._probe_states is not None:
             self._probe_states.observe(observation)
-        if samples >= self._boundary_at or terminated or truncated:
+        if samples >= self._next_check_at or terminated or truncated:
             self._trajectory_or_episode_end(samples, terminated or truncated, info)
         else:
             info[TRAJECTORY_BOUNDARY] = False
@@ -208,224 +221,68 @@ class TrajectoryBoundaryWrapper(gym.Wrapper):
     def _trajectory_or_episode_end(self, samples: int, ended: bool, info: dict[str, Any]) -> None:
         """The step reached K, ``T`` or an episode end: flag it or not, and go on."""
         reached_length = samples >= self._trajectory_end
-        episode_over = self._episode_bookkeeping(samples, ended, info)
-        boundary = reached_length or (episode_over and self.boundary_at_episode_end)
+        episode_over = self._episode_end(samples, ended, info)
+        closes_episode = episode_over and self.boundary_at_episode_end
+        boundary = reached_length or closes_episode
         info[TRAJECTORY_BOUNDARY] = boundary
         if not boundary:  # spanning: the trajectory goes on past the episode end
-            self._boundary_at = min(self._trajectory_end, self._deadline)
+            self._next_check_at = min(self._trajectory_end, self._episode_limit_at)
             return
         self.trajectories_completed += 1
-        if self._choose_at_every_trajectory and not (episode_over and
-                                                     self.boundary_at_episode_end):
+        if self._choose_at_every_trajectory and not closes_episode:
             self._open_trajectory()
         else:  # Algorithm 1: the next reset chooses (or the episode's K goes on)
-            self._trajectory_end = samples + self._trajectory_length
-            self._boundary_at = min(self._trajectory_end, self._deadline)
+            self._length_chosen()
 
-    def _episode_bookkeeping(self, samples: int, ended: bool, info: dict[str, Any]) -> bool:
-        """At a boundary step: success accounting and the step limit; True if the episode is
-        over (ended here, or reached ``T`` with nothing inside ending it)."""
+    def _episode_end(self, samples: int, ended: bool, info: dict[str, Any]) -> bool:
+        """Success accounting and the step limit; True if the episode is over (it ended
+        here, or reached ``T`` with nothing inside ending it)."""
         if ended:
-            if episode_success(info):
-                self.episodes_succeeded += 1
-                self._samples_in_successes += samples - self._episode_offset
+            self._finish_episode(samples - self._episode_start, self._episode_success(info))
+            self._episode_open = False
             # Steps taken after the end without a reset count as a new episode's.
-            self._episode_offset, self._deadline = samples, samples + self._horizon
+            self._episode_start = samples
+            self._episode_limit_at = samples + self._episode_step_limit
             return True
-        if samples > self._deadline:
+        if samples > self._episode_limit_at:
             raise RuntimeError(
-                f"step {samples - self._episode_offset} of an episode, past the step limit "
-                f"T={self._horizon} of the sample budget: nothing inside this wrapper ends "
-                "episodes at T. Wrap a TimeLimit first, e.g. "
-                f"{type(self).__name__}(gym.wrappers.TimeLimit(env, {self._horizon}), ...), "
-                "or wrap gym.make(env_id), whose TimeLimit is innermost"
+                f"step {samples - self._episode_start} of an episode, past the step limit "
+                f"T={self._episode_step_limit} of the sample budget: nothing inside this "
+                "wrapper ends episodes at T. Wrap a TimeLimit first, e.g. "
+                f"{type(self).__name__}(gym.wrappers.TimeLimit(env, "
+                f"{self._episode_step_limit}), ...), or wrap gym.make(env_id), whose TimeLimit "
+                "is innermost"
             )
-        # At T an outer limit (or the learner's loop) ends the episode: flag it here.
-        return samples == self._deadline
+        if samples < self._episode_limit_at:
+            return False
+        # At T an outer limit (or the learner's loop) ends the episode: count it here.
+        if self._episode_open:
+            self._finish_episode(self._episode_step_limit, None)
+            self._episode_open = False
+        return True
 
-    # -- state ------------------------------------------------------------------------------
-    @property
-    def trajectory_length(self) -> int:
-        """The K in force for the current trajectory."""
-        return self._trajectory_length
-
-    @property
-    def policy_entropy(self) -> float | None:
-        """The entropy that chose :attr:`trajectory_length`; None before any report."""
-        return self._policy_entropy
-
-    @property
-    def budget_saved(self) -> float:
-        """``1 - samples_used / (episodes_started * T)``; 0.0 before the first episode."""
-        budget = self._budget()
-        return 1.0 - self.samples_used / budget if budget else 0.0
-
-    def _budget(self) -> int:
-        """The sample budget so far, ``episodes_started * T``."""
-        if self.max_episode_steps is None:
-            raise ValueError(
-                "budget_saved needs the episode step limit T, but the env has no "
-                "spec.max_episode_steps: pass max_episode_steps= to the wrapper"
-            )
-        return self.episodes_started * self.max_episode_steps
-
-    @property
-    def budget_saved_by_success(self) -> float:
-        """The part of :attr:`budget_saved` saved by episodes that reached their goal.
-
-        ``sum(T - length) / (episodes_started * T)`` over the episodes whose last step's
-        ``info`` reports success (:func:`~cce_wrappers.outcomes.episode_success`).
-        """
-        budget = self._budget()
-        if not budget:
-            return 0.0
-        saved = self.episodes_succeeded * self.max_episode_steps - self._samples_in_successes
-        return saved / budget
-
-    @property
-    def budget_saved_by_failure(self) -> float:
-        """The rest of :attr:`budget_saved`: episodes that ended early without success.
-
-        Flip-overs, leaving the region, any other termination or truncation before ``T``,
-        every early end of an env that reports no success (``episode_success`` is ``None``:
-        the wrapper cannot tell a goal from a crash), and an episode abandoned by a ``reset``
-        mid-way. Read at the last step of an episode the two parts sum to
-        :attr:`budget_saved`; during an episode, its steps not yet taken (which
-        :attr:`budget_saved` counts as unused) are counted here too, so they always do.
-        """
-        return self.budget_saved - self.budget_saved_by_success
-
-    def report_entropy(self, entropy: float) -> int:
-        """Push protocol: record the policy's entropy ``H_c``; returns the next length.
-
-        For CCE the first report becomes ``H_0`` unless ``initial_entropy`` was given. The
-        length returned is that of the next trajectory to take its first step: a report made
-        after ``reset`` but before the episode's first step sets the length of that episode
-        (the step infos carry it); a report made later sets the next episode's (or the next
-        trajectory's, with ``update_length_at="trajectory"``). A fixed length only records
-        the value, by the same timing. Vector envs: ``envs.unwrapped.call("report_entropy",
-        h)``.
-        """
-        if self._probe is not None:
-            raise RuntimeError(
-                "this wrapper measures entropy itself through the probe given to "
-                "set_entropy_probe(); a pushed value would be overwritten at the next "
-                "measurement. Call set_entropy_probe(None) to go back to reporting."
-            )
-        length = self._record_entropy(entropy)
-        if self._length_open:  # no step taken yet: this trajectory follows the report
-            self._choose_length()
-        return length
-
-    def set_entropy_probe(
-        self,
-        probe: EntropyProbe | None,
-        states: ProbeStates | np.ndarray | Literal["grid", "reservoir"] = "reservoir",
-    ) -> None:
-        """Pull protocol: the wrapper measures entropy itself at every episode start.
-
-        CCE chooses the length from the measurement; a fixed length only records it
-        (``info[POLICY_ENTROPY]``), so that CCE and its baselines log the same quantity.
-        The probe is evaluated at ``reset`` (for its info) and again at the episode's first
-        step, which fixes the length, so that an update in between counts (autoreset resets
-        an episode before the update of the step that ended it). A probe set (or replaced)
-        after ``reset`` measures from the next episode start on.
-
-        A reservoir stacks observations into one numeric array: it needs a ``Box``,
-        ``Discrete``, ``MultiBinary`` or ``MultiDiscrete`` observation space, and a ``Dict``,
-        ``Tuple`` or other structured space raises ``TypeError`` here (they are not
-        flattened behind the probe's back: the probe would get a layout the policy never
-        sees). Flatten inside the wrapper, ``ConfidenceControlledExploration(
-        gymnasium.wrappers.FlattenObservation(env), ...)``, or pass states your probe reads.
-
-        Args:
-            probe: ``fn(observations) -> per-state entropies`` (numpy or CPU torch, shape
-                ``(n,)`` for ``n`` states); averaged over the states. ``None`` removes the
-                probe and returns to the push protocol.
-            states: the probe states: ``"reservoir"`` (default: a uniform, seeded sample of
-                up to 256 observations seen), ``"grid"`` (5 points per axis of a bounded
-                ``Box`` observation space), an array of states, or any
-                :class:`~cce_wrappers.probes.ProbeStates`.
-        """
-        self._measure_at_first_step = False
-        if probe is None:
-            self._probe, self._probe_states = None, None
+    def _warn_abandoned(self) -> None:
+        if self._warned_abandoned:
             return
-        if not callable(probe):
-            raise TypeError(f"probe must be callable observations -> entropies, got {probe!r}")
-        if isinstance(states, str):
-            if states == "reservoir":
-                states = ReservoirProbeStates()
-            elif states == "grid":
-                states = GridProbeStates(self.observation_space)
-            else:
-                raise ValueError(f"states must be 'reservoir', 'grid', an array or a "
-                                 f"ProbeStates, got {states!r}")
-        elif not isinstance(states, ProbeStates):
-            states = FixedProbeStates(states)
-        if isinstance(states, ReservoirProbeStates):
-            states.check_space(self.observation_space)
-        self._probe, self._probe_states = probe, states
-
-    def measure_entropy(self) -> float:
-        """Evaluate the probe over its states and return the mean entropy."""
-        if self._probe is None or self._probe_states is None:
-            raise RuntimeError("no entropy probe is set: call set_entropy_probe(fn) first")
-        states = self._probe_states.states()
-        entropies = as_numpy(self._probe(states))
-        if entropies.shape != (len(states),):
-            raise ValueError(
-                f"the entropy probe must return one entropy per state, shape "
-                f"({len(states)},), but returned shape {entropies.shape}"
-            )
-        if not np.all(np.isfinite(entropies)):
-            raise ValueError(f"the entropy probe returned non-finite entropies: {entropies}")
-        return float(entropies.mean())
-
-    def _record_entropy(self, entropy: float) -> int:
-        """Record a reported or measured entropy; returns the next length."""
-        raise NotImplementedError
+        self._warned_abandoned = True
+        name = type(self).__name__
+        steps = self.samples_used - self._trajectory_start
+        warnings.warn(
+            f"reset() abandoned an episode {steps} step{'s' if steps > 1 else ''} into a "
+            f"trajectory, so those steps got no trajectory_boundary and belong to no "
+            f"update. The usual cause: a TimeLimit (or another wrapper that ends episodes) "
+            f"outside this {name}, which truncates episodes it never sees end. Put the limit "
+            f"inside, {name}(gym.make(env_id, max_episode_steps=T), ...); "
+            "cce_wrappers.check_wrapper_order(env) checks the stack. (Warned once; a learner "
+            "that resets early on purpose may ignore AbandonedTrajectoryWarning.)",
+            AbandonedTrajectoryWarning, stacklevel=3,
+        )
 
 
-def _refuse_outer_time_limit(wrapper: TrajectoryBoundaryWrapper) -> None:
-    """Raise if a ``TimeLimit`` outside ``wrapper`` can truncate episodes it never sees end.
-
-    Gymnasium wrappers keep no reference to the wrappers around them; the only place an
-    outer wrapper is visible is the call stack of ``reset``, which it calls through (``reset``
-    is called once per episode, so the walk costs nothing measurable). The walk stops at the
-    first caller that is not a wrapper around this one (a learner, a vector env).
-    """
-    inner = min((layer._max_episode_steps for layer in _layers(wrapper.env)
-                 if isinstance(layer, gym.wrappers.TimeLimit)), default=sys.maxsize)
-    frame = sys._getframe(1)  # wrapper.reset (and any subclass reset calling it)
-    while frame is not None:
-        owner = frame.f_locals.get("self")
-        if owner is not wrapper:
-            if not isinstance(owner, gym.Wrapper) or not any(
-                    layer is wrapper for layer in _layers(owner.env)):
-                return
-            if isinstance(owner, gym.wrappers.TimeLimit) and owner._max_episode_steps < inner:
-                name, limit = type(wrapper).__name__, owner._max_episode_steps
-                raise RuntimeError(
-                    f"a TimeLimit(max_episode_steps={limit}) wraps this {name}: its "
-                    f"truncations never reach {name}, so the last trajectory of every "
-                    "truncated episode would end without a trajectory_boundary flag. Put the "
-                    f"limit inside: {name}(gym.wrappers.TimeLimit(env, {limit}), ...), e.g. "
-                    f"wrap gym.make(env_id, max_episode_steps={limit}); gym.make(env.spec) "
-                    "rebuilds this stack in that order"
-                )
-        frame = frame.f_back
-
-
-def _layers(env: gym.Env) -> list[gym.Env]:
-    """``env`` and every env it wraps, outermost first."""
-    layers = [env]
-    while isinstance(layers[-1], gym.Wrapper):
-        layers.append(layers[-1].env)
-    return layers
-
-
-class ConfidenceControlledExploration(TrajectoryBoundaryWrapper, gym.utils.RecordConstructorArgs):
+class ConfidenceControlledExploration(
+    EntropyScheduled, TrajectoryBoundaryWrapper[ObsType, ActType],
+    gym.utils.RecordConstructorArgs,
+):
     """Trajectory lengths chosen from policy entropy (CCE, paper Algorithm 1 and eq. 5).
 
     At every episode start the length becomes
@@ -443,19 +300,30 @@ class ConfidenceControlledExploration(TrajectoryBoundaryWrapper, gym.utils.Recor
 
     **K_c never leaves [k0, alpha].** Because the ratio is clipped, an entropy above ``H_0``
     (SAC's unbounded log-std can grow more uncertain than it started) gives ``k0``, not a
-    shorter length, and an entropy below the floor gives ``alpha``, not a length past it
-    (eq. 5 unclipped made ``report_entropy(-1e6)`` with ``k0=50, alpha=100`` a K of
-    50,000,100). With the default linear mapping ``k0 <= K_c <= round(alpha)`` for every
-    finite entropy.
+    shorter length, and an entropy below the floor gives ``alpha``, not a length past it.
+    With the default linear mapping ``k0 <= K_c <= round(alpha)`` for every finite entropy
+    and every finite ``alpha``.
+
+    **When K cannot vary** (Algorithm 1 only): ``k0 >= T``, or a first report whose ``K_c``
+    already reaches ``T``, makes every trajectory a whole episode; the wrapper warns once
+    (:class:`~cce_wrappers.ConstantTrajectoryLengthWarning`, which defines both cases).
+
+    At a step ``info`` looks like this (``policy_entropy`` from the first report on)::
+
+        {'trajectory_length': 275, 'policy_entropy': 1.0, 'trajectory_boundary': False}
 
     Args:
         env: the environment to wrap.
-        k0: initial trajectory length ``K_0`` (integer >= 1).
-        alpha: sensitivity ``alpha >= k0``; the length at the entropy floor.
+        k0: initial trajectory length ``K_0`` (integer >= 1); ``None``: ``T // 10`` by
+            :func:`~cce_wrappers.schedule_for_horizon`, from the env's step limit ``T``.
+        alpha: sensitivity ``alpha >= k0``, the length at the entropy floor; ``None``:
+            ``2 T``, by the same rule.
         initial_entropy: ``H_0``; by default the first reported (or measured) entropy.
         mapping: any monotonically non-increasing ``(ratio, k0, alpha) -> length`` returning
             one real number; it gets ratios in ``[0, 1]`` and is checked on a grid of them.
-            Default: the paper's linear eq. 5.
+            ``None`` (default): the paper's linear eq. 5. A string ``"module:function"`` is
+            imported; ``env.spec`` records a module-level function so, which keeps
+            ``env.spec.to_json()`` working (a lambda or local function cannot be serialised).
         k_min, k_max: clip range of the length (default ``[1, no limit]``).
         entropy_floor: entropy measured from (default 0); ``H_0`` must lie above it.
         update_length_at: ``"episode"`` (Algorithm 1) or ``"trajectory"``; by default
@@ -464,21 +332,25 @@ class ConfidenceControlledExploration(TrajectoryBoundaryWrapper, gym.utils.Recor
         max_episode_steps: ``T`` for :attr:`budget_saved`; default ``env.spec``'s.
         boundary_at_episode_end: True (Algorithm 1) or False (trajectories span episodes);
             see :class:`TrajectoryBoundaryWrapper`.
+        success_key: the ``info`` key(s) of an episode's success; default ``("is_success",
+            "success")``.
 
     Example:
         >>> import gymnasium as gym
         >>> from cce_wrappers import ConfidenceControlledExploration
         >>> env = ConfidenceControlledExploration(gym.make("Pendulum-v1"), k0=50, alpha=500)
         >>> _, info = env.reset(seed=0)
-        >>> info[TRAJECTORY_LENGTH]
-        50
+        >>> info
+        {'trajectory_length': 50}
         >>> env.report_entropy(2.0)  # the first report is H_0: the length stays k0
         50
         >>> _, _, _, _, info = env.step(env.action_space.sample())
-        >>> info[TRAJECTORY_LENGTH], info[TRAJECTORY_BOUNDARY]
-        (50, False)
+        >>> info
+        {'trajectory_length': 50, 'policy_entropy': 2.0, 'trajectory_boundary': False}
         >>> env.report_entropy(1.0)  # half the entropy: longer trajectories, next episode
         275
+        >>> while not env.step(env.action_space.sample())[3]:  # to the episode's end, T = 200
+        ...     pass
         >>> _, info = env.reset()
         >>> info[TRAJECTORY_LENGTH], info[POLICY_ENTROPY]
         (275, 1.0)
@@ -504,71 +376,69 @@ class ConfidenceControlledExploration(TrajectoryBoundaryWrapper, gym.utils.Recor
         ...         _ = env.reset()
         >>> "".join(flags)
         '..B.|B..B|.B'
+
+    Without ``k0`` and ``alpha`` the project's rule picks them from ``T``:
+
+        >>> env = ConfidenceControlledExploration(gym.make("Pendulum-v1"))  # T = 200
+        >>> env.schedule.k0, env.schedule.alpha
+        (20, 400.0)
     """
 
     def __init__(
         self,
-        env: gym.Env,
-        k0: int,
-        alpha: float,
+        env: gym.Env[ObsType, ActType],
+        k0: int | None = None,
+        alpha: float | None = None,
         *,
         initial_entropy: float | None = None,
-        mapping: EntropyMapping = linear_mapping,
+        mapping: EntropyMapping | str | None = None,
         k_min: int = 1,
         k_max: int | None = None,
         entropy_floor: float = 0.0,
         update_length_at: Literal["episode", "trajectory"] | None = None,
         max_episode_steps: int | None = None,
         boundary_at_episode_end: bool = True,
+        success_key: SuccessKey | None = None,
     ) -> None:
+        mapping = resolve_mapping(mapping)
         if update_length_at is None:  # the only choice that makes sense in each mode
             update_length_at = "episode" if boundary_at_episode_end is True else "trajectory"
         gym.utils.RecordConstructorArgs.__init__(
-            self, k0=k0, alpha=alpha, initial_entropy=initial_entropy, mapping=mapping,
-            k_min=k_min, k_max=k_max, entropy_floor=entropy_floor,
-            update_length_at=update_length_at, max_episode_steps=max_episode_steps,
-            boundary_at_episode_end=boundary_at_episode_end,
+            self, k0=k0, alpha=alpha, initial_entropy=initial_entropy,
+            mapping=mapping_for_spec(mapping), k_min=k_min, k_max=k_max,
+            entropy_floor=entropy_floor, update_length_at=update_length_at,
+            max_episode_steps=max_episode_steps, boundary_at_episode_end=boundary_at_episode_end,
+            success_key=success_key,
         )
-        TrajectoryBoundaryWrapper.__init__(self, env, max_episode_steps=max_episode_steps,
-                                           boundary_at_episode_end=boundary_at_episode_end)
-        if update_length_at not in ("episode", "trajectory"):
-            raise ValueError(f"update_length_at must be 'episode' or 'trajectory', got "
-                             f"{update_length_at!r}")
-        if update_length_at == "episode" and not boundary_at_episode_end:
-            raise ValueError(
-                "update_length_at='episode' needs boundary_at_episode_end=True: when "
-                "trajectories span episodes, K is chosen at each trajectory's first step; "
-                "leave update_length_at unset"
-            )
-        self.update_length_at = update_length_at
-        self._choose_at_every_trajectory = update_length_at == "trajectory"
-        self.schedule = EntropyToLength(
-            k0, alpha, mapping=mapping, k_min=k_min, k_max=k_max,
+        TrajectoryBoundaryWrapper.__init__(
+            self, env, max_episode_steps=max_episode_steps,
+            boundary_at_episode_end=boundary_at_episode_end, success_key=success_key)
+        self.update_length_at = _check_update_length_at(update_length_at,
+                                                        boundary_at_episode_end)
+        constant_from = self.max_episode_steps if boundary_at_episode_end else None
+        self._init_length_choice(scheduled_length_rule(
+            k0, alpha, self.max_episode_steps, mapping=mapping, k_min=k_min, k_max=k_max,
             entropy_floor=entropy_floor, initial_entropy=initial_entropy,
+            constant_from=constant_from))
+        self._choose_at_every_trajectory = update_length_at == "trajectory"
+
+
+def _check_update_length_at(update_length_at: str, boundary_at_episode_end: bool) -> str:
+    if update_length_at not in ("episode", "trajectory"):
+        raise ValueError(f"update_length_at must be 'episode' or 'trajectory', got "
+                         f"{update_length_at!r}")
+    if update_length_at == "episode" and not boundary_at_episode_end:
+        raise ValueError(
+            "update_length_at='episode' needs boundary_at_episode_end=True: when "
+            "trajectories span episodes, K is chosen at each trajectory's first step; "
+            "leave update_length_at unset"
         )
-        self._trajectory_length = self.schedule.k0
-        self._next_length = self.schedule.k0
-        self._next_entropy: float | None = None
-
-    @property
-    def next_trajectory_length(self) -> int:
-        """The length the next episode (or trajectory, see ``update_length_at``) will use.
-
-        Between ``reset`` and the episode's first step that is the current episode's."""
-        return self._next_length
-
-    def _record_entropy(self, entropy: float) -> int:
-        entropy = require_finite("entropy", entropy)
-        self._next_length = self.schedule.length(entropy)
-        self._next_entropy = entropy
-        return self._next_length
-
-    def _apply_entropy(self) -> None:
-        self._trajectory_length = self._next_length
-        self._policy_entropy = self._next_entropy
+    return update_length_at
 
 
-class FixedTrajectoryLength(TrajectoryBoundaryWrapper, gym.utils.RecordConstructorArgs):
+class FixedTrajectoryLength(
+    TrajectoryBoundaryWrapper[ObsType, ActType], gym.utils.RecordConstructorArgs
+):
     """A constant trajectory length ``k``: the fixed-K baselines, on the same code path.
 
     Entropy reports are accepted so that one learner serves CCE and the baselines: they
@@ -579,6 +449,12 @@ class FixedTrajectoryLength(TrajectoryBoundaryWrapper, gym.utils.RecordConstruct
     ``boundary_at_episode_end=False`` gives the fixed-length rollouts of CleanRL and
     Stable-Baselines3 (``n_steps = k``), spanning episodes; see
     :class:`TrajectoryBoundaryWrapper`.
+
+    Args:
+        env: the environment to wrap.
+        k: the trajectory length (integer >= 1).
+        max_episode_steps, boundary_at_episode_end, success_key: as for
+            :class:`TrajectoryBoundaryWrapper`.
 
     Example:
         >>> import gymnasium as gym
@@ -595,25 +471,103 @@ class FixedTrajectoryLength(TrajectoryBoundaryWrapper, gym.utils.RecordConstruct
 
     def __init__(
         self,
-        env: gym.Env,
+        env: gym.Env[ObsType, ActType],
         k: int,
         *,
         max_episode_steps: int | None = None,
         boundary_at_episode_end: bool = True,
+        success_key: SuccessKey | None = None,
     ) -> None:
         gym.utils.RecordConstructorArgs.__init__(
             self, k=k, max_episode_steps=max_episode_steps,
-            boundary_at_episode_end=boundary_at_episode_end,
+            boundary_at_episode_end=boundary_at_episode_end, success_key=success_key,
         )
-        TrajectoryBoundaryWrapper.__init__(self, env, max_episode_steps=max_episode_steps,
-                                           boundary_at_episode_end=boundary_at_episode_end)
-        self._trajectory_length = require_length("k", k)
-        self._next_entropy: float | None = None
+        TrajectoryBoundaryWrapper.__init__(
+            self, env, max_episode_steps=max_episode_steps,
+            boundary_at_episode_end=boundary_at_episode_end, success_key=success_key)
+        self._init_length_choice(ConstantLength(k))
 
-    def _record_entropy(self, entropy: float) -> int:
-        """Record the entropy for logging; the length stays ``k``."""
-        self._next_entropy = require_finite("entropy", entropy)
-        return self._trajectory_length
 
-    def _apply_entropy(self) -> None:
-        self._policy_entropy = self._next_entropy
+class RandomTrajectoryLength(
+    TrajectoryBoundaryWrapper[ObsType, ActType], gym.utils.RecordConstructorArgs
+):
+    """Random trajectory lengths, drawn once per trajectory: the random-K baselines.
+
+    With it one can tell whether CCE's entropy signal matters, or only that K varies. Same
+    code path as :class:`FixedTrajectoryLength` (entropy reports are validated and logged,
+    never change K), and the same two modes.
+
+    - ``distribution="geometric"`` (default), the rollout lengths of multi-level Monte Carlo
+      actor-critic (MAC; Suttle et al., ICML 2023): ``K = 2**J`` with ``J ~ Geometric(1/2)``
+      on ``{1, 2, ...}`` (``P(J = j) = 2**-j``), capped at ``J_max = floor(log2 T_max)``. The
+      cap reads as ``J = min(J, J_max)``: every draw above ``J_max`` becomes ``J_max``, so
+      ``K`` is a power of two in ``[2, T_max]`` and ``P(J = J_max) = 2**-(J_max - 1)``.
+      ``T_max`` is ``max_length``, by default the env's step limit ``T``.
+    - ``distribution="uniform"``: ``K`` uniform on the integers ``k0, k0 + 1, ..., alpha``
+      (both included); ``k0`` and ``alpha`` default to :func:`~cce_wrappers.schedule_for_horizon`
+      of ``T``, CCE's range.
+
+    **Seeding.** The lengths have their own generator, seeded by ``seed=`` and by every
+    seeded ``reset(seed=s)`` (from ``s`` and ``seed=``), so that the steps after
+    ``reset(seed=s)`` are deterministic; an unseeded ``reset`` does not touch it. Each
+    trajectory's length is drawn at its start, whatever the learner reports.
+
+    Args:
+        env: the environment to wrap.
+        distribution: ``"geometric"`` (MAC) or ``"uniform"``.
+        max_length: ``T_max`` of the geometric law (>= 2); default ``T``.
+        k0, alpha: the uniform law's range (integers, ``1 <= k0 <= alpha``).
+        seed: seed of the lengths' generator; ``None`` draws from fresh OS entropy until the
+            first seeded ``reset``.
+        max_episode_steps, boundary_at_episode_end, success_key: as for
+            :class:`TrajectoryBoundaryWrapper`.
+
+    Example:
+        >>> import gymnasium as gym
+        >>> from cce_wrappers import RandomTrajectoryLength
+        >>> env = RandomTrajectoryLength(gym.make("Pendulum-v1"), seed=0)  # T_max = T = 200
+        >>> _ = env.reset(seed=0)
+        >>> lengths = []
+        >>> for _ in range(200):
+        ...     info = env.step(env.action_space.sample())[4]
+        ...     if info[TRAJECTORY_BOUNDARY]:
+        ...         lengths.append(info[TRAJECTORY_LENGTH])
+        >>> all(k in (2, 4, 8, 16, 32, 64, 128) for k in lengths), sum(lengths) == 200
+        (True, True)
+        >>> uniform = RandomTrajectoryLength(gym.make("Pendulum-v1"), "uniform", k0=5, alpha=9)
+        >>> 5 <= uniform.reset(seed=1)[1][TRAJECTORY_LENGTH] <= 9
+        True
+    """
+
+    def __init__(
+        self,
+        env: gym.Env[ObsType, ActType],
+        distribution: RandomDistribution = "geometric",
+        *,
+        max_length: int | None = None,
+        k0: int | None = None,
+        alpha: int | None = None,
+        seed: int | None = None,
+        max_episode_steps: int | None = None,
+        boundary_at_episode_end: bool = True,
+        success_key: SuccessKey | None = None,
+    ) -> None:
+        gym.utils.RecordConstructorArgs.__init__(
+            self, distribution=distribution, max_length=max_length, k0=k0, alpha=alpha,
+            seed=seed, max_episode_steps=max_episode_steps,
+            boundary_at_episode_end=boundary_at_episode_end, success_key=success_key,
+        )
+        TrajectoryBoundaryWrapper.__init__(
+            self, env, max_episode_steps=max_episode_steps,
+            boundary_at_episode_end=boundary_at_episode_end, success_key=success_key)
+        self.distribution = distribution
+        self._init_length_choice(random_length_rule(
+            distribution, max_length=max_length, k0=k0, alpha=alpha,
+            horizon=self.max_episode_steps, seed=seed))
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[ObsType, dict[str, Any]]:
+        if seed is not None:
+            self._lengths.reseed([seed])
+        return super().reset(seed=seed, options=options)

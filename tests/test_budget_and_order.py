@@ -18,9 +18,11 @@ from cce_experiments.formats import build_summary
 from cce_experiments.formats import episode_success as reexported_episode_success
 from cce_wrappers import (
     TRAJECTORY_BOUNDARY,
+    AbandonedTrajectoryWarning,
     ConfidenceControlledExploration,
     FixedTrajectoryLength,
     TrajectoryBoundaryWrapper,
+    check_wrapper_order,
     outcomes,
     trajectory_boundaries,
     wrappers,
@@ -83,33 +85,70 @@ episodes = st.lists(
 )
 
 
+@pytest.mark.filterwarnings("ignore::cce_wrappers.AbandonedTrajectoryWarning")
+@pytest.mark.filterwarnings("ignore::cce_wrappers.ConstantTrajectoryLengthWarning")  # T <= 3
 @settings(max_examples=150, deadline=None)
 @given(horizon=st.integers(1, 25), plan=episodes, kind=st.sampled_from(["cce", "fixed"]))
 def test_budget_saved_splits_into_successes_and_the_rest(horizon, plan, kind):
+    """The budget counts finished episodes only (ended, or abandoned by the next reset): the
+    episode in progress saves nothing yet. At an episode's last step it is the paper's
+    1 - samples_used / (episodes_started * T), what the scripts read there."""
     env = wrap(kind, TimeLimit(OutcomeEnv([(n, s) for n, s, _ in plan]), horizon),
                max_episode_steps=horizon)
-    saved_success = saved_other = 0
-    for number, (terminate_at, success, reset_at) in enumerate(plan, start=1):
+    saved_success = saved_other = finished = 0
+    abandoned_steps = None  # the steps of an episode the next reset abandons
+    for terminate_at, success, reset_at in plan:
         env.reset()
+        if abandoned_steps is not None:
+            finished += 1
+            saved_other += horizon - abandoned_steps
         natural_end = min(terminate_at, horizon)
         steps = min(natural_end, reset_at)
         for _ in range(steps):
             env.step(env.action_space.sample())
-        if steps == terminate_at <= horizon and success is True:
+        abandoned_steps = None
+        if steps < natural_end:  # still in progress: counted once the next reset abandons it
+            abandoned_steps = steps
+        elif steps == terminate_at <= horizon and success is True:
+            finished += 1
             saved_success += horizon - steps
-        else:  # failure, no success key, truncation at T (saves 0), abandoned mid-way
+        else:  # failure, no success key, truncation at T (saves 0)
+            finished += 1
             saved_other += horizon - steps
-        budget = number * horizon
-        assert env.budget_saved_by_success == pytest.approx(saved_success / budget, abs=1e-12)
-        assert env.budget_saved_by_failure == pytest.approx(saved_other / budget, abs=1e-12)
+        budget = finished * horizon
+        assert env.episodes_finished == finished
+        assert env.budget_saved_by_success == pytest.approx(
+            saved_success / budget if budget else 0.0, abs=1e-12)
+        assert env.budget_saved_by_failure == pytest.approx(
+            saved_other / budget if budget else 0.0, abs=1e-12)
         assert env.budget_saved_by_success + env.budget_saved_by_failure == pytest.approx(
             env.budget_saved, abs=1e-12)
+        if abandoned_steps is None:  # at the episode's last step: the paper's formula
+            assert env.budget_saved == pytest.approx(
+                1 - env.samples_used / (env.episodes_started * horizon), abs=1e-12)
     assert env.episodes_succeeded == sum(
         1 for n, s, r in plan if s is True and n <= horizon and r >= n)
 
 
+def test_an_unfinished_episode_saves_nothing_yet():
+    # T = 10: a success after 4 steps, then 3 steps of an episode in progress. Counting the
+    # unfinished episode's 7 steps not taken as saved gave 1 - 7 / 20 = 65 %.
+    env = FixedTrajectoryLength(TimeLimit(OutcomeEnv([(4, True), (None, None)]), 10), k=3,
+                                max_episode_steps=10)
+    env.reset(seed=0)
+    while not env.step(env.action_space.sample())[2]:
+        pass
+    assert env.budget_saved == pytest.approx(0.6)
+    env.reset()
+    for _ in range(3):
+        env.step(env.action_space.sample())
+        assert env.budget_saved == pytest.approx(0.6)
+        assert env.budget_saved_by_success == pytest.approx(0.6)
+    assert (env.episodes_started, env.episodes_finished, env.samples_used) == (2, 1, 7)
+
+
 def test_a_flip_at_step_50_saves_budget_only_as_a_failure():
-    # The issue's example: T = 400, one arrival at step 100, one flip-over at step 50.
+    # T = 400, one arrival at step 100, one flip-over at step 50.
     env = FixedTrajectoryLength(TimeLimit(OutcomeEnv([(100, True), (50, False)]), 400), k=25,
                                 max_episode_steps=400)
     for _ in range(2):
@@ -149,19 +188,41 @@ def test_summary_reports_the_split_from_the_episode_lists():
 
 @pytest.mark.parametrize("kind", ["cce", "fixed"])
 @pytest.mark.parametrize("between", [False, True])
-def test_a_time_limit_outside_the_wrapper_is_refused_at_reset(kind, between):
+def test_a_time_limit_outside_the_wrapper_is_refused_by_the_order_check(kind, between):
     inner = wrap(kind, ScheduledEpisodeEnv())
     env = TimeLimit(RecordEpisodeStatistics(inner) if between else inner, 20)
     name = type(inner).__name__
-    with pytest.raises(RuntimeError, match=(
+    with pytest.raises(ValueError, match=(
             rf"a TimeLimit\(max_episode_steps=20\) wraps this {name}: its truncations never "
             rf"reach {name}.*Put the limit inside: {name}\(gym.wrappers.TimeLimit\(env, 20\)")):
-        env.reset(seed=0)
+        check_wrapper_order(env)
+
+
+@pytest.mark.parametrize("kind", ["cce", "fixed"])
+def test_the_reset_after_an_outer_truncation_warns_once_and_counts_the_episode(kind):
+    """Without the order check the run goes on: the reset that follows each outer
+    truncation abandons the episode mid-trajectory (its last steps get no boundary); the
+    wrapper warns once, naming the cause and the fix, and counts the episode as finished."""
+    inner = wrap(kind, ScheduledEpisodeEnv(), max_episode_steps=50)
+    env = TimeLimit(inner, 20)
+    env.reset(seed=0)
+    with pytest.warns(AbandonedTrajectoryWarning, match=(
+            r"reset\(\) abandoned an episode 2 steps into a trajectory.*a TimeLimit .*outside "
+            rf"this {type(inner).__name__}.*Put the limit inside")) as caught:
+        for _ in range(3):
+            while not env.step(env.action_space.sample())[3]:
+                pass
+            env.reset()
+    assert len(caught) == 1
+    assert inner.trajectories_completed == 3 * 6  # 20 steps: 6 boundaries of 3, 2 lost
+    assert (inner.episodes_finished, inner.samples_used) == (3, 60)
+    assert inner.budget_saved == pytest.approx(1 - 60 / 150)
 
 
 def test_an_outer_time_limit_that_cannot_fire_is_allowed():
     # The registered limit inside (50) always truncates first.
     env = TimeLimit(FixedTrajectoryLength(gym.make("ScheduledEpisode-v0"), k=7), 60)
+    check_wrapper_order(env)
     env.reset(seed=0)
     steps = 0
     while True:
@@ -174,8 +235,8 @@ def test_an_outer_time_limit_that_cannot_fire_is_allowed():
 
 def test_gym_make_of_the_spec_puts_the_time_limit_inside():
     wrong = TimeLimit(FixedTrajectoryLength(ScheduledEpisodeEnv(), k=7), 30)
-    with pytest.raises(RuntimeError, match=r"TimeLimit\(max_episode_steps=30\) wraps"):
-        wrong.reset()
+    with pytest.raises(ValueError, match=r"TimeLimit\(max_episode_steps=30\) wraps"):
+        check_wrapper_order(wrong)
     env = gym.make(FixedTrajectoryLength(gym.make("ScheduledEpisode-v0"), k=7,).spec,
                    max_episode_steps=30)
     assert isinstance(env, FixedTrajectoryLength) and env.max_episode_steps == 30

@@ -102,7 +102,7 @@ class Learner:
 @pytest.mark.parametrize("mode", list(AutoresetMode))
 def test_every_episode_starts_with_the_k_of_the_entropy_after_the_last_update(
         vector_class, protocol, mode):
-    """Issue 21: under SAME_STEP a sub-env is reset inside the step that ends it, before the
+    """Under SAME_STEP a sub-env is reset inside the step that ends it, before the
     learner's update; under NEXT_STEP other sub-envs' updates fall between its reset and its
     first step. Either way the K in force at an episode's first step must come from the
     entropy after the last update (the probe sees it, or the push after it re-chooses K)."""

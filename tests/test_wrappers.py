@@ -63,6 +63,7 @@ episode_plan = st.lists(
 )
 
 
+@pytest.mark.filterwarnings("ignore::cce_wrappers.AbandonedTrajectoryWarning")  # resets early
 @settings(max_examples=150, deadline=None)
 @given(
     k0=st.integers(1, 20),
@@ -196,7 +197,7 @@ def test_zero_entropy_gives_alpha():
 
 
 def test_entropy_outside_floor_to_initial_is_clipped_to_k0_and_alpha():
-    # Issue 21: eq. 5 unclipped gave -1330 here (then k_min, 1), and K = 50,000,100 for
+    # Eq. 5 unclipped gave -1330 here (then k_min, 1), and K = 50,000,100 for
     # H_c = -1e6 with k0 50, alpha 100; SAC's unbounded log-std took K_c below k0. The ratio
     # is clipped to [0, 1] now, so K_c stays in [k0, alpha].
     schedule = EntropyToLength(180, 3200, initial_entropy=1.0)
@@ -283,7 +284,7 @@ def test_pull_protocol_measures_at_every_episode_start():
 )
 def test_the_length_in_force_follows_the_entropy_after_the_last_update(
         k0, alpha_gap, update_length_at, pull, plan):
-    """Issue 21: an entropy that arrives after a trajectory's start but before its first
+    """An entropy that arrives after a trajectory's start but before its first
     step sets that trajectory's K (push: the report; pull: the probe, evaluated again at the
     first step); one that arrives after the first step never changes it."""
     alpha = k0 + alpha_gap
@@ -321,6 +322,7 @@ def test_the_length_in_force_follows_the_entropy_after_the_last_update(
             env.reset()
 
 
+@pytest.mark.filterwarnings("ignore::cce_wrappers.AbandonedTrajectoryWarning")  # resets early
 def test_reset_info_carries_the_length_known_at_reset_and_steps_the_one_in_force():
     env = ConfidenceControlledExploration(gym.make("ScheduledEpisode-v0"), k0=10, alpha=110)
     policy = {"entropy": 2.0}
@@ -339,6 +341,7 @@ def test_reset_info_carries_the_length_known_at_reset_and_steps_the_one_in_force
     assert env.reset()[1]["trajectory_length"] == 85
 
 
+@pytest.mark.filterwarnings("ignore::cce_wrappers.AbandonedTrajectoryWarning")  # resets early
 def test_reservoir_probe_sees_the_observations_passed_on():
     env = ConfidenceControlledExploration(gym.make("ScheduledEpisode-v0"), k0=5, alpha=50)
     seen = []
@@ -364,6 +367,7 @@ def test_grid_probe_spans_the_observation_box():
     np.testing.assert_allclose(grid.max(axis=0), base.observation_space.high)
 
 
+@pytest.mark.filterwarnings("ignore::cce_wrappers.AbandonedTrajectoryWarning")  # resets early
 def test_fixed_length_ignores_entropy_for_the_length_but_records_it():
     env = FixedTrajectoryLength(gym.make("ScheduledEpisode-v0"), k=3)
     env.reset(seed=0)
