@@ -491,11 +491,13 @@ class FixedTrajectoryLength(
 class RandomTrajectoryLength(
     TrajectoryBoundaryWrapper[ObsType, ActType], gym.utils.RecordConstructorArgs
 ):
-    """Random trajectory lengths, drawn once per trajectory: the random-K baselines.
+    """Random trajectory lengths: the random-K baselines of CCE.
 
     With it one can tell whether CCE's entropy signal matters, or only that K varies. Same
     code path as :class:`FixedTrajectoryLength` (entropy reports are validated and logged,
-    never change K), and the same two modes.
+    never change K), and the same two modes. A length is drawn where CCE would choose one:
+    at every episode start under Algorithm 1 (``update_length_at="trajectory"``: at every
+    trajectory start), and at every trajectory start when trajectories span episodes.
 
     - ``distribution="geometric"`` (default), the rollout lengths of multi-level Monte Carlo
       actor-critic (MAC; Suttle et al., ICML 2023): ``K = 2**J`` with ``J ~ Geometric(1/2)``
@@ -509,8 +511,8 @@ class RandomTrajectoryLength(
 
     **Seeding.** The lengths have their own generator, seeded by ``seed=`` and by every
     seeded ``reset(seed=s)`` (from ``s`` and ``seed=``), so that the steps after
-    ``reset(seed=s)`` are deterministic; an unseeded ``reset`` does not touch it. Each
-    trajectory's length is drawn at its start, whatever the learner reports.
+    ``reset(seed=s)`` are deterministic; an unseeded ``reset`` does not touch it. One draw
+    per length chosen, whatever the learner reports.
 
     Args:
         env: the environment to wrap.
@@ -519,21 +521,23 @@ class RandomTrajectoryLength(
         k0, alpha: the uniform law's range (integers, ``1 <= k0 <= alpha``).
         seed: seed of the lengths' generator; ``None`` draws from fresh OS entropy until the
             first seeded ``reset``.
+        update_length_at: as for :class:`ConfidenceControlledExploration`.
         max_episode_steps, boundary_at_episode_end, success_key: as for
             :class:`TrajectoryBoundaryWrapper`.
 
     Example:
         >>> import gymnasium as gym
         >>> from cce_wrappers import RandomTrajectoryLength
-        >>> env = RandomTrajectoryLength(gym.make("Pendulum-v1"), seed=0)  # T_max = T = 200
+        >>> env = RandomTrajectoryLength(gym.make("Pendulum-v1"), seed=0,  # T_max = T = 200
+        ...                              boundary_at_episode_end=False)
         >>> _ = env.reset(seed=0)
         >>> lengths = []
         >>> for _ in range(200):
         ...     info = env.step(env.action_space.sample())[4]
         ...     if info[TRAJECTORY_BOUNDARY]:
         ...         lengths.append(info[TRAJECTORY_LENGTH])
-        >>> all(k in (2, 4, 8, 16, 32, 64, 128) for k in lengths), sum(lengths) == 200
-        (True, True)
+        >>> lengths  # powers of two, half of them 2 (J = 1), a quarter 4, ...
+        [2, 4, 16, 2, 2, 2, 2, 2, 64, 8, 2, 4, 4, 2]
         >>> uniform = RandomTrajectoryLength(gym.make("Pendulum-v1"), "uniform", k0=5, alpha=9)
         >>> 5 <= uniform.reset(seed=1)[1][TRAJECTORY_LENGTH] <= 9
         True
@@ -548,22 +552,28 @@ class RandomTrajectoryLength(
         k0: int | None = None,
         alpha: int | None = None,
         seed: int | None = None,
+        update_length_at: Literal["episode", "trajectory"] | None = None,
         max_episode_steps: int | None = None,
         boundary_at_episode_end: bool = True,
         success_key: SuccessKey | None = None,
     ) -> None:
+        if update_length_at is None:
+            update_length_at = "episode" if boundary_at_episode_end is True else "trajectory"
         gym.utils.RecordConstructorArgs.__init__(
             self, distribution=distribution, max_length=max_length, k0=k0, alpha=alpha,
-            seed=seed, max_episode_steps=max_episode_steps,
+            seed=seed, update_length_at=update_length_at, max_episode_steps=max_episode_steps,
             boundary_at_episode_end=boundary_at_episode_end, success_key=success_key,
         )
         TrajectoryBoundaryWrapper.__init__(
             self, env, max_episode_steps=max_episode_steps,
             boundary_at_episode_end=boundary_at_episode_end, success_key=success_key)
+        self.update_length_at = _check_update_length_at(update_length_at,
+                                                        boundary_at_episode_end)
         self.distribution = distribution
         self._init_length_choice(random_length_rule(
             distribution, max_length=max_length, k0=k0, alpha=alpha,
             horizon=self.max_episode_steps, seed=seed))
+        self._choose_at_every_trajectory = update_length_at == "trajectory"
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
