@@ -28,7 +28,8 @@ def success_keys(success_key: SuccessKey | None) -> tuple[str, ...]:
     """``success_key`` as a tuple of keys (``None``: :data:`DEFAULT_SUCCESS_KEYS`)."""
     if success_key is None:
         return DEFAULT_SUCCESS_KEYS
-    keys = (success_key,) if isinstance(success_key, str) else tuple(success_key)
+    keys = (success_key,) if isinstance(success_key, str) else (
+        tuple(success_key) if isinstance(success_key, Sequence) else ())
     if not keys or not all(isinstance(key, str) and key for key in keys):
         raise TypeError(f"success_key must be an info key (a non-empty str) or a sequence of "
                         f"them, read in order, got {success_key!r}")
