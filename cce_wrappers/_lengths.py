@@ -4,8 +4,9 @@ A *length rule* answers three questions: the length of a trajectory that starts 
 (:meth:`start`), the length of the open trajectory after an entropy report that arrives before
 its first step (:meth:`revise`), and the length the next trajectory to start would take
 (:meth:`upcoming`). CCE's rule follows the entropy, the fixed baseline's never moves, and the
-random baseline's draws once per trajectory, at its start, so that the number of draws (and so
-a seeded run) never depends on how often the learner reports.
+random baseline's draws once each time a new trajectory gets its length (:meth:`start`), never
+at a revision, so that the number of draws (and so a seeded run) never depends on how often the
+learner reports.
 
 :class:`LengthChoice` is the entropy side both wrapper families share: the push protocol
 (:meth:`~LengthChoice.report_entropy`), the pull protocol (a probe), and the moment a length is
@@ -249,8 +250,14 @@ class LengthChoice:
 
     A trajectory's length is chosen when it starts (:meth:`_open_trajectory`), from the latest
     entropy, and may be chosen again until its first step (:meth:`_fix_length`): a report, or
-    a probe evaluated again at that step, revises it. The host class sets ``_lengths`` (the
-    rule) and calls :meth:`_init_length_choice`; it may override :meth:`_length_chosen`.
+    a probe evaluated again at that step, revises it.
+
+    One convention for what a host class (a single-env or a vector wrapper) provides: the
+    length rule, passed once to :meth:`_init_length_choice`; the probe's observation space,
+    as the ``_probe_space`` property; and one hook, :meth:`_length_chosen`, called after
+    every choice (a no-op here), where the host recomputes where the trajectory ends. The
+    host calls the moments (:meth:`_open_trajectory` at a trajectory's start,
+    :meth:`_fix_length` at its first step); nothing else is overridden.
     """
 
     _lengths: LengthRule

@@ -37,6 +37,20 @@ class ConstantTrajectoryLengthWarning(UserWarning):
     When trajectories span episodes (``boundary_at_episode_end=False``, and the vector
     wrappers), a K above ``T`` is a rollout over several episodes, so neither case warns.
     The fix: ``k0`` well below ``T``, e.g. ``schedule_for_horizon(T)``.
+
+    Example (``T = 200``; with ``H_0`` given, a first entropy of a tenth of it gives
+    ``K_c = 362``):
+        >>> import warnings
+        >>> import gymnasium as gym
+        >>> from cce_wrappers import ConfidenceControlledExploration
+        >>> env = ConfidenceControlledExploration(gym.make("Pendulum-v1"), k0=20, alpha=400,
+        ...                                       initial_entropy=2.0)
+        >>> with warnings.catch_warnings(record=True) as caught:
+        ...     warnings.simplefilter("always")
+        ...     env.report_entropy(0.2)
+        362
+        >>> print(caught[0].message)  # doctest: +ELLIPSIS
+        CCE cannot vary K here: the first entropy report gives K_c=362 >= T=200, so every ...
     """
 
 
@@ -51,4 +65,20 @@ class AbandonedTrajectoryWarning(UserWarning):
     wrapper; ``gym.make(env.spec)`` rebuilds a stack in that order), which
     :func:`~cce_wrappers.check_wrapper_order` checks. A learner that resets early on purpose
     may silence it.
+
+    Example (a ``TimeLimit`` of 5 steps outside a wrapper with ``K = 3``: steps 4 and 5 of
+    every episode get no boundary):
+        >>> import warnings
+        >>> import gymnasium as gym
+        >>> from cce_wrappers import FixedTrajectoryLength
+        >>> env = gym.wrappers.TimeLimit(
+        ...     FixedTrajectoryLength(gym.make("Pendulum-v1").unwrapped, k=3), 5)
+        >>> _ = env.reset(seed=0)
+        >>> with warnings.catch_warnings(record=True) as caught:
+        ...     warnings.simplefilter("always")
+        ...     while not env.step(env.action_space.sample())[3]:
+        ...         pass
+        ...     _ = env.reset()
+        >>> print(caught[0].message)  # doctest: +ELLIPSIS
+        reset() abandoned an episode 2 steps into a trajectory, so those steps got no ...
     """

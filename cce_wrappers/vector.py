@@ -91,7 +91,18 @@ class VectorTrajectoryBoundaryWrapper(
     limit; :attr:`trajectories_completed` counts rollouts.
 
     Sub-envs that carry a single-env boundary wrapper of their own are refused at ``reset``:
-    one of the two, never both.
+    one of the two, never both. :func:`trajectory_boundaries` reads a vector wrapper's flag
+    too (the same for every sub-env), so a learner written for per-sub-env flags runs
+    unchanged:
+
+        >>> import gymnasium as gym
+        >>> from cce_wrappers import VectorFixedTrajectoryLength, trajectory_boundaries
+        >>> envs = VectorFixedTrajectoryLength(gym.make_vec("Pendulum-v1", num_envs=3), k=2)
+        >>> _ = envs.reset(seed=0)
+        >>> [trajectory_boundaries(envs, envs.step(envs.action_space.sample())[4]).tolist()
+        ...  for _ in range(2)]
+        [[False, False, False], [True, True, True]]
+        >>> envs.close()
 
     Args:
         env: the vector env; its ``metadata["autoreset_mode"]`` is read (gymnasium >= 1.1).
@@ -265,10 +276,11 @@ class VectorConfidenceControlledExploration(
             :class:`~cce_wrappers.ConfidenceControlledExploration`.
         max_episode_steps, success_key: as for :class:`VectorTrajectoryBoundaryWrapper`.
 
-    Example (after a rollout of ``K_c`` steps ``infos`` looks like this)::
+    After a rollout of ``K_c`` steps ``infos`` looks like this::
 
         {..., 'trajectory_boundary': True, 'trajectory_length': 20, 'policy_entropy': 2.0}
 
+    Example:
         >>> import gymnasium as gym
         >>> from cce_wrappers import VectorConfidenceControlledExploration
         >>> envs = VectorConfidenceControlledExploration(

@@ -4,6 +4,9 @@ simulation of the paper's Algorithm 1."""
 from __future__ import annotations
 
 import pickle
+import subprocess
+import sys
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -636,3 +639,16 @@ def test_spec_records_the_mode_and_rebuilds_it():
     assert rebuilt.boundary_at_episode_end is False
     cce = ConfidenceControlledExploration(gym.make("ScheduledEpisode-v0"), k0=2, alpha=9)
     assert cce.spec.additional_wrappers[-1].kwargs["update_length_at"] == "episode"
+
+
+def test_the_boundary_timings_example_shows_spanning_trajectories():
+    """examples/boundary_timings.py --spanning: boundaries every K_c steps of the run, so an
+    episode's first boundary can come before its K_c-th step."""
+    result = subprocess.run(
+        [sys.executable, "examples/boundary_timings.py", "--episodes", "2", "--spanning"],
+        capture_output=True, text=True, cwd=Path(__file__).resolve().parents[1], timeout=300)
+    assert result.returncode == 0, result.stderr
+    rows = [line.split(None, 4) for line in result.stdout.splitlines()[2:4]]
+    first_boundaries = [int(row[4].strip("[]").split(",")[0]) for row in rows]
+    assert first_boundaries[0] == 100  # k0
+    assert first_boundaries[1] < int(rows[1][2])  # mid-trajectory at the episode's start
