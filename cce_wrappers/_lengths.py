@@ -61,6 +61,11 @@ class ScheduledLength:
                                f"T={self._constant_from}", self._constant_from)
             self._constant_from = None
 
+    def restored(self) -> None:
+        """A saved run's ``H_0`` was set: its K may have grown long ago, so its next report
+        is no "first" one and is not checked."""
+        self._constant_from = None
+
     def start(self) -> int:
         return self._pending
 
@@ -179,13 +184,15 @@ class EntropyScheduled:
         """``H_0``: given, or the first entropy reported (or measured); None before.
 
         Settable while unknown, e.g. to restore a saved run's ``H_0`` before reporting its
-        last entropy (which then sets K); once known, another value raises.
+        last entropy (which then sets K, with no ``ConstantTrajectoryLengthWarning``: the
+        saved run's K may have grown to ``T`` long ago); once known, another value raises.
         """
         return self._lengths.schedule.initial_entropy
 
     @initial_entropy.setter
     def initial_entropy(self, value: float) -> None:
         self._lengths.schedule.initial_entropy = value
+        self._lengths.restored()
 
 
 def random_length_rule(

@@ -151,6 +151,7 @@ def test_reset_with_a_seed_makes_the_lengths_deterministic_and_reports_do_not_dr
     assert unseeded.reset()[1] == other.reset()[1]  # seed= alone seeds them too
 
 
+@pytest.mark.filterwarnings("ignore::cce_wrappers.AbandonedTrajectoryWarning")  # resets early
 def test_entropy_reports_are_validated_and_logged_like_the_fixed_baseline():
     env = RandomTrajectoryLength(gym.make("Pendulum-v1"), seed=0)
     env.reset(seed=0)

@@ -24,7 +24,7 @@ from cce_wrappers import (
     trajectory_boundaries,
 )
 from tests.scheduled_env import ScheduledEpisodeEnv
-from tests.test_wrappers import paper_length, spanning_boundaries
+from tests.test_wrappers import lengths_after_reports, paper_length, spanning_boundaries
 
 
 class SubEnvSimulation:
@@ -124,15 +124,7 @@ def test_cce_chooses_each_rollouts_k_from_the_last_report_before_its_first_step(
     envs = VectorConfidenceControlledExploration(SyncVectorEnv(
         [make_sub_env(lengths, horizon) for lengths in schedules], autoreset_mode=mode),
         k0=k0, alpha=alpha, max_episode_steps=horizon)
-    reports_at: dict[int, list[float]] = {}
-    for step, entropy in sorted(reports, key=lambda r: r[0]):
-        reports_at.setdefault(step, []).append(entropy)
-    initial = reports_at[min(reports_at)][0] if reports_at else None
-
-    def k_of_rollout_start(start: int) -> int:
-        made = [h for step in sorted(reports_at) if step <= start for h in reports_at[step]]
-        return paper_length(made[-1], initial, k0, alpha) if made else k0
-
+    reports_at, k_of_rollout_start = lengths_after_reports(reports, k0, alpha)
     run_and_check(envs, schedules, horizon, mode, steps, reports_at, k_of_rollout_start)
 
 

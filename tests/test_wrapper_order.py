@@ -79,12 +79,16 @@ def test_normalisation_outside_a_probed_wrapper_is_refused_and_why():
                           or np.ones(len(observations)))
     outer = NormalizeObservation(env)
     outer.reset(seed=0)
+    outer.action_space.seed(0)
     for _ in range(50):
         outer.step(outer.action_space.sample())
     policy_sees, _ = outer.reset()
     probe_sees = seen[-1][-1]  # the same reset's observation, as the reservoir got it
-    assert np.allclose(probe_sees, env.unwrapped.state)  # raw
-    assert not np.allclose(probe_sees, policy_sees, atol=0.1)  # the policy's are normalised
+    stats = outer.obs_rms
+    np.testing.assert_allclose(probe_sees, env.unwrapped.state)  # raw
+    np.testing.assert_allclose(policy_sees, (probe_sees - stats.mean) / np.sqrt(
+        stats.var + outer.epsilon), rtol=1e-5)  # the policy's: normalised, a scale of its own
+    assert np.all(stats.var < 0.01)  # 50 steps of MountainCar: the scales differ 10-fold
     with pytest.raises(ValueError, match=(
             r"NormalizeObservation changes observations outside ConfidenceControlledExploration,"
             r" whose entropy probe then sees observations the policy never sees.*Put it inside: "
@@ -123,6 +127,7 @@ def test_vector_normalisation_outside_probed_wrappers_is_refused():
         check_wrapper_order(VectorNormalizeObservation(sub_envs))
 
 
+@pytest.mark.filterwarnings("ignore:.*ERROR:UserWarning")  # gymnasium reports worker errors
 def test_async_sub_envs_are_checked_for_a_boundary_wrapper():
     envs = AsyncVectorEnv([lambda: gym.make("Pendulum-v1")] * 2)
     try:
@@ -160,6 +165,7 @@ def cce_thunk() -> gym.Env:
     return ConfidenceControlledExploration(gym.make("Pendulum-v1"), k0=2, alpha=20)
 
 
+@pytest.mark.filterwarnings("ignore:.*ERROR:UserWarning")  # gymnasium reports worker errors
 def test_a_probe_sent_to_async_workers_is_refused_with_the_two_ways_that_work():
     envs = AsyncVectorEnv([cce_thunk] * 2)
     try:

@@ -241,7 +241,9 @@ def test_initial_entropy_can_be_restored_once():
     env = ConfidenceControlledExploration(gym.make("Pendulum-v1"), k0=20, alpha=400)
     assert env.initial_entropy is None
     env.initial_entropy = 2.0  # a saved run's H_0, before its last entropy is reported
-    assert env.report_entropy(1.0) == 210
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a restored run's K may be at T: no warning
+        assert env.report_entropy(1.0) == 210
     env.initial_entropy = 2.0  # the same value: nothing changes
     with pytest.raises(ValueError, match=r"H_0 is already 2.0 and anchors every length"):
         env.initial_entropy = 1.0

@@ -463,6 +463,22 @@ def spanning_boundaries(total_steps: int, length_at) -> list[int]:
     return boundaries
 
 
+def lengths_after_reports(reports: list[tuple[int, float]], k0: int, alpha: float):
+    """The reports grouped by the step count before which they are made, and the K of a
+    trajectory that starts after ``start`` steps: eq. 5 of the last report made by then (the
+    first report is H_0), k0 before any."""
+    reports_at: dict[int, list[float]] = {}
+    for step, entropy in sorted(reports, key=lambda r: r[0]):
+        reports_at.setdefault(step, []).append(entropy)
+    initial = reports_at[min(reports_at)][0] if reports_at else None
+
+    def length_at(start: int) -> int:
+        made = [h for step in sorted(reports_at) if step <= start for h in reports_at[step]]
+        return paper_length(made[-1], initial, k0, alpha) if made else k0
+
+    return reports_at, length_at
+
+
 @settings(max_examples=150, deadline=None)
 @given(
     k0=st.integers(1, 12),
@@ -480,15 +496,7 @@ def test_spanning_boundaries_come_every_k_steps_across_episodes(k0, alpha_gap, h
     env = ConfidenceControlledExploration(
         TimeLimit(ScheduledEpisodeEnv([p[0] for p in plan]), max_episode_steps=horizon),
         k0=k0, alpha=alpha, boundary_at_episode_end=False)
-    reports_at: dict[int, list[float]] = {}
-    for step, entropy in sorted(reports, key=lambda r: r[0]):
-        reports_at.setdefault(step, []).append(entropy)
-    initial = reports_at[min(reports_at)][0] if reports_at else None
-
-    def length_at(start: int) -> int:
-        made = [h for step in sorted(reports_at) if step <= start for h in reports_at[step]]
-        return paper_length(made[-1], initial, k0, alpha) if made else k0
-
+    reports_at, length_at = lengths_after_reports(reports, k0, alpha)
     flagged, lengths_in_force, total, episode_lengths = [], [], 0, []
     env.reset(seed=0)
     for episode, (terminate_at, reset_at) in enumerate(plan):
