@@ -109,7 +109,7 @@ RandomDistribution = Literal["geometric", "uniform"]
 
 
 class RandomLength:
-    """The random-length baselines: one draw per trajectory, at its start, seeded.
+    """The random-length baselines: one seeded draw per new trajectory length (:meth:`start`).
 
     ``"geometric"``: ``K = 2**J``, ``J ~ Geometric(1/2)`` on ``{1, 2, ...}``, then
     ``J = min(J, floor(log2 max_length))``. ``"uniform"``: ``K`` uniform on the integers

@@ -212,10 +212,11 @@ def test_summary_format(tmp_path: Path) -> None:
     assert summary["args"]["seed"] == summary["seed"] == 1
 
 
-def test_episode_success_reads_the_one_documented_key() -> None:
+def test_episode_success_reads_is_success_then_success() -> None:
     assert episode_success({"is_success": np.bool_(True)}) is True
-    assert episode_success({"is_success": False}) is False
-    assert episode_success({"success": 1.0, "navigation": {"success": True}}) is None
+    assert episode_success({"is_success": False, "success": True}) is False
+    assert episode_success({"success": 1.0}) is True  # gymnasium-robotics' Maze envs
+    assert episode_success({"navigation": {"success": True}}) is None
     assert episode_success({"episode": {}}) is None
 
 
