@@ -8,14 +8,29 @@ not yet taken are never "saved".
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+import dataclasses
+from collections.abc import Mapping
 from typing import Any
 
 from cce_wrappers.outcomes import SuccessKey, episode_success, success_keys
 
 
+@dataclasses.dataclass
+class EpisodeCounts:
+    """The episode counters, in one object: they change once per episode, and a wrapper
+    instance with fewer attributes keeps its hot ``step`` reads fast (CPython shares an
+    instance's attribute layout only up to 30 attributes)."""
+
+    started: int = 0
+    finished: int = 0
+    succeeded: int = 0
+    samples_in_finished: int = 0
+    samples_in_successes: int = 0
+
+
 class EpisodeAccounting:
-    """Counters and the ``budget_saved`` read-outs; the host calls :meth:`_finish_episode`."""
+    """Counters and the ``budget_saved`` read-outs; the host counts starts in
+    ``_episodes.started`` and calls :meth:`_finish_episode` at every end."""
 
     max_episode_steps: int | None
 
@@ -25,27 +40,33 @@ class EpisodeAccounting:
         #: The info keys read for an episode's success, in order (see ``success_key``).
         self.success_key: tuple[str, ...] = success_keys(success_key)
         self.samples_used = 0
-        self.episodes_started = 0
-        #: Episodes that ended (terminated, truncated, or at ``T``) or that a reset abandoned.
-        self.episodes_finished = 0
-        #: Finished episodes whose last step's ``info`` reports success.
-        self.episodes_succeeded = 0
-        self._samples_in_finished = 0
-        self._samples_in_successes = 0
+        self._episodes = EpisodeCounts()
+
+    @property
+    def episodes_started(self) -> int:
+        """Episodes begun (resets; under a vector env, sub-env resets)."""
+        return self._episodes.started
+
+    @property
+    def episodes_finished(self) -> int:
+        """Episodes that ended (terminated, truncated, or at ``T``) or that a reset abandoned."""
+        return self._episodes.finished
+
+    @property
+    def episodes_succeeded(self) -> int:
+        """Finished episodes whose last step's ``info`` reports success (``success_key``)."""
+        return self._episodes.succeeded
 
     def _episode_success(self, info: Mapping[str, Any]) -> bool | None:
         return episode_success(info, self.success_key)
 
     def _finish_episode(self, length: int, success: bool | None) -> None:
-        self.episodes_finished += 1
-        self._samples_in_finished += length
+        counts = self._episodes
+        counts.finished += 1
+        counts.samples_in_finished += length
         if success:
-            self.episodes_succeeded += 1
-            self._samples_in_successes += length
-
-    def _finish_episodes(self, lengths: Sequence[int], successes: Sequence[bool | None]) -> None:
-        for length, success in zip(lengths, successes, strict=True):
-            self._finish_episode(int(length), success)
+            counts.succeeded += 1
+            counts.samples_in_successes += length
 
     def _budget(self) -> int:
         """The sample budget of the finished episodes, ``episodes_finished * T``."""
@@ -54,7 +75,7 @@ class EpisodeAccounting:
                 "budget_saved needs the episode step limit T, but the env has no "
                 "spec.max_episode_steps: pass max_episode_steps= to the wrapper"
             )
-        return self.episodes_finished * self.max_episode_steps
+        return self._episodes.finished * self.max_episode_steps
 
     @property
     def budget_saved(self) -> float:
@@ -65,7 +86,7 @@ class EpisodeAccounting:
         T)``, the paper's budget saved.
         """
         budget = self._budget()
-        return 1.0 - self._samples_in_finished / budget if budget else 0.0
+        return 1.0 - self._episodes.samples_in_finished / budget if budget else 0.0
 
     @property
     def budget_saved_by_success(self) -> float:
@@ -77,7 +98,8 @@ class EpisodeAccounting:
         budget = self._budget()
         if not budget:
             return 0.0
-        saved = self.episodes_succeeded * self.max_episode_steps - self._samples_in_successes
+        counts = self._episodes
+        saved = counts.succeeded * self.max_episode_steps - counts.samples_in_successes
         return saved / budget
 
     @property

@@ -163,7 +163,7 @@ class VectorTrajectoryBoundaryWrapper(
         abandoned = np.flatnonzero(self._episode_open & reset)
         for i in abandoned:  # a full reset abandons the episodes in progress
             self._finish_episode(int(self._episode_steps[i]), None)
-        self.episodes_started += int(np.count_nonzero(reset))
+        self._episodes.started += int(np.count_nonzero(reset))
         self._episode_open |= reset
         self._episode_steps[reset] = 0
         self._resetting &= ~reset
@@ -189,7 +189,7 @@ class VectorTrajectoryBoundaryWrapper(
             resetting = self._resetting
             restarted = int(np.count_nonzero(resetting))
             self.samples_used += self.num_envs - restarted
-            self.episodes_started += restarted
+            self._episodes.started += restarted
             self._episode_steps += ~resetting
             self._episode_open |= resetting
             self._any_resetting = False
@@ -222,7 +222,7 @@ class VectorTrajectoryBoundaryWrapper(
             self._finish_episode(int(self._episode_steps[i]), self._sub_env_success(last_infos, i))
         self._episode_steps[dones] = 0
         if same_step:  # reset within this step: the next episode has begun
-            self.episodes_started += int(np.count_nonzero(dones))
+            self._episodes.started += int(np.count_nonzero(dones))
         else:
             self._episode_open &= ~dones
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:

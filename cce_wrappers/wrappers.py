@@ -24,7 +24,6 @@ from cce_wrappers._lengths import (
     ConstantLength,
     EntropyScheduled,
     LengthChoice,
-    LengthRule,
     RandomDistribution,
     random_length_rule,
     scheduled_length_rule,
@@ -144,29 +143,30 @@ class TrajectoryBoundaryWrapper(
         self._init_accounting(max_episode_steps or spec_steps, success_key)
         #: Trajectories that ended with a boundary.
         self.trajectories_completed = 0
-        self._episode_step_limit = self.max_episode_steps or sys.maxsize
+        #: When a new trajectory gets its length: at every episode start ("episode", Algorithm
+        #: 1) or at every trajectory start ("trajectory", always when trajectories span).
+        self.update_length_at = "episode" if boundary_at_episode_end else "trajectory"
         self._episode_start = 0  # samples_used when the episode started
         self._episode_limit_at = self._episode_step_limit  # samples_used at its T-th step
         self._episode_open = False  # from reset until the episode ends
-        # samples_used at the current trajectory's start and at its K-th step, and the next
-        # step count at which step() must look past its fast path: min(K-th, T-th step).
-        self._trajectory_start = 0
+        # samples_used at the current trajectory's K-th step (it started K steps before), and
+        # the next step count at which step() must look past its fast path: min(K-th, T-th).
         self._trajectory_end = self._episode_limit_at
         self._next_check_at = self._episode_limit_at
-        self._warned_abandoned = False
 
-    def _init_length_choice(self, lengths: LengthRule) -> None:
-        LengthChoice._init_length_choice(self, lengths)
-        # Does every trajectory (not only every episode) start with a new choice of length?
-        # Always when trajectories span episodes: there is no episode start to choose at.
-        self._choose_at_every_trajectory = not self.boundary_at_episode_end
+    #: Set once the abandoned-trajectory warning was given (an instance attribute from then).
+    _warned_abandoned = False
+
+    @property
+    def _episode_step_limit(self) -> int:
+        """``T``, or no limit when it is unknown."""
+        return self.max_episode_steps or sys.maxsize
 
     #: The probe runs where the env runs: refused in a vector-env worker (see
     #: :meth:`set_entropy_probe`).
     _probe_runs_in_env_process = True
 
     def _length_chosen(self) -> None:
-        self._trajectory_start = self.samples_used
         self._trajectory_end = self.samples_used + self._trajectory_length
         self._next_check_at = min(self._trajectory_end, self._episode_limit_at)
 
@@ -181,9 +181,10 @@ class TrajectoryBoundaryWrapper(
         observation, info = self.env.reset(seed=seed, options=options)
         if self._episode_open:  # the learner (or a wrapper outside) abandons the episode
             self._finish_episode(self.samples_used - self._episode_start, None)
-            if self.boundary_at_episode_end and self.samples_used > self._trajectory_start:
-                self._warn_abandoned()
-        self.episodes_started += 1
+            unflagged = self.samples_used - (self._trajectory_end - self._trajectory_length)
+            if self.boundary_at_episode_end and unflagged > 0:
+                self._warn_abandoned(unflagged)
+        self._episodes.started += 1
         self._episode_open = True
         self._episode_start = self.samples_used
         self._episode_limit_at = self.samples_used + self._episode_step_limit
@@ -229,7 +230,7 @@ class TrajectoryBoundaryWrapper(
             self._next_check_at = min(self._trajectory_end, self._episode_limit_at)
             return
         self.trajectories_completed += 1
-        if self._choose_at_every_trajectory and not closes_episode:
+        if self.update_length_at == "trajectory" and not closes_episode:
             self._open_trajectory()
         else:  # Algorithm 1: the next reset chooses (or the episode's K goes on)
             self._length_chosen()
@@ -261,12 +262,11 @@ class TrajectoryBoundaryWrapper(
             self._episode_open = False
         return True
 
-    def _warn_abandoned(self) -> None:
+    def _warn_abandoned(self, steps: int) -> None:
         if self._warned_abandoned:
             return
         self._warned_abandoned = True
         name = type(self).__name__
-        steps = self.samples_used - self._trajectory_start
         warnings.warn(
             f"reset() abandoned an episode {steps} step{'s' if steps > 1 else ''} into a "
             f"trajectory, so those steps got no trajectory_boundary and belong to no "
@@ -420,7 +420,6 @@ class ConfidenceControlledExploration(
             k0, alpha, self.max_episode_steps, mapping=mapping, k_min=k_min, k_max=k_max,
             entropy_floor=entropy_floor, initial_entropy=initial_entropy,
             constant_from=constant_from))
-        self._choose_at_every_trajectory = update_length_at == "trajectory"
 
 
 def _check_update_length_at(update_length_at: str, boundary_at_episode_end: bool) -> str:
@@ -573,7 +572,6 @@ class RandomTrajectoryLength(
         self._init_length_choice(random_length_rule(
             distribution, max_length=max_length, k0=k0, alpha=alpha,
             horizon=self.max_episode_steps, seed=seed))
-        self._choose_at_every_trajectory = update_length_at == "trajectory"
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
