@@ -135,7 +135,10 @@ class VectorTrajectoryBoundaryWrapper(
         #: Rollouts completed (each of K vector steps).
         self.trajectories_completed = 0
         self._rollout_steps = 0  # vector steps taken in the current rollout
-        self._episode_steps = np.zeros(env.num_envs, dtype=np.int64)
+        self._vector_steps = 0  # vector steps taken since the wrapper was built
+        # Per sub-env: the vector step count after which its episode's steps count (its
+        # length at step t is t minus this), and whether an episode is in progress.
+        self._episode_begun_at = np.zeros(env.num_envs, dtype=np.int64)
         self._episode_open = np.zeros(env.num_envs, dtype=bool)
         # NEXT_STEP: the sub-envs whose next step is a reset step (they ended last step).
         self._resetting = np.zeros(env.num_envs, dtype=bool)
@@ -162,10 +165,10 @@ class VectorTrajectoryBoundaryWrapper(
         reset = np.ones(self.num_envs, dtype=bool) if mask is None else mask
         abandoned = np.flatnonzero(self._episode_open & reset)
         for i in abandoned:  # a full reset abandons the episodes in progress
-            self._finish_episode(int(self._episode_steps[i]), None)
+            self._finish_episode(self._vector_steps - int(self._episode_begun_at[i]), None)
         self._episodes.started += int(np.count_nonzero(reset))
         self._episode_open |= reset
-        self._episode_steps[reset] = 0
+        self._episode_begun_at[reset] = self._vector_steps
         self._resetting &= ~reset
         self._any_resetting = bool(self._resetting.any())
         if self._probe_states is not None:
@@ -185,19 +188,19 @@ class VectorTrajectoryBoundaryWrapper(
         if self._length_open:  # the rollout's first step: its length is fixed now
             self._fix_length()
         observations, rewards, terminations, truncations, infos = self.env.step(actions)
+        self._vector_steps += 1
         if self._any_resetting:  # NEXT_STEP: these sub-envs took a reset step, no transition
             resetting = self._resetting
             restarted = int(np.count_nonzero(resetting))
             self.samples_used += self.num_envs - restarted
             self._episodes.started += restarted
-            self._episode_steps += ~resetting
+            self._episode_begun_at[resetting] = self._vector_steps
             self._episode_open |= resetting
             self._any_resetting = False
         else:
             self.samples_used += self.num_envs
-            self._episode_steps += 1
-        dones = np.logical_or(terminations, truncations)
-        if dones.any():
+        dones = terminations | truncations
+        if np.count_nonzero(dones):  # a quarter of ndarray.any()'s cost on a few sub-envs
             self._episodes_end(dones, infos)
         if self._probe_states is not None:
             for observation in observations:
@@ -219,10 +222,11 @@ class VectorTrajectoryBoundaryWrapper(
         same_step = self.autoreset_mode == AutoresetMode.SAME_STEP
         last_infos = infos.get("final_info", {}) if same_step else infos
         for i in np.flatnonzero(dones):
-            self._finish_episode(int(self._episode_steps[i]), self._sub_env_success(last_infos, i))
-        self._episode_steps[dones] = 0
+            self._finish_episode(self._vector_steps - int(self._episode_begun_at[i]),
+                                 self._sub_env_success(last_infos, i))
         if same_step:  # reset within this step: the next episode has begun
             self._episodes.started += int(np.count_nonzero(dones))
+            self._episode_begun_at[dones] = self._vector_steps
         else:
             self._episode_open &= ~dones
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
