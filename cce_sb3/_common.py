@@ -1,4 +1,5 @@
-"""What both families share: finding the boundary wrapper, reading its flag, pushing entropy.
+"""What both families share: finding the boundary wrapper, reading its flag, pushing entropy,
+and carrying the wrapper's state through ``save`` and ``load``.
 
 The learner never holds the wrapper object: Stable-Baselines3 wraps the env in ``Monitor``
 and a ``VecEnv`` (``DummyVecEnv``, or ``SubprocVecEnv`` in another process), maybe under
@@ -9,16 +10,21 @@ push, ``get_attr`` to read, and the step ``infos`` for the flag.
 
 from __future__ import annotations
 
+import io
+import pathlib
 from collections.abc import Callable
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
+import torch as th
 from gymnasium import spaces
+from stable_baselines3.common.type_aliases import GymEnv
 from stable_baselines3.common.vec_env import VecEnv
 
 from cce_wrappers import (
     TRAJECTORY_BOUNDARY,
     ConfidenceControlledExploration,
+    FixedTrajectoryLength,
     TrajectoryBoundaryWrapper,
 )
 from cce_wrappers.probes import ReservoirProbeStates
@@ -69,6 +75,27 @@ def boundary_flag(infos: list[dict[str, Any]]) -> bool:
         ) from None
 
 
+def boundary_wrapper_state(env: VecEnv) -> dict[str, Any]:
+    """The boundary wrapper's kind, settings and ``H_0``: what a saved model needs to continue
+    on a fresh env exactly where it stopped (the latest entropy is the learner's own)."""
+    if env.env_is_wrapped(ConfidenceControlledExploration)[0]:
+        schedule = env.get_attr("schedule")[0]
+        return {
+            "wrapper": "ConfidenceControlledExploration",
+            "k0": schedule.k0,
+            "alpha": schedule.alpha,
+            "entropy_floor": schedule.entropy_floor,
+            "k_min": schedule.k_min,
+            "k_max": schedule.k_max,
+            "mapping": getattr(schedule.mapping, "__qualname__", repr(schedule.mapping)),
+            "update_length_at": env.get_attr("update_length_at")[0],
+            "initial_entropy": schedule.initial_entropy,
+        }
+    if env.env_is_wrapped(FixedTrajectoryLength)[0]:
+        return {"wrapper": "FixedTrajectoryLength", "k": env.get_attr("trajectory_length")[0]}
+    return {"wrapper": "TrajectoryBoundaryWrapper"}  # a user's own subclass: no known settings
+
+
 class EntropyReporter:
     """Probe states (a seeded reservoir of the observations the policy acted on) and the push.
 
@@ -81,6 +108,8 @@ class EntropyReporter:
         self.updates = 0
         self.estimate: float | None = None  # the mean entropy over the probe states
         self.next_length: int | None = None  # what the wrapper answered to the last report
+        # boundary_wrapper_state() of the env trained on, taken at save() and set_env().
+        self.wrapper_state: dict[str, Any] | None = None
 
     def observe(self, observations: np.ndarray) -> None:
         self.probe.observe(observations[0])
@@ -103,6 +132,49 @@ class EntropyReporter:
             return True  # a fixed length needs no H_0
         return env.get_attr("schedule")[0].initial_entropy is not None
 
+    def restore(self, env: VecEnv, learner: str) -> None:
+        """Put the saved wrapper state into ``env``'s fresh wrapper, through the push protocol.
+
+        The settings must agree (else ``ValueError``). ``H_0`` goes in as the first report
+        (which a CCE wrapper without ``initial_entropy`` takes as ``H_0``), then the latest
+        entropy, which sets the next trajectory's K: the one the saved model would have used.
+        """
+        saved = self.wrapper_state
+        if saved is None:
+            return
+        fresh = boundary_wrapper_state(env)
+        initial = saved.get("initial_entropy")
+        differences = [f"{key}={fresh.get(key)!r} (saved: {value!r})"
+                       for key, value in saved.items() if key != "initial_entropy"
+                       and fresh.get(key) != value]
+        if initial is not None and fresh.get("initial_entropy") not in (None, initial):
+            differences.append(f"initial_entropy={fresh['initial_entropy']!r} (saved H_0: "
+                               f"{initial!r})")
+        if differences:
+            raise ValueError(
+                f"{learner}: the env's boundary wrapper differs from the one the model was "
+                f"trained on: {', '.join(differences)}. Build the env's wrapper with the saved "
+                "settings to continue where training stopped, or pass restore_cce_state=False "
+                "(to load or set_env) to start the new wrapper's schedule afresh"
+            )
+        if initial is not None and fresh.get("initial_entropy") is None:
+            env.env_method("report_entropy", initial)
+        if self.estimate is not None:
+            answers = env.env_method("report_entropy", self.estimate)
+            if self.next_length is not None and any(int(k) != self.next_length for k in answers):
+                raise RuntimeError(
+                    f"{learner}: after restoring H_0={initial!r} and the latest entropy "
+                    f"{self.estimate!r}, the env's wrapper answers K={answers}, not the saved "
+                    f"K={self.next_length}: its mapping differs from the saved one"
+                )
+
+    def forget_entropy(self) -> None:
+        """Start the entropy record afresh: the next update first reports ``H_0``."""
+        self.estimate = self.next_length = None
+
+
+SelfCCE = TypeVar("SelfCCE", bound="CCEMixin")
+
 
 class CCEMixin:
     """What the on- and off-policy mixins share: the probe states and the push, the checks,
@@ -114,7 +186,8 @@ class CCEMixin:
     def _cce_init(self, probe_states: int, probe_seed: int) -> None:
         self._cce = EntropyReporter(probe_states, probe_seed)
         self.last_rollout_size = 0
-        check_observation_space(self.observation_space, type(self).__name__)
+        # Without an env (load for predict) the spaces come later, from the zip.
+        check_observation_space(getattr(self, "observation_space", None), type(self).__name__)
         check_boundary_env(self.env, type(self).__name__)
 
     @property
@@ -135,6 +208,71 @@ class CCEMixin:
     def _setup_learn(self, *args: Any, **kwargs: Any) -> Any:
         check_boundary_env(self.env, type(self).__name__)  # set_env() may have changed it
         return super()._setup_learn(*args, **kwargs)  # type: ignore[misc]
+
+    # -- save and load: the wrapper's state travels with the model ---------------------------
+    def save(self, path: str | pathlib.Path | io.BufferedIOBase, *args: Any,
+             **kwargs: Any) -> None:
+        """SB3's ``save``, plus the boundary wrapper's state (kind, settings, ``H_0``).
+
+        The zip also holds the learner's entropy record (the latest entropy, the K it chose,
+        the update count) and its probe states, so that :meth:`load` with a fresh env goes on
+        at the saved K and ``H_0``.
+        """
+        if self.env is not None:
+            self._cce.wrapper_state = boundary_wrapper_state(self.env)
+        super().save(path, *args, **kwargs)  # type: ignore[misc]
+
+    @classmethod
+    def load(  # type: ignore[override]
+        cls: type[SelfCCE],
+        path: str | pathlib.Path | io.BufferedIOBase,
+        env: GymEnv | None = None,
+        device: th.device | str = "auto",
+        custom_objects: dict[str, Any] | None = None,
+        print_system_info: bool = False,
+        force_reset: bool = True,
+        *,
+        restore_cce_state: bool = True,
+        **kwargs: Any,
+    ) -> SelfCCE:
+        """SB3's ``load``, plus CCE's state put back into ``env``'s boundary wrapper.
+
+        **Security: ``load`` unpickles code from the zip** (Stable-Baselines3 stores the
+        model's attributes with cloudpickle, and so do these learners): loading a file runs
+        whatever code it carries. Never load a file you do not trust.
+
+        With ``env``: the env's wrapper must have the settings of the one the model was
+        trained on (kind, ``k0``, ``alpha``, floor, ...; ``ValueError`` naming the difference
+        otherwise); its ``H_0`` is set to the saved one and the latest entropy is pushed, so
+        that ``learn`` goes on at the saved K (and the saved update count and probe states).
+        ``restore_cce_state=False`` skips this and starts the wrapper's schedule afresh: the
+        loaded policy's entropy before its next update becomes ``H_0``. The wrapper's sample
+        accounting (``samples_used``, ``budget_saved``) counts the new env's steps from zero.
+        Without ``env`` the model loads for ``predict``; :meth:`set_env` later restores the
+        state as ``load`` would.
+        """
+        model = super().load(  # type: ignore[misc]
+            path, env=env, device=device, custom_objects=custom_objects,
+            print_system_info=print_system_info, force_reset=force_reset, **kwargs)
+        if model.env is not None:
+            model._cce_adopt_env(restore_cce_state)
+        return model
+
+    def set_env(self, env: GymEnv, force_reset: bool = True, *,
+                restore_cce_state: bool = True) -> None:
+        """SB3's ``set_env``, plus CCE's state carried into ``env``'s boundary wrapper (as
+        :meth:`load` does; ``restore_cce_state=False`` starts its schedule afresh)."""
+        if self.env is not None:
+            self._cce.wrapper_state = boundary_wrapper_state(self.env)
+        super().set_env(env, force_reset)  # type: ignore[misc]
+        self._cce_adopt_env(restore_cce_state)
+
+    def _cce_adopt_env(self, restore: bool) -> None:
+        check_boundary_env(self.env, type(self).__name__)
+        if restore:
+            self._cce.restore(self.env, type(self).__name__)
+        else:
+            self._cce.forget_entropy()
 
     def policy_entropy(self, observations: np.ndarray) -> np.ndarray:
         """Per-state entropy of the actions the env receives, shape ``(n,)``."""

@@ -234,7 +234,8 @@ class CCETD3(CCEOffPolicyMixin, TD3):
         **kwargs: Any,
     ) -> None:
         noise = kwargs.get("action_noise")
-        if not isinstance(noise, NormalActionNoise):
+        # load() builds the model bare (_init_setup_model=False) and puts the saved noise in.
+        if kwargs.get("_init_setup_model", True) and not isinstance(noise, NormalActionNoise):
             raise ValueError(
                 f"{type(self).__name__} needs action_noise=NormalActionNoise(mean, sigma), "
                 f"got {noise!r}: TD3's actor is deterministic, so the entropy CCE reads is "
