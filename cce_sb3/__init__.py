@@ -11,11 +11,11 @@ env receives pushed to the wrapper after every update (``report_entropy``).
 - Off-policy (:class:`CCESAC`, :class:`CCETD3`; :class:`CCEOffPolicyMixin`): transitions go
   to the replay buffer every step; ``gradient_steps x n`` gradient steps run at each boundary
   after an ``n``-step trajectory.
-- Save and load (:meth:`CCEPPO.load`, the same for all four): ``model.save(path)`` also records the boundary
-  wrapper's settings and ``H_0``, and ``CCEPPO.load(path, env=fresh_env)`` puts them back,
-  with the latest entropy, so that ``learn`` goes on at the saved K and ``H_0``; without an
-  env the model loads for ``predict``. Like SB3's, ``load`` unpickles code from the zip:
-  never load a file you do not trust.
+- Save and load (:meth:`CCEPPO.load`, the same for all four): ``model.save(path)`` also
+  records the boundary wrapper's settings and ``H_0``, and ``CCEPPO.load(path,
+  env=fresh_env)`` puts them back, with the latest entropy, so that ``learn`` goes on at the
+  saved K and ``H_0``; without an env the model loads for ``predict``. Like SB3's, ``load``
+  unpickles code from the zip: never load a file you do not trust.
 
 The two ``collect_rollouts`` overrides are adapted from Stable-Baselines3 2.9.2
 (``OnPolicyAlgorithm`` and ``OffPolicyAlgorithm``; MIT License, Copyright (c) 2019 Antonin
