@@ -64,6 +64,13 @@ def check_observation_space(space: spaces.Space | None, learner: str) -> None:
         )
 
 
+def flat_box_bounds(space: spaces.Box) -> tuple[np.ndarray, np.ndarray]:
+    """The action box's bounds, flattened: SB3's distributions hold a ``Box`` of any shape
+    as ``prod(shape)`` independent dimensions, and the entropy is their sum."""
+    return (np.asarray(space.low, dtype=np.float64).ravel(),
+            np.asarray(space.high, dtype=np.float64).ravel())
+
+
 def boundary_flag(infos: list[dict[str, Any]]) -> bool:
     """The flag of the single sub-env; its absence is an error, never a silent False."""
     try:

@@ -16,7 +16,6 @@ from typing import Any
 
 import numpy as np
 import torch as th
-from gymnasium import spaces
 from stable_baselines3 import SAC, TD3
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.callbacks import BaseCallback
@@ -28,6 +27,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from cce_sb3._common import (
     CCEMixin,
     boundary_flag,
+    flat_box_bounds,
 )
 from cce_wrappers.entropy import clipped_gaussian_entropy, tanh_gaussian_entropy
 from cce_wrappers.keys import TRAJECTORY_LENGTH
@@ -157,10 +157,6 @@ def _off_policy_kwargs(learner: str, kwargs: dict[str, Any]) -> tuple[dict[str, 
     return {**kwargs, "train_freq": (1, "step"), "gradient_steps": -1}, per_step
 
 
-def _box_bounds(space: spaces.Space) -> tuple[np.ndarray, np.ndarray]:
-    return np.asarray(space.low, dtype=np.float64), np.asarray(space.high, dtype=np.float64)
-
-
 class CCESAC(CCEOffPolicyMixin, SAC):
     """SB3's SAC with its gradient steps held back to CCE's trajectory boundaries.
 
@@ -190,7 +186,8 @@ class CCESAC(CCEOffPolicyMixin, SAC):
     """
 
     def policy_entropy(self, observations: np.ndarray) -> np.ndarray:
-        """tanh-Gaussian entropy of SAC's actions, in env units, per state."""
+        """tanh-Gaussian entropy of SAC's actions, in env units, per state (summed over the
+        flattened dimensions of a box of any shape)."""
         with th.no_grad():
             mean, log_std, extra = self.actor.get_action_dist_params(
                 obs_as_tensor(observations, self.device))
@@ -198,7 +195,7 @@ class CCESAC(CCEOffPolicyMixin, SAC):
             normal = self.actor.action_dist.proba_distribution(mean, log_std, **extra).distribution
         mean = normal.loc.cpu().numpy()
         log_std = np.broadcast_to(normal.scale.log().cpu().numpy(), mean.shape)
-        low, high = _box_bounds(self.action_space)
+        low, high = flat_box_bounds(self.action_space)
         return tanh_gaussian_entropy(mean, log_std, action_scale=(high - low) / 2)
 
 
@@ -245,14 +242,17 @@ class CCETD3(CCEOffPolicyMixin, TD3):
                          **kwargs)
 
     def policy_entropy(self, observations: np.ndarray) -> np.ndarray:
-        """Clipped-Gaussian entropy of TD3's noisy actions, in env units, per state."""
+        """Clipped-Gaussian entropy of TD3's noisy actions, in env units, per state (summed
+        over the flattened dimensions of a box of any shape)."""
         with th.no_grad():
             actor_actions = self.actor(obs_as_tensor(observations, self.device)).cpu().numpy()
-        noise = self.action_noise
-        low, high = _box_bounds(self.action_space)
+        shape = self.action_space.shape
+        mu, sigma = (np.broadcast_to(value, shape).ravel()
+                     for value in (self.action_noise._mu, self.action_noise._sigma))
+        low, high = flat_box_bounds(self.action_space)
         scale = (high - low) / 2
         # SB3 adds the noise in the [-1, 1] box and clips there; in env units that is a
         # Gaussian of mean unscale(actor + mu) and std sigma * scale, clipped to [low, high].
-        mean = low + (actor_actions + noise._mu + 1.0) * scale
-        log_std = np.broadcast_to(np.log(noise._sigma * scale), mean.shape)
+        mean = low + (actor_actions.reshape(len(actor_actions), -1) + mu + 1.0) * scale
+        log_std = np.broadcast_to(np.log(sigma * scale), mean.shape)
         return clipped_gaussian_entropy(mean, log_std, low=low, high=high)

@@ -24,6 +24,7 @@ from cce_sb3._common import (
     CCEMixin,
     boundary_flag,
     check_observation_space,
+    flat_box_bounds,
 )
 from cce_wrappers.entropy import clipped_gaussian_entropy, tanh_gaussian_entropy
 from cce_wrappers.keys import TRAJECTORY_LENGTH
@@ -120,8 +121,10 @@ class CCEOnPolicyMixin(CCEMixin):
         Box actions: SB3 clips the Gaussian sample to the box, so this is the clipped
         Gaussian's entropy (``cce_wrappers.clipped_gaussian_entropy``, in env units: it falls
         when the mean saturates, whatever the std); with ``squash_output`` (gSDE) the
-        tanh-Gaussian's, scaled to the box. Discrete spaces: the exact entropy of the
-        distribution. Override for other policies.
+        tanh-Gaussian's, scaled to the box. A box of any shape counts as its flattened
+        dimensions, as SB3's distributions hold it, and the entropy is their sum. Discrete,
+        MultiDiscrete and MultiBinary spaces: the exact (joint) entropy of the distribution.
+        Override for other policies.
         """
         with th.no_grad():
             distribution = self.policy.get_distribution(obs_as_tensor(observations, self.device))
@@ -130,7 +133,7 @@ class CCEOnPolicyMixin(CCEMixin):
         normal = distribution.distribution  # the Gaussian before the clip or the squash
         mean = normal.loc.cpu().numpy()
         log_std = np.broadcast_to(normal.scale.log().cpu().numpy(), mean.shape)
-        low, high = self.action_space.low, self.action_space.high
+        low, high = flat_box_bounds(self.action_space)
         if self.policy.squash_output:
             return tanh_gaussian_entropy(mean, log_std, action_scale=(high - low) / 2)
         return clipped_gaussian_entropy(mean, log_std, low=low, high=high)

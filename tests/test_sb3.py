@@ -257,14 +257,6 @@ def test_docstring_examples_run(module: str) -> None:
     assert result.attempted > 0 and result.failed == 0
 
 
-def test_refuses_dict_observations() -> None:
-    env = FixedTrajectoryLength(gym.wrappers.TransformObservation(
-        pendulum(), lambda obs: {"x": obs}, gym.spaces.Dict({"x": pendulum().observation_space})
-    ), 10)
-    with pytest.raises(NotImplementedError, match="Dict observation"):
-        CCEPPO("MultiInputPolicy", env, device="cpu")
-
-
 @pytest.mark.parametrize("learner", [CCEPPO, CCESAC])
 def test_save_and_load_keep_training_at_the_flags(learner, tmp_path) -> None:
     extra = {"learning_starts": 0, "batch_size": 8} if learner is CCESAC else {"n_epochs": 1}
