@@ -24,7 +24,11 @@ Raffin), changed only where marked ``# CCE:``: bit-identity with plain SB3 at a 
 hook to end a rollout at a flag. Everything else is SB3's own code, called, not copied.
 
 The env must carry a ``ConfidenceControlledExploration`` or ``FixedTrajectoryLength``
-wrapper (checked; SB3 adds ``Monitor`` and ``DummyVecEnv`` around it), with one sub-env.
+wrapper (checked; SB3 adds ``Monitor`` and ``DummyVecEnv`` around it). :class:`CCEPPO` and
+:class:`CCEA2C` also train on several sub-envs, whose wrappers then span episodes
+(``boundary_at_episode_end=False``): all step K_c times together and one update trains on
+the N x K_c transitions, SB3's ``n_steps`` with a variable length. :class:`CCESAC` and
+:class:`CCETD3` take one env. See docs/sb3.md.
 
 Example:
     >>> import gymnasium as gym

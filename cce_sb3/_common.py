@@ -23,6 +23,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from cce_wrappers import (
     TRAJECTORY_BOUNDARY,
+    TRAJECTORY_LENGTH,
     ConfidenceControlledExploration,
     FixedTrajectoryLength,
     TrajectoryBoundaryWrapper,
@@ -32,26 +33,40 @@ from cce_wrappers.probes import ReservoirProbeStates
 _FLAG = TRAJECTORY_BOUNDARY
 
 
-def check_boundary_env(env: VecEnv | None, learner: str) -> None:
-    """Raise a clear error unless ``env`` is one sub-env with a trajectory-boundary wrapper."""
+def check_boundary_env(env: VecEnv | None, learner: str, *, parallel: bool) -> None:
+    """Raise a clear error unless every sub-env of ``env`` has a trajectory-boundary wrapper,
+    and, with several sub-envs, unless the learner trains on them (``parallel``) and their
+    wrappers have the same settings, in the mode where trajectories span episodes."""
     if env is None:
         return
-    if env.num_envs != 1:
-        raise ValueError(
-            f"{learner} supports one environment (n_envs=1) for now, got n_envs="
-            f"{env.num_envs}: a trajectory boundary is an event of one sub-env, at a step of "
-            "its own, while Stable-Baselines3 collects and trains on all sub-envs as one batch "
-            "(an update when any sub-env flags would cut the others' trajectories short). Pass "
-            "a single env (DummyVecEnv or SubprocVecEnv with one env is fine)."
-        )
-    if not env.env_is_wrapped(TrajectoryBoundaryWrapper)[0]:
+    if not all(env.env_is_wrapped(TrajectoryBoundaryWrapper)):
         raise TypeError(
             f"{learner} needs an env wrapped in ConfidenceControlledExploration or "
             "FixedTrajectoryLength (cce_wrappers), which flag the trajectory boundaries it "
-            f"updates at; the env given has no such wrapper. Wrap it, e.g. {learner}("
-            "'MlpPolicy', ConfidenceControlledExploration(gym.make(env_id), k0=20, "
-            "alpha=400)); with a string env id or make_vec_env, pass wrapper_class= or build "
-            "the env yourself."
+            f"updates at; the env given (or one of its sub-envs) has no such wrapper. Wrap it, "
+            f"e.g. {learner}('MlpPolicy', ConfidenceControlledExploration(gym.make(env_id), "
+            "k0=20, alpha=400)); with a string env id or make_vec_env, pass wrapper_class= or "
+            "build the env yourself."
+        )
+    if env.num_envs == 1:
+        return
+    if not parallel:
+        raise ValueError(
+            f"{learner} supports one environment (n_envs=1), got n_envs={env.num_envs}: "
+            "SB3's off-policy learners take one step in every sub-env per update cycle and "
+            "train on the replay buffer, not on the rollout, and which K (vector steps or "
+            "transitions) CCE should hold their updates back for is a choice this adapter "
+            "does not make. Pass a single env (DummyVecEnv or SubprocVecEnv with one env); "
+            "CCEPPO and CCEA2C train on several."
+        )
+    if boundary_wrapper_state(env, learner).get("boundary_at_episode_end", True):
+        raise ValueError(
+            f"{learner} with n_envs={env.num_envs} needs trajectories that span episodes: "
+            "build every sub-env's wrapper with boundary_at_episode_end=False (a boundary "
+            "every K steps, counted across episode ends, so that all sub-envs step K times "
+            "together and one update trains on the n_envs x K transitions, as SB3's n_steps "
+            "does). In the default mode (the paper's Algorithm 1) a boundary is one sub-env's "
+            "episode end, at a step of its own, while SB3 trains on all sub-envs as one batch."
         )
 
 
@@ -72,9 +87,21 @@ def flat_box_bounds(space: spaces.Box) -> tuple[np.ndarray, np.ndarray]:
 
 
 def boundary_flag(infos: list[dict[str, Any]]) -> bool:
-    """The flag of the single sub-env; its absence is an error, never a silent False."""
+    """The flag of the sub-envs, which must agree; its absence is an error, never a silent
+    False."""
     try:
-        return bool(infos[0][_FLAG])
+        flag = bool(infos[0][_FLAG])
+        if len(infos) > 1 and any(bool(info[_FLAG]) != flag for info in infos[1:]):
+            flagged = [i for i, info in enumerate(infos) if info[_FLAG]]
+            raise RuntimeError(
+                f"the sub-envs disagree on the trajectory boundary at this step: sub-envs "
+                f"{flagged} flag one, the others do not (K in force per sub-env: "
+                f"{[info.get(TRAJECTORY_LENGTH) for info in infos]}). All sub-envs must step K "
+                "times together: give every sub-env's wrapper the same settings, and push "
+                "entropy to all of them (the learner does; a seeded reset of one sub-env "
+                "restarts its trajectory alone)"
+            )
+        return flag
     except KeyError:
         raise RuntimeError(
             f"the step info has no {_FLAG!r} key: the boundary wrapper is missing or a wrapper "
@@ -82,12 +109,13 @@ def boundary_flag(infos: list[dict[str, Any]]) -> bool:
         ) from None
 
 
-def boundary_wrapper_state(env: VecEnv) -> dict[str, Any]:
-    """The boundary wrapper's kind, settings and ``H_0``: what a saved model needs to continue
-    on a fresh env exactly where it stopped (the latest entropy is the learner's own)."""
-    if env.env_is_wrapped(ConfidenceControlledExploration)[0]:
-        schedule = env.get_attr("schedule")[0]
-        return {
+def _sub_env_wrapper_state(env: VecEnv, index: int) -> dict[str, Any]:
+    def attr(name: str) -> Any:
+        return env.get_attr(name, indices=[index])[0]
+
+    if env.env_is_wrapped(ConfidenceControlledExploration, indices=[index])[0]:
+        schedule = attr("schedule")
+        state = {
             "wrapper": "ConfidenceControlledExploration",
             "k0": schedule.k0,
             "alpha": schedule.alpha,
@@ -95,12 +123,36 @@ def boundary_wrapper_state(env: VecEnv) -> dict[str, Any]:
             "k_min": schedule.k_min,
             "k_max": schedule.k_max,
             "mapping": getattr(schedule.mapping, "__qualname__", repr(schedule.mapping)),
-            "update_length_at": env.get_attr("update_length_at")[0],
+            "update_length_at": attr("update_length_at"),
             "initial_entropy": schedule.initial_entropy,
         }
-    if env.env_is_wrapped(FixedTrajectoryLength)[0]:
-        return {"wrapper": "FixedTrajectoryLength", "k": env.get_attr("trajectory_length")[0]}
-    return {"wrapper": "TrajectoryBoundaryWrapper"}  # a user's own subclass: no known settings
+    elif env.env_is_wrapped(FixedTrajectoryLength, indices=[index])[0]:
+        state = {"wrapper": "FixedTrajectoryLength", "k": attr("trajectory_length")}
+    else:
+        state = {"wrapper": "TrajectoryBoundaryWrapper"}  # a user's own subclass
+    return {**state, "boundary_at_episode_end": attr("boundary_at_episode_end")}
+
+
+def boundary_wrapper_state(env: VecEnv, learner: str) -> dict[str, Any]:
+    """The boundary wrapper's kind, settings and ``H_0``, the same in every sub-env (else
+    ``ValueError``): what a saved model needs to continue on a fresh env exactly where it
+    stopped (the latest entropy is the learner's own)."""
+    states = [_sub_env_wrapper_state(env, index) for index in range(env.num_envs)]
+    for index, state in enumerate(states[1:], start=1):
+        differences = _differences(states[0], state, "sub-env 0: ")
+        if differences:
+            raise ValueError(
+                f"{learner}: the sub-envs' boundary wrappers differ: sub-env {index} has "
+                f"{', '.join(differences)}. All sub-envs must step K times together: build "
+                "every sub-env's wrapper with the same settings"
+            )
+    return states[0]
+
+
+def _differences(reference: dict[str, Any], other: dict[str, Any], label: str) -> list[str]:
+    """``key=other's (label reference's)`` for every key of ``reference`` they differ on."""
+    return [f"{key}={other.get(key)!r} ({label}{value!r})" for key, value in reference.items()
+            if other.get(key) != value]
 
 
 class EntropyReporter:
@@ -119,7 +171,9 @@ class EntropyReporter:
         self.wrapper_state: dict[str, Any] | None = None
 
     def observe(self, observations: np.ndarray) -> None:
-        self.probe.observe(observations[0])
+        """Every sub-env's observation, in sub-env order."""
+        for observation in observations:
+            self.probe.observe(observation)
 
     def report(self, env: VecEnv, per_state: Any) -> float:
         """Average ``per_state`` entropies and push the mean to the wrapper."""
@@ -130,8 +184,19 @@ class EntropyReporter:
         self.estimate = float(values.mean())
         # The wrapper clips the ratio (H_c - floor) / (H_0 - floor) to [0, 1], so K_c stays
         # in [k0, alpha] whatever the estimate; the value it records is the estimate itself.
-        self.next_length = int(env.env_method("report_entropy", self.estimate)[0])
+        self.next_length = self._push(env, self.estimate)
         return self.estimate
+
+    @staticmethod
+    def _push(env: VecEnv, entropy: float) -> int:
+        """``report_entropy`` to every sub-env; their answers (the next K) must agree."""
+        answers = [int(k) for k in env.env_method("report_entropy", entropy)]
+        if len(set(answers)) > 1:
+            raise RuntimeError(
+                f"the sub-envs answer different next K to the same entropy {entropy!r}: "
+                f"{answers}; their wrappers' schedules differ (H_0 or settings)"
+            )
+        return answers[0]
 
     def initial_entropy_known(self, env: VecEnv) -> bool:
         """False while a CCE wrapper still waits for its first report (H_0)."""
@@ -149,11 +214,10 @@ class EntropyReporter:
         saved = self.wrapper_state
         if saved is None:
             return
-        fresh = boundary_wrapper_state(env)
+        fresh = boundary_wrapper_state(env, learner)
         initial = saved.get("initial_entropy")
-        differences = [f"{key}={fresh.get(key)!r} (saved: {value!r})"
-                       for key, value in saved.items() if key != "initial_entropy"
-                       and fresh.get(key) != value]
+        differences = _differences({key: value for key, value in saved.items()
+                                    if key != "initial_entropy"}, fresh, "saved: ")
         if initial is not None and fresh.get("initial_entropy") not in (None, initial):
             differences.append(f"initial_entropy={fresh['initial_entropy']!r} (saved H_0: "
                                f"{initial!r})")
@@ -165,13 +229,13 @@ class EntropyReporter:
                 "(to load or set_env) to start the new wrapper's schedule afresh"
             )
         if initial is not None and fresh.get("initial_entropy") is None:
-            env.env_method("report_entropy", initial)
+            self._push(env, initial)
         if self.estimate is not None:
-            answers = env.env_method("report_entropy", self.estimate)
-            if self.next_length is not None and any(int(k) != self.next_length for k in answers):
+            length = self._push(env, self.estimate)
+            if self.next_length is not None and length != self.next_length:
                 raise RuntimeError(
                     f"{learner}: after restoring H_0={initial!r} and the latest entropy "
-                    f"{self.estimate!r}, the env's wrapper answers K={answers}, not the saved "
+                    f"{self.estimate!r}, the env's wrapper answers K={length}, not the saved "
                     f"K={self.next_length}: its mapping differs from the saved one"
                 )
 
@@ -189,13 +253,15 @@ class CCEMixin:
 
     _cce: EntropyReporter
     env: VecEnv | None
+    #: Does the learner train on several sub-envs (their N x K transitions as one batch)?
+    _cce_parallel: bool = False
 
     def _cce_init(self, probe_states: int, probe_seed: int) -> None:
         self._cce = EntropyReporter(probe_states, probe_seed)
         self.last_rollout_size = 0
         # Without an env (load for predict) the spaces come later, from the zip.
         check_observation_space(getattr(self, "observation_space", None), type(self).__name__)
-        check_boundary_env(self.env, type(self).__name__)
+        self._cce_check_env()
 
     @property
     def cce_updates(self) -> int:
@@ -213,7 +279,7 @@ class CCEMixin:
         return self._cce.next_length
 
     def _setup_learn(self, *args: Any, **kwargs: Any) -> Any:
-        check_boundary_env(self.env, type(self).__name__)  # set_env() may have changed it
+        self._cce_check_env()  # set_env() may have changed it
         return super()._setup_learn(*args, **kwargs)  # type: ignore[misc]
 
     # -- save and load: the wrapper's state travels with the model ---------------------------
@@ -226,7 +292,7 @@ class CCEMixin:
         at the saved K and ``H_0``.
         """
         if self.env is not None:
-            self._cce.wrapper_state = boundary_wrapper_state(self.env)
+            self._cce.wrapper_state = boundary_wrapper_state(self.env, type(self).__name__)
         super().save(path, *args, **kwargs)  # type: ignore[misc]
 
     @classmethod
@@ -270,12 +336,15 @@ class CCEMixin:
         """SB3's ``set_env``, plus CCE's state carried into ``env``'s boundary wrapper (as
         :meth:`load` does; ``restore_cce_state=False`` starts its schedule afresh)."""
         if self.env is not None:
-            self._cce.wrapper_state = boundary_wrapper_state(self.env)
+            self._cce.wrapper_state = boundary_wrapper_state(self.env, type(self).__name__)
         super().set_env(env, force_reset)  # type: ignore[misc]
         self._cce_adopt_env(restore_cce_state)
 
+    def _cce_check_env(self) -> None:
+        check_boundary_env(self.env, type(self).__name__, parallel=self._cce_parallel)
+
     def _cce_adopt_env(self, restore: bool) -> None:
-        check_boundary_env(self.env, type(self).__name__)
+        self._cce_check_env()
         if restore:
             self._cce.restore(self.env, type(self).__name__)
         else:

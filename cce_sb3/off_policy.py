@@ -49,6 +49,13 @@ class CCEOffPolicyMixin(CCEMixin):
     buffer stores each transition with ``done = terminated`` only (``handle_timeout_termination``)
     and the critic target bootstraps from the next state; a cut is not an episode end at all.
 
+    **One env only** (``n_envs > 1`` is refused): SB3's off-policy learners take one step in
+    every sub-env per update cycle and train on the replay buffer, not on the rollout, so
+    whether K should count vector steps or transitions between updates is a design choice
+    this adapter does not make. Trajectories that span episodes
+    (``boundary_at_episode_end=False``) work with the one env. For parallel envs use
+    :class:`~cce_sb3.CCEPPO` or :class:`~cce_sb3.CCEA2C`.
+
     Attributes set for inspection: ``cce_updates``, ``last_entropy``,
     ``next_trajectory_length``, ``last_rollout_size``; the logger gets ``cce/*`` keys.
     """

@@ -3,8 +3,11 @@
 A rollout is exactly the transitions between two trajectory boundaries: collection stops at
 the first step whose ``info[TRAJECTORY_BOUNDARY]`` is True, the rollout buffer is cut to
 those transitions, and ``train()`` runs on them (paper: "PPO adaptively changes the size of
-its buffer" with K_c). Everything else is Stable-Baselines3's own code path, so at a fixed
-length K the parameters are bit-identical to plain SB3 with ``n_steps=K`` (tests/test_sb3.py).
+its buffer" with K_c). With several sub-envs, in the mode where trajectories span episodes,
+the rollout is K_c steps of every sub-env (:class:`CCEOnPolicyMixin`). Everything else is
+Stable-Baselines3's own code path, so at a fixed length K the parameters are bit-identical to
+plain SB3 with ``n_steps=K``, at one env or several (tests/test_sb3.py,
+tests/test_sb3_vector.py).
 """
 
 from __future__ import annotations
@@ -106,8 +109,17 @@ class CCEOnPolicyMixin(CCEMixin):
       entropy over the first rollout's states is reported as ``H_0``.
 
     Probe states are observations as the policy saw them (after ``VecNormalize``, if any,
-    with the statistics of the time). ``n_envs`` must be 1 (refused otherwise): a boundary is
-    an event of one sub-env, and SB3 trains on all sub-envs' rollouts as one batch.
+    with the statistics of the time), of every sub-env.
+
+    **Several envs** (``n_envs > 1``) take SB3's own ``n_steps`` semantics with a variable
+    length: every sub-env's wrapper must span episodes (``boundary_at_episode_end=False``, the
+    same settings in all; checked), the entropy is pushed to all of them, so one K_c holds
+    for all; the N sub-envs step K_c times together, and one update trains on the N x K_c
+    transitions, each sub-env bootstrapped at the cut, with episodes ending inside the
+    rollout and autoresetting as in SB3. Sub-envs whose flags disagree at a step raise
+    ``RuntimeError``. The default mode (the paper's Algorithm 1, a boundary at every episode
+    end) is refused with several envs: there a boundary is one sub-env's episode end, at a
+    step of its own, and a cut there would end the other sub-envs' trajectories short.
 
     Attributes set for inspection: ``cce_updates`` (updates made), ``last_entropy`` (the last
     estimate reported), ``next_trajectory_length`` (the wrapper's answer to it),
@@ -115,6 +127,8 @@ class CCEOnPolicyMixin(CCEMixin):
     """
 
     rollout_buffer: VariableLengthRolloutBuffer
+    _cce_parallel = True
+
     def policy_entropy(self, observations: np.ndarray) -> np.ndarray:
         """Per-state entropy of the actions the env receives, shape ``(n,)``.
 
@@ -254,10 +268,12 @@ class CCEPPO(CCEOnPolicyMixin, PPO):
 
     Takes PPO's keyword arguments except ``n_steps``, plus ``probe_states`` (reservoir
     capacity, default 256) and ``probe_seed``. One change of default: ``normalize_advantage``
-    is False. Every episode end is a boundary, so PPO meets many short or reward-free
-    trajectories; per-minibatch normalisation turns a 2-step rollout's advantages into +-1
-    and an all-zero-reward rollout's critic noise into unit-scale gradients (docs/DESIGN
-    section 6: it collapsed a sparse-reward policy's entropy). Pass True to get SB3's.
+    is False. Every episode end is a boundary (in the default mode), so PPO meets many short
+    or reward-free trajectories; per-minibatch normalisation turns a 2-step rollout's
+    advantages into +-1 and an all-zero-reward rollout's critic noise into unit-scale
+    gradients (measured in this project: PPO with normalised advantages on all-zero rewards
+    collapsed its entropy from 2.84 to 1.45 before it ever reached a sparse goal). Pass True
+    to get SB3's; the comparisons with plain SB3 pass the same value to both.
 
     Example:
         >>> import gymnasium as gym
@@ -268,6 +284,16 @@ class CCEPPO(CCEOnPolicyMixin, PPO):
         >>> _ = model.learn(total_timesteps=100)
         >>> model.cce_updates, model.last_rollout_size  # two trajectories of k0 = 50 steps
         (2, 50)
+
+    Four envs whose trajectories span episodes: each rollout is K steps of all four.
+
+        >>> from stable_baselines3.common.env_util import make_vec_env
+        >>> from cce_wrappers import FixedTrajectoryLength
+        >>> envs = make_vec_env(lambda: FixedTrajectoryLength(
+        ...     gym.make("Pendulum-v1"), k=50, boundary_at_episode_end=False), n_envs=4)
+        >>> model = CCEPPO("MlpPolicy", envs, n_epochs=1, seed=0, device="cpu").learn(400)
+        >>> model.cce_updates, model.rollout_buffer.rewards.shape  # 2 rollouts of 50 x 4
+        (2, (50, 4))
     """
 
     def __init__(

@@ -21,7 +21,6 @@ import torch as th
 from stable_baselines3 import A2C, PPO, SAC, TD3
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.noise import NormalActionNoise
-from stable_baselines3.common.vec_env import DummyVecEnv
 
 from cce_sb3 import CCEA2C, CCEPPO, CCESAC, CCETD3
 from cce_wrappers import (
@@ -225,12 +224,6 @@ def test_refuses_an_env_without_a_boundary_wrapper() -> None:
         CCEPPO("MlpPolicy", pendulum(), device="cpu")
     with pytest.raises(TypeError, match="no such wrapper"):
         CCESAC("MlpPolicy", "Pendulum-v1", device="cpu")
-
-
-def test_refuses_several_envs() -> None:
-    envs = DummyVecEnv([lambda: FixedTrajectoryLength(pendulum(), 10)] * 2)
-    with pytest.raises(ValueError, match="n_envs=1"):
-        CCEPPO("MlpPolicy", envs, device="cpu")
 
 
 def test_refuses_options_the_boundary_replaces() -> None:
