@@ -21,6 +21,7 @@ import torch as th
 from stable_baselines3 import A2C, PPO, SAC, TD3
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.noise import NormalActionNoise
+from stable_baselines3.common.vec_env import DummyVecEnv
 
 from cce_sb3 import CCEA2C, CCEPPO, CCESAC, CCETD3
 from cce_wrappers import (
@@ -281,3 +282,20 @@ def test_sb3_suite_lists_its_runs_cheapest_env_first_and_refuses_bad_flags(capsy
         with pytest.raises(SystemExit) as exit_:
             sb3_suite.main([*bad, "--dry-run"])
         assert exit_.value.code == 2 and message in capsys.readouterr().err
+
+
+# -- SB3's progress bar (tqdm and rich come with the sb3 extra) ------------------------------
+@pytest.mark.filterwarnings("ignore:rich is experimental")
+@pytest.mark.parametrize("learner", ["ppo", "ppo-2-envs", "sac"])
+def test_progress_bar_counts_every_step(learner: str, capsys) -> None:
+    if learner == "sac":
+        model = CCESAC("MlpPolicy", FixedTrajectoryLength(pendulum(), 50), learning_starts=50,
+                       batch_size=8, seed=0, device="cpu", policy_kwargs=net())
+    else:
+        n_envs = 2 if learner == "ppo-2-envs" else 1
+        envs = DummyVecEnv([lambda: FixedTrajectoryLength(
+            pendulum(), 50, boundary_at_episode_end=n_envs == 1)] * n_envs)
+        model = CCEPPO("MlpPolicy", envs, n_epochs=1, seed=0, device="cpu",
+                       policy_kwargs=net())
+    model.learn(100, progress_bar=True)
+    assert "100/100" in capsys.readouterr().out
