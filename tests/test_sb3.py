@@ -25,7 +25,9 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 from cce_sb3 import CCEA2C, CCEPPO, CCESAC, CCETD3
 from cce_wrappers import (
+    POLICY_ENTROPY,
     TRAJECTORY_BOUNDARY,
+    TRAJECTORY_LENGTH,
     ConfidenceControlledExploration,
     FixedTrajectoryLength,
     clipped_gaussian_entropy,
@@ -117,11 +119,11 @@ class Recorder(BaseCallback):
         info, done = self.locals["infos"][0], bool(self.locals["dones"][0])
         self._step_in_episode += 1
         if self._step_in_episode == 1:  # the episode's first step
-            self.episode_starts.append((info.get("policy_entropy"), self.model.last_entropy,
-                                        info["trajectory_length"],
+            self.episode_starts.append((info.get(POLICY_ENTROPY), self.model.last_entropy,
+                                        info[TRAJECTORY_LENGTH],
                                         self.model.next_trajectory_length))
         self.flags.append(info[TRAJECTORY_BOUNDARY])
-        self.lengths.append(info["trajectory_length"])
+        self.lengths.append(info[TRAJECTORY_LENGTH])
         self.steps_in_episode.append(self._step_in_episode)
         if done:
             self._step_in_episode = 0
@@ -299,3 +301,14 @@ def test_progress_bar_counts_every_step(learner: str, capsys) -> None:
                        policy_kwargs=net())
     model.learn(100, progress_bar=True)
     assert "100/100" in capsys.readouterr().out
+
+
+def test_quickstart_example_runs_and_prints_each_part(capsys) -> None:
+    from tests.scripts import script
+
+    script("examples/sb3_quickstart.py").main(ppo_steps=400, sac_steps=300)
+    lines = capsys.readouterr().out.splitlines()
+    assert [line.split(":")[0] for line in lines] == [
+        "PPO, 1 env", "PPO, 4 envs", "PPO, loaded", "PPO, loaded and trained on", "SAC, 1 env"]
+    # The loaded model goes on at the saved H_0 (the first line's).
+    assert lines[0].split("H_0 ")[1][:5] == lines[2].split("H_0 ")[1][:5]
