@@ -6,7 +6,9 @@ trajectory's length: the same number of gradient steps per sample as SB3's ``tra
 batched at the flags. The replay buffer is SB3's, unchanged (``buffer_size``): CCE acts on
 SAC through when the updates happen (how stale the acting policy is) and the samples a
 confident policy leaves unused. At a fixed length K the parameters are bit-identical to
-plain SB3 with ``train_freq=K, gradient_steps=-1`` (tests/test_sb3.py).
+plain SB3 with ``train_freq=K, gradient_steps=-1`` (tests/test_sb3.py): for any K when the
+trajectories span episodes (``boundary_at_episode_end=False``; SB3's ``train_freq`` also
+counts steps across episode ends), for K dividing the episodes' length in the default mode.
 """
 
 from __future__ import annotations

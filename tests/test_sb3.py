@@ -312,3 +312,21 @@ def test_quickstart_example_runs_and_prints_each_part(capsys) -> None:
         "PPO, 1 env", "PPO, 4 envs", "PPO, loaded", "PPO, loaded and trained on", "SAC, 1 env"]
     # The loaded model goes on at the saved H_0 (the first line's).
     assert lines[0].split("H_0 ")[1][:5] == lines[2].split("H_0 ")[1][:5]
+
+
+@pytest.mark.parametrize("plain_class, cce_class", [(SAC, CCESAC), (TD3, CCETD3)])
+def test_off_policy_spanning_episodes_is_sb3_train_freq_to_the_bit(plain_class, cce_class
+                                                                   ) -> None:
+    # SB3's train_freq counts steps across episode ends; so does the spanning mode. K = 30
+    # does not divide the episodes' 50 steps.
+    k, settings = 30, {"batch_size": 16, "learning_starts": 60, "seed": 0, "device": "cpu",
+                       "policy_kwargs": net()}
+    if plain_class is TD3:
+        settings["action_noise"] = noise()
+    plain = plain_class("MlpPolicy", pendulum(SHORT_T), train_freq=k, gradient_steps=-1,
+                        **settings).learn(240)
+    cce = cce_class("MlpPolicy", FixedTrajectoryLength(pendulum(SHORT_T), k,
+                                                       boundary_at_episode_end=False),
+                    **settings).learn(240)
+    assert cce.cce_updates == (240 - 60) // k and cce._n_updates == plain._n_updates == 180
+    assert_bit_identical(plain, cce)
