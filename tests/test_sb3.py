@@ -25,7 +25,9 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 from cce_sb3 import CCEA2C, CCEPPO, CCESAC, CCETD3
 from cce_wrappers import (
+    POLICY_ENTROPY,
     TRAJECTORY_BOUNDARY,
+    TRAJECTORY_LENGTH,
     ConfidenceControlledExploration,
     FixedTrajectoryLength,
     clipped_gaussian_entropy,
@@ -117,11 +119,11 @@ class Recorder(BaseCallback):
         info, done = self.locals["infos"][0], bool(self.locals["dones"][0])
         self._step_in_episode += 1
         if self._step_in_episode == 1:  # the episode's first step
-            self.episode_starts.append((info.get("policy_entropy"), self.model.last_entropy,
-                                        info["trajectory_length"],
+            self.episode_starts.append((info.get(POLICY_ENTROPY), self.model.last_entropy,
+                                        info[TRAJECTORY_LENGTH],
                                         self.model.next_trajectory_length))
         self.flags.append(info[TRAJECTORY_BOUNDARY])
-        self.lengths.append(info["trajectory_length"])
+        self.lengths.append(info[TRAJECTORY_LENGTH])
         self.steps_in_episode.append(self._step_in_episode)
         if done:
             self._step_in_episode = 0
@@ -227,12 +229,6 @@ def test_refuses_an_env_without_a_boundary_wrapper() -> None:
         CCESAC("MlpPolicy", "Pendulum-v1", device="cpu")
 
 
-def test_refuses_several_envs() -> None:
-    envs = DummyVecEnv([lambda: FixedTrajectoryLength(pendulum(), 10)] * 2)
-    with pytest.raises(ValueError, match="n_envs=1"):
-        CCEPPO("MlpPolicy", envs, device="cpu")
-
-
 def test_refuses_options_the_boundary_replaces() -> None:
     env = FixedTrajectoryLength(pendulum(), 10)
     with pytest.raises(TypeError, match="n_steps"):
@@ -255,14 +251,6 @@ def test_rollouts_longer_than_the_initial_buffer_grow_it() -> None:
 def test_docstring_examples_run(module: str) -> None:
     result = doctest.testmod(importlib.import_module(module))
     assert result.attempted > 0 and result.failed == 0
-
-
-def test_refuses_dict_observations() -> None:
-    env = FixedTrajectoryLength(gym.wrappers.TransformObservation(
-        pendulum(), lambda obs: {"x": obs}, gym.spaces.Dict({"x": pendulum().observation_space})
-    ), 10)
-    with pytest.raises(NotImplementedError, match="Dict observation"):
-        CCEPPO("MultiInputPolicy", env, device="cpu")
 
 
 @pytest.mark.parametrize("learner", [CCEPPO, CCESAC])
@@ -296,3 +284,49 @@ def test_sb3_suite_lists_its_runs_cheapest_env_first_and_refuses_bad_flags(capsy
         with pytest.raises(SystemExit) as exit_:
             sb3_suite.main([*bad, "--dry-run"])
         assert exit_.value.code == 2 and message in capsys.readouterr().err
+
+
+# -- SB3's progress bar (tqdm and rich come with the sb3 extra) ------------------------------
+@pytest.mark.filterwarnings("ignore:rich is experimental")
+@pytest.mark.parametrize("learner", ["ppo", "ppo-2-envs", "sac"])
+def test_progress_bar_counts_every_step(learner: str, capsys) -> None:
+    if learner == "sac":
+        model = CCESAC("MlpPolicy", FixedTrajectoryLength(pendulum(), 50), learning_starts=50,
+                       batch_size=8, seed=0, device="cpu", policy_kwargs=net())
+    else:
+        n_envs = 2 if learner == "ppo-2-envs" else 1
+        envs = DummyVecEnv([lambda: FixedTrajectoryLength(
+            pendulum(), 50, boundary_at_episode_end=n_envs == 1)] * n_envs)
+        model = CCEPPO("MlpPolicy", envs, n_epochs=1, seed=0, device="cpu",
+                       policy_kwargs=net())
+    model.learn(100, progress_bar=True)
+    assert "100/100" in capsys.readouterr().out
+
+
+def test_quickstart_example_runs_and_prints_each_part(capsys) -> None:
+    from tests.scripts import script
+
+    script("examples/sb3_quickstart.py").main(ppo_steps=400, sac_steps=300)
+    lines = capsys.readouterr().out.splitlines()
+    assert [line.split(":")[0] for line in lines] == [
+        "PPO, 1 env", "PPO, 4 envs", "PPO, loaded", "PPO, loaded and trained on", "SAC, 1 env"]
+    # The loaded model goes on at the saved H_0 (the first line's).
+    assert lines[0].split("H_0 ")[1][:5] == lines[2].split("H_0 ")[1][:5]
+
+
+@pytest.mark.parametrize("plain_class, cce_class", [(SAC, CCESAC), (TD3, CCETD3)])
+def test_off_policy_spanning_episodes_is_sb3_train_freq_to_the_bit(plain_class, cce_class
+                                                                   ) -> None:
+    # SB3's train_freq counts steps across episode ends; so does the spanning mode. K = 30
+    # does not divide the episodes' 50 steps.
+    k, settings = 30, {"batch_size": 16, "learning_starts": 60, "seed": 0, "device": "cpu",
+                       "policy_kwargs": net()}
+    if plain_class is TD3:
+        settings["action_noise"] = noise()
+    plain = plain_class("MlpPolicy", pendulum(SHORT_T), train_freq=k, gradient_steps=-1,
+                        **settings).learn(240)
+    cce = cce_class("MlpPolicy", FixedTrajectoryLength(pendulum(SHORT_T), k,
+                                                       boundary_at_episode_end=False),
+                    **settings).learn(240)
+    assert cce.cce_updates == (240 - 60) // k and cce._n_updates == plain._n_updates == 180
+    assert_bit_identical(plain, cce)
