@@ -292,7 +292,8 @@ def main(args: Args) -> dict:
     agent = Agent(envs).to(device)
     optimizer = optim.Adam(agent.parameters(), lr=args.learning_rate, eps=1e-5)
 
-    # ALGO Logic: Storage setup (CCE: for the longest rollout; each rollout uses [:num_steps])
+    # ALGO Logic: Storage setup
+    # CCE: (max_steps, ...): room for the longest rollout; each rollout fills [:num_steps]
     obs = torch.zeros((max_steps, args.num_envs) + envs.single_observation_space.shape).to(device)
     actions = torch.zeros((max_steps, args.num_envs) + envs.single_action_space.shape).to(device)
     logprobs = torch.zeros((max_steps, args.num_envs)).to(device)
@@ -317,15 +318,15 @@ def main(args: Args) -> dict:
     iteration = 0
     # CCE: rollouts of varying length: run them while the next one fits in the budget (at a
     # CCE: fixed K, CleanRL's total_timesteps // batch_size iterations)
-    while global_step + args.num_envs * envs.next_trajectory_length <= args.total_timesteps:
-        iteration += 1
+    while global_step + args.num_envs * envs.next_trajectory_length <= args.total_timesteps:  # CCE:
+        iteration += 1  # CCE:
         # Annealing the rate if instructed to do so.
         if args.anneal_lr:
             frac = 1.0 - global_step / args.total_timesteps  # CCE: over timesteps, not iterations
             lrnow = frac * args.learning_rate
             optimizer.param_groups[0]["lr"] = lrnow
 
-        for step in range(0, max_steps):
+        for step in range(0, max_steps):  # CCE: until the boundary
             global_step += args.num_envs
             obs[step] = next_obs
             dones[step] = next_done
@@ -363,10 +364,10 @@ def main(args: Args) -> dict:
         # bootstrap value if not done (CCE: at the cut, as CleanRL at the end of its rollout)
         with torch.no_grad():
             next_value = agent.get_value(next_obs).reshape(1, -1)
-            advantages = torch.zeros_like(rewards[:num_steps]).to(device)
+            advantages = torch.zeros_like(rewards[:num_steps]).to(device)  # CCE:
             lastgaelam = 0
-            for t in reversed(range(num_steps)):
-                if t == num_steps - 1:
+            for t in reversed(range(num_steps)):  # CCE:
+                if t == num_steps - 1:  # CCE:
                     nextnonterminal = 1.0 - next_done
                     nextvalues = next_value
                 else:
@@ -375,24 +376,25 @@ def main(args: Args) -> dict:
                 delta = rewards[t] + args.gamma * nextvalues * nextnonterminal - values[t]
                 advantages[t] = lastgaelam = (
                     delta + args.gamma * args.gae_lambda * nextnonterminal * lastgaelam)
-            returns = advantages + values[:num_steps]
+            returns = advantages + values[:num_steps]  # CCE:
 
-        # flatten the batch (CCE: the rollout's first num_steps entries)
-        b_obs = obs[:num_steps].reshape((-1,) + envs.single_observation_space.shape)
-        b_logprobs = logprobs[:num_steps].reshape(-1)
-        b_actions = actions[:num_steps].reshape((-1,) + envs.single_action_space.shape)
+        # flatten the batch
+        # CCE: the rollout's first num_steps entries
+        b_obs = obs[:num_steps].reshape((-1,) + envs.single_observation_space.shape)  # CCE:
+        b_logprobs = logprobs[:num_steps].reshape(-1)  # CCE:
+        b_actions = actions[:num_steps].reshape((-1,) + envs.single_action_space.shape)  # CCE:
         b_advantages = advantages.reshape(-1)
         b_returns = returns.reshape(-1)
-        b_values = values[:num_steps].reshape(-1)
+        b_values = values[:num_steps].reshape(-1)  # CCE:
 
         # Optimizing the policy and value network
         # CCE: minibatches of --minibatch-size over the variable-size batch (the last one
         # CCE: shorter), not batch_size // num_minibatches, which is empty or 1 at short K
-        b_inds = np.arange(batch_size)
+        b_inds = np.arange(batch_size)  # CCE:
         clipfracs = []
         for epoch in range(args.update_epochs):
             np.random.shuffle(b_inds)
-            for start in range(0, batch_size, args.minibatch_size):
+            for start in range(0, batch_size, args.minibatch_size):  # CCE:
                 end = start + args.minibatch_size
                 mb_inds = b_inds[start:end]
 
@@ -465,7 +467,7 @@ def main(args: Args) -> dict:
         writer.add_scalar("losses/explained_variance", explained_var, global_step)
         writer.add_scalar("cce/trajectory_length", num_steps, global_step)  # CCE:
         writer.add_scalar("cce/policy_entropy", policy_entropy, global_step)  # CCE:
-        print("SPS:", int(global_step / (time.time() - start_time)), "K:", num_steps)
+        print("SPS:", int(global_step / (time.time() - start_time)), "K:", num_steps)  # CCE: K
         writer.add_scalar("charts/SPS", int(global_step / (time.time() - start_time)), global_step)
         summary["update_steps"].append(global_step)
         summary["rollout_lengths"].append(num_steps)
