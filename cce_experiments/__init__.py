@@ -18,12 +18,13 @@ module                    holds
 :mod:`.grid`              the grid: runs, profiles, local and Ray execution, the grid log
 :mod:`.suite`             the learning suite (sparse goal envs, CleanRL side by side)
 :mod:`.records`           what the report knows of a finished run, grouped into cells
-:mod:`.stats`             IQM, bootstrap intervals, smoothing
+:mod:`.stats`             IQM, bootstrap intervals, comparisons, Holm's correction
 :mod:`.verdicts`          the paper's claims and the verdict on each
-:mod:`.tables`            the markdown tables of the results page
+:mod:`.summary`           the results' first screen: CCE against each baseline, the Holm
+                          families, the conclusions, the README's results table
+:mod:`.tables`            the markdown tables of the results pages
 :mod:`.figures`           the results figures (matplotlib, Agg)
-:mod:`.deviations`        the prose: where this replication deviates from the paper
-:mod:`.page`              ``docs/results.md``, ``results.json`` and the README brief
+:mod:`.page`              ``docs/results.md``, ``results-details.md``, ``results.json``
 :mod:`.scripted`          scripted Husky policies (what the paper's reward pays)
 :mod:`.speed`             what the speed benchmarks share (timed child processes)
 ========================= ===================================================================

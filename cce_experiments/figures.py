@@ -36,6 +36,7 @@ from cce_experiments.records import (
     rank,
 )
 from cce_experiments.stats import SMOOTH_EPISODES, Estimate, mean_with_band, smoothed
+from cce_experiments.summary import FAMILIES, PLANNER, SummaryComparison, short_terrain
 from cce_experiments.tables import alpha_cells
 
 DPI = 100
@@ -56,6 +57,7 @@ def is_alpha_variant(method: str) -> bool:
 
 # Every figure file this script writes; one not drawn this time is deleted (no stale figure).
 FIGURES = {
+    "summary": "summary_intervals.png",
     "training_arrival": "training_arrival.png",
     "training_paper": "training_paper_reward.png",
     "budget": "budget_saved.png",
@@ -70,7 +72,7 @@ FIGURES = {
 OLD_FIGURES = ("learning_curves.png", "trajectory_length.png", "policy_entropy.png",
                "pointmaze_learning_curves.png")
 
-MAIN_FIGURE = "training_arrival"
+MAIN_FIGURE = "summary"
 
 # -- figures ----------------------------------------------------------------------------
 def curve_on_samples(runs: list[RunRecord], attribute: str, scale: float = 1.0,
@@ -433,6 +435,56 @@ def plot_alpha(records: list[RunRecord], estimates: dict[CellKey, dict[str, Esti
     return True
 
 
+def plot_summary_intervals(comparisons: list[SummaryComparison],
+                           planner: list[SummaryComparison], path: Path) -> bool:
+    """rliable's interval estimates of IQM(CCE) - IQM(baseline), for every pre-registered
+    comparison of the summary (and CCE against the Ego-graph planner on test SR): a panel per
+    metric and terrain, a row per learner and baseline, a dot at the difference and a bar over
+    its 95 % CI; filled where the comparison is resolved after Holm's correction."""
+    mine = [c for c in (*comparisons, *planner) if c.preregistered]
+    if not mine:
+        return False
+    terrains = sorted({c.terrain for c in mine})
+    metrics = [m for m in FAMILIES if any(c.metric == m for c in mine)]
+    rows = {(metric, terrain): [c for c in mine if (c.metric, c.terrain) == (metric, terrain)]
+            for metric in metrics for terrain in terrains}
+    tallest = max(len(found) for found in rows.values())
+    figure, axes = plt.subplots(len(metrics), len(terrains), squeeze=False,
+                                figsize=(6.2 * len(terrains), len(metrics)
+                                         * (0.24 * tallest + 0.9) + 0.6))
+    for (metric, terrain), axis in zip(rows, axes.flat, strict=True):
+        found = rows[(metric, terrain)]
+        scale = 1.0 if metric == "success_rate" else 1000.0
+        for row, item in enumerate(found):
+            point, low, high, _ = item.comparison.difference
+            color = METHOD_COLOR.get(item.baseline, "tab:gray")
+            axis.plot([low / scale, high / scale], [row, row], color=color, lw=4, alpha=0.45,
+                      solid_capstyle="butt")
+            resolved = item.after_holm is not None or (item.baseline == PLANNER
+                                                      and item.raw is not None)
+            axis.plot([point / scale], [row], "o", ms=5, color=color,
+                      markerfacecolor=color if resolved else "white")
+        axis.axvline(0.0, color="black", lw=0.8)
+        axis.set_yticks(range(len(found)), [
+            f"{algo_label(c.algo, c.terrain)} vs {label(c.baseline)}"
+            + (f" ({c.comparison.censored[0]} vs {c.comparison.censored[1]} censored)"
+               if any(c.comparison.censored) else "") for c in found], fontsize=7)
+        axis.set_ylim(len(found) - 0.4, -0.6)  # the first comparison on top
+        unit = ("test SR, points" if metric == "success_rate"
+                else "samples to 80 %, thousands (censored runs at the budget)")
+        axis.set_xlabel(f"IQM(CCE) - IQM(baseline), {unit}", fontsize=8)
+        axis.set_title(f"{FAMILIES[metric]}, {short_terrain(terrain)} terrain", fontsize=9)
+        axis.grid(alpha=0.3, axis="x")
+        axis.tick_params(axis="x", labelsize=7)
+    figure.suptitle("CCE minus each baseline, Husky, arrival reward: IQM difference and 95 % "
+                    "bootstrap CI\nfilled: resolved after Holm's correction (the planner: by "
+                    "its CI); right of 0 is better for SR, left of 0 for samples", fontsize=9)
+    figure.tight_layout()
+    figure.savefig(path, dpi=DPI)
+    plt.close(figure)
+    return True
+
+
 def husky_budget(records: list[RunRecord]) -> float:
     """The Husky runs' budget E x T (the largest logged, NaN without one)."""
     budgets = [r.budget for r in records if r.group == "husky" and math.isfinite(r.budget)]
@@ -440,10 +492,13 @@ def husky_budget(records: list[RunRecord]) -> float:
 
 
 def draw_figures(records: list[RunRecord], estimates: dict[CellKey, dict[str, Estimate]],
-                 figures: Path) -> dict[str, bool]:
+                 figures: Path, summary: list[SummaryComparison] | None = None,
+                 planner: list[SummaryComparison] | None = None) -> dict[str, bool]:
     """Every figure, into ``figures``; stale figures of this script are deleted."""
     figures.mkdir(parents=True, exist_ok=True)
     written = {
+        "summary": plot_summary_intervals(summary or [], planner or [],
+                                          figures / FIGURES["summary"]),
         "training_arrival": plot_training(records, "arrival",
                                           figures / FIGURES["training_arrival"]),
         "training_paper": plot_training(records, "paper", figures / FIGURES["training_paper"]),

@@ -1,76 +1,124 @@
-"""The results page: ``docs/results.md``, ``docs/results.json``, ``docs/figures/`` and the
-README's "Results in brief" block, from an experiment grid's committed run folders.
+"""The results pages: ``docs/results.md`` (the answer, on one screen),
+``docs/results-details.md`` (the appendix: every comparison, the claims' verdicts, the tables,
+the grid's progress), ``docs/results.json`` and ``docs/figures/``, from an experiment grid's
+committed run folders; and the README's results table, from ``results.json``.
 
 What is missing is listed per cell (seeds done of seeds planned, from
-:func:`cce_experiments.grid.build_runs`) with the commands that continue the grid.
+:func:`cce_experiments.grid.build_runs`) with the commands that continue the grid. Text that
+comes from the file system (run folder names, unreadable files) is escaped (:func:`inert`),
+so that a folder's name cannot put markup or a link on the page.
 
 Example:
     >>> continue_commands("quick")[0]
     'python examples/reproduce.py --profile quick   # finished runs are skipped'
+    >>> inert("<img src=x onerror=alert(1)>[x](javascript:y)")
+    '&lt;img src=x onerror=alert\\\\(1\\\\)&gt;\\\\[x\\\\]\\\\(javascript:y\\\\)'
 """
 
 from __future__ import annotations
 
 import json
 import math
+import re
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from cce_experiments import ROOT, formats
-from cce_experiments.deviations import DEVIATIONS
-from cce_experiments.figures import FIGURES, MAIN_FIGURE, draw_figures
+from cce_experiments import formats
+from cce_experiments.figures import FIGURES, draw_figures
+from cce_experiments.grid import cce_alpha
+from cce_experiments.paper import (
+    ALPHA,
+    EPISODES,
+    HUSKY_FIXED_LENGTHS,
+    HUSKY_K0,
+    HUSKY_T,
+    PAPER_CLAIM,
+    PAPER_REFERENCE,
+)
 from cce_experiments.records import (
+    ALGO_LABEL,
     FIXED_T,
-    HUSKY_BASELINES,
-    POINTMAZE_BASELINES,
-    REWARD_LABEL,
     SUCCESS_LEVEL,
     SUCCESS_WINDOW,
     CellKey,
     RunRecord,
     algo_label,
     algo_rank,
+    cell_censoring,
     cell_name,
     cell_order,
     cell_values,
-    censored_counts,
     done_seeds,
     label,
     load_runs,
     planned_seeds,
 )
 from cce_experiments.stats import (
-    BOOTSTRAP_REPS,
+    BOOTSTRAP_RESAMPLES,
+    CURVE_RESAMPLES,
     LAST_EPISODES,
+    LEVEL,
     SMOOTH_EPISODES,
     Estimate,
-    fmt,
-    iqm_with_ci,
+    format_difference,
+    format_estimate,
+    format_thousands,
+    holm,
+    iqms_with_ci,
+)
+from cce_experiments.summary import (
+    FAMILIES,
+    README_END,
+    README_START,
+    REWARD,
+    Notes,
+    SummaryComparison,
+    baselines_line,
+    buffer_note,
+    conclusion_line,
+    family_sizes,
+    fixed_t_line,
+    planner_comparisons,
+    planner_line,
+    readme_table,
+    schedule_note,
+    seed_block_note,
+    short_terrain,
+    summary_comparisons,
+    summary_json,
+    summary_legend,
+    summary_table,
+    table_one_line,
+    verdict_word,
 )
 from cce_experiments.tables import (
     alpha_table,
     maze_learning_lines,
     navigation_table,
     onset_table,
+    preregistered_cells_table,
     progress_summary,
     progress_table,
     replace_between_markers,
-    round3_table,
     sample_table,
     schedule_table,
+    table_head,
     training_table,
 )
 from cce_experiments.verdicts import (
     COMPARABLE_RETURN_MARGIN,
     MIN_SEEDS,
-    headline,
     verdict_section,
 )
 
 PREREGISTRATION = "preregistration-round3.md"  # beside results.md in docs/
 POINTMAZE_SELECTION = "pointmaze_selection.md"  # examples/select_pointmaze.py writes it there
+DETAILS = "results-details.md"
+DEVIATIONS = "deviations.md"  # static, beside the generated pages
+ENVIRONMENTS = "environments.md"  # the Husky and its arrival reward (the docs site)
+SUMMARY_LINES = 40  # the first screen: table, figure and conclusions within these lines
 
 
 def continue_commands(profile: str) -> list[str]:
@@ -82,123 +130,220 @@ def continue_commands(profile: str) -> list[str]:
             f"python examples/report.py --profile {profile}   # then regenerate this page"]
 
 
-def figure_block(written: dict[str, bool], key: str, relative: Path, caption: str) -> list[str]:
+_MARKDOWN_PUNCTUATION = re.compile(r"([\\`*_{}\[\]()#+\-.!|~])")
+
+
+def inert(text: str) -> str:
+    """``text`` from the file system as it reads, with nothing in it that markdown or HTML
+    would act on: ``& < >`` as entities, markdown punctuation escaped with a backslash,
+    control characters (a newline in a folder name) as ``\\xNN``."""
+    text = "".join(ch if ch.isprintable() else f"\\x{ord(ch):02x}" for ch in text)
+    text = text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
+    return _MARKDOWN_PUNCTUATION.sub(r"\\\1", text)
+
+
+def figure_block(written: dict[str, bool], key: str, caption: str) -> list[str]:
     if not written.get(key):
         return [f"*({caption}: no data yet.)*", ""]
-    return [f"![{caption}]({(relative / FIGURES[key]).as_posix()})", "", f"*{caption}*", ""]
+    return [f"![{caption}](figures/{FIGURES[key]})", "", f"*{caption}*", ""]
 
 
 @dataclass
 class Report:
-    """Everything the page and the brief are made of."""
+    """Everything the pages are made of."""
 
     profile: str
+    runs_dir: Path
     records: list[RunRecord]
     failed: list[str]
     unreadable: list[str]  # "<path>: <why>" per result file that does not read back
     plan: dict[CellKey, list[int]] | None
+    values: dict[CellKey, dict[str, list[float]]]
     estimates: dict[CellKey, dict[str, Estimate]]
-    verdict_lines: list[str]
-    tally: dict[str, int]  # claim verdicts by the difference's CI (pre-registered)
-    values: dict[CellKey, dict[str, list[float]]] = field(default_factory=dict)
-    censored: dict[CellKey, dict[str, int]] = field(default_factory=dict)
+    censoring: dict[CellKey, dict[str, list[bool]]]
+    verdict_lines: list[str] = field(default_factory=list)
     comparison_tables: list[str] = field(default_factory=list)
-    old_tally: dict[str, int] = field(default_factory=dict)  # by non-overlap of the CIs
-    headline: list[str] = field(default_factory=list)
+    tally: dict[str, int] = field(default_factory=dict)  # claims, by the verdict's rule
+    overlap_tally: dict[str, int] = field(default_factory=dict)  # by non-overlap of the CIs
+    summary: list[SummaryComparison] = field(default_factory=list)
+    planner: list[SummaryComparison] = field(default_factory=list)
+    notes: Notes = field(default_factory=Notes)
+
+    @property
+    def censored(self) -> dict[CellKey, dict[str, int]]:
+        return {key: {metric: sum(flags) for metric, flags in row.items()}
+                for key, row in self.censoring.items()}
 
 
 def build_report(profile: str, results: Path) -> Report:
     runs_dir = results / profile / "runs"
     records, failed, unreadable = load_runs(runs_dir) if runs_dir.is_dir() else ([], [], [])
-    plan = planned_seeds(profile, results)
     values = cell_values(records)
-    estimates = {key: {metric: iqm_with_ci(v) for metric, v in row.items()}
-                 for key, row in values.items()}
-    lines, tables, tally, old_tally = verdict_section(estimates, values, records, plan)
-    censored = censored_counts(records)
-    return Report(profile, records, failed, unreadable, plan, estimates, lines, tally,
-                  values, censored, tables, old_tally, headline(values, estimates, censored))
+    estimates = {key: iqms_with_ci(row) for key, row in values.items()}
+    censoring = cell_censoring(records)
+    plan = planned_seeds(profile, results)
+    lines, tables, tally, overlap_tally = verdict_section(estimates, values, records, plan,
+                                                         censoring)
+    summary = summary_comparisons(values, censoring)
+    report = Report(profile, runs_dir, records, failed, unreadable, plan, values, estimates,
+                    censoring, lines, tables, tally, overlap_tally, summary,
+                    planner_comparisons(values))
+    rows = {c.cce_key[:3] for c in summary}
+    buffer_note(records, runs_dir, rows, report.notes)
+    seed_block_note(values, records, rows, report.notes)
+    schedule_note(records, runs_dir, rows, report.notes)
+    return report
 
 
-def brief(report: Report, figure_path: str, page_path: str) -> str:
-    """The "Results in brief" block (markdown, a handful of lines and the main figure)."""
-    done, total, per_algo = progress_summary(report.plan, report.records)
-    progress = ", ".join(f"{a} {d}/{p}" for a, (d, p) in
-                         sorted(per_algo.items(), key=lambda item: algo_rank(item[0])))
-    tally = report.tally
-    old = report.old_tally or dict.fromkeys(tally, 0)
-    lines = [f"**Results in brief** (generated by `python examples/report.py --profile "
-             f"{report.profile} --brief`; details: [{page_path}]({page_path}))",
-             "",
-             "**Where CCE helped, hurt or made no difference** (Husky, arrival reward; test "
-             "SR: the 95 % CI of IQM(CCE) - IQM(fixed K) per fixed-length baseline, in points, "
-             "only the resolved ones named; samples to 80 %: CCE - the fastest fixed baseline, "
-             "negative = CCE needed fewer; PointMaze: the same for the training return):",
-             "",
-             *([f"*Interim: {done} of {total} planned runs are done. A cell with fewer than "
-                "its pre-registered seeds gives an interim verdict, which may change as the "
-                "rest arrive; the final verdicts are those of the complete grid.*", ""]
-               if total and done < total else []),
-             *(report.headline or ["- No learner has a CCE cell and a fixed-length cell "
-                                   f"with {MIN_SEEDS} evaluated seeds yet."]),
-             "",
-             f"- Grid `{report.profile}`: {done} of {total or '?'} runs done ({progress}); "
-             f"IQM over seeds [95 % bootstrap CI]."
-             + (f" {len(report.failed)} run(s) failed." if report.failed else ""),
-             f"- The paper's claims, one verdict per claim and learner, by the difference's CI "
-             f"(pre-registered): {tally['supported']} supported, {tally['contradicted']} "
-             f"contradicted, {tally['not resolved']} not resolved, {tally['no data yet']} "
-             f"with no data yet; by the old rule (CIs do not overlap): {old['supported']} / "
-             f"{old['contradicted']} / {old['not resolved']} / {old['no data yet']}."]
-    est = report.estimates
-    for reward in ("arrival", "paper"):
-        parts = []
-        for key in sorted((k for k in est if k[2] == "cce" and k[3] == reward
-                           and "success_rate" in est[k]), key=cell_order):
-            algo, terrain = key[0], key[1]
-            baselines = {m: est[(algo, terrain, m, reward)]["success_rate"]
-                         for m in (*HUSKY_BASELINES, FIXED_T)
-                         if "success_rate" in est.get((algo, terrain, m, reward), {})}
-            best = max(baselines, key=lambda m: baselines[m][0]) if baselines else None
-            parts.append(f"{algo_label(algo, terrain)} {terrain.removeprefix('Husky').lower()} "
-                         f"{fmt(est[key]['success_rate'], 0)}"
-                         + (f" vs {label(best)} {fmt(baselines[best], 0)}" if best else ""))
-        if parts:
-            lines.append(f"- Test success rate %, {REWARD_LABEL[reward]}, CCE vs the best "
-                         "fixed-length baseline: " + "; ".join(parts) + ".")
-    planner = [f"{k[1].removeprefix('Husky').lower()} {fmt(est[k]['success_rate'], 0)}"
-               for k in sorted(est) if k[0] == "ego-graph" and "success_rate" in est[k]]
-    if planner:
-        lines.append("- Ego-graph planner, test success rate %: " + "; ".join(planner) + ".")
-    maze: dict[str, list[str]] = {}  # per learner
-    for key in sorted((k for k in est if k[1].startswith("PointMaze") and k[2] == "cce"
-                       and "final_return" in est[k]), key=cell_order):
-        baselines = {m: est[(key[0], key[1], m, None)]["final_return"]
-                     for m in POINTMAZE_BASELINES
-                     if "final_return" in est.get((key[0], key[1], m, None), {})}
-        best = max(baselines, key=lambda m: baselines[m][0]) if baselines else None
-        maze.setdefault(key[0], []).append(
-            f"{key[1].removeprefix('PointMaze')} {fmt(est[key]['final_return'], 2)}"
-            + (f" vs {label(best)} {fmt(baselines[best], 2)}" if best else ""))
-    for algo, parts in maze.items():
-        lines.append(f"- PointMaze ({algo_label(algo, 'PointMaze')}), return of the "
-                     f"last {LAST_EPISODES} training episodes, CCE vs the best baseline: "
-                     + "; ".join(parts) + ".")
-    if not report.records:
-        lines.append("- No run has finished yet: every verdict waits for data.")
-    lines += ["", f"![Training curves, arrival reward]({figure_path})"]
-    return "\n".join(lines)
+# -- docs/results.md: the answer ---------------------------------------------------------------
+def method_lines(report: Report) -> list[str]:
+    """The method in three lines, its numbers from the paper's settings and the runs."""
+    seeds = {}
+    for key, found in done_seeds(report.records).items():
+        if key[3] == REWARD and key[2] == "cce":
+            seeds.setdefault(key[0], set()).add(len(set(found)))
+    counts = ", ".join(f"{algo_label(a)} {'/'.join(map(str, sorted(n)))}"
+                       for a, n in sorted(seeds.items(), key=lambda item: algo_rank(item[0])))
+    k0 = " / ".join(str(k) for k in HUSKY_K0.values())
+    fixed = ", ".join(str(k) for k in HUSKY_FIXED_LENGTHS)
+    return ["- **Method.** CCE sets the trajectory length K (the samples between two updates) "
+            "from the policy's entropy, K_c = round(alpha - H_c / H_0 (alpha - k0)): short "
+            "while the policy is uncertain, longer as it grows confident.",
+            f"- **Here.** The paper's Husky navigation in PyBullet (not its Unity world; "
+            f"[deviations]({DEVIATIONS})), the arrival reward, T = {HUSKY_T}, {EPISODES} episodes, "
+            f"k0 {k0} (even / uneven), alpha {ALPHA}, against fixed K = {fixed}, "
+            f"{HUSKY_FIXED_LENGTHS[-1]} + max entropy and {label(FIXED_T)}.",
+            f"- **Runs.** Seeds per CCE cell: {counts}; 100 test trials per run on held-out "
+            f"terrain; IQM over seeds with 95 % bootstrap CIs ({BOOTSTRAP_RESAMPLES:,} "
+            f"resamples; [how to read]({DETAILS}#how-to-read-these-pages))."]
+
+
+def summary_page(report: Report, written: dict[str, bool]) -> list[str]:
+    """docs/results.md: the claim, the method, table (a), figure (b), conclusions (c)."""
+    notes = [f"- {text}" for text in (summary_legend(report.summary), *report.notes.texts)]
+    conclusions = [
+        table_one_line(report.summary, report.estimates, reinforce_learners()),
+        baselines_line(report.summary),
+        fixed_t_line(report.summary, report.values),
+        planner_line(report.planner, report.estimates),
+        conclusion_line(report.summary, report.records),
+    ]
+    figure = (f"![(b) IQM(CCE) - IQM(baseline) with 95 % CIs, every pre-registered comparison]"
+              f"(figures/{FIGURES['summary']})" if written.get("summary")
+              else "*(b): no pre-registered comparison has data yet.*")
+    return [
+        "# Results: does CCE reproduce?",
+        f"**The paper's claim** ({PAPER_REFERENCE}): {PAPER_CLAIM}",
+        "",
+        *method_lines(report),
+        "",
+        *summary_table(report.summary, report.estimates, report.notes),
+        "",
+        *notes,
+        "",
+        figure,
+        "",
+        "**(c) What a user should conclude**",
+        "",
+        *[f"{i}. {line}" for i, line in enumerate(conclusions, start=1)],
+        "",
+        f"Everything else: [every comparison, the claims' verdicts, runs per cell, grid progress"
+        f"]({DETAILS}); [deviations from the paper]({DEVIATIONS}); "
+        f"[the pre-registration]({PREREGISTRATION}).",
+        "",
+        f"Generated by `python examples/report.py --profile {report.profile}` from the "
+        f"committed runs (`results/{report.profile}/runs/`); do not edit by hand.",
+        "",
+    ]
+
+
+def reinforce_learners() -> set[str]:
+    """The learners of the grid that run algos/reinforce.py (the paper's Table I is its)."""
+    return {algo for algo, name in ALGO_LABEL.items() if name.startswith("REINFORCE")}
+
+
+# -- docs/results-details.md: the appendix -------------------------------------------------
+def reading_guide(report: Report) -> list[str]:
+    sizes = family_sizes(report.summary)
+    return [
+        "## How to read these pages",
+        "",
+        f"- **IQM and CI.** Per cell, the interquartile mean over seeds (the mean of the middle "
+        f"half) with a 95 % percentile-bootstrap CI: the seeds resampled {BOOTSTRAP_RESAMPLES:,} "
+        "times (a fixed seed; the values sorted first, so the order of the runs cannot move a "
+        "bound).",
+        "- **A comparison** of CCE with a baseline (same learner and terrain): IQM(CCE) - "
+        "IQM(baseline) with the 95 % CI of the difference, each side's seeds resampled "
+        "independently (rliable's stratified bootstrap), and P(CCE better), the probability "
+        "that a run of CCE beats a run of the baseline (ties count one half), with its CI. "
+        "P(CCE better) is oriented: above 0.5 means CCE is better, also where lower is better "
+        "(samples, path length, elevation cost).",
+        "- **Raw verdict**: the CI of the difference excludes 0 (the pre-registered rule). "
+        f"**After Holm**: the two-sided bootstrap p-value (twice the share of resamples on the "
+        f"far side of 0), Holm-adjusted within its family, is below {LEVEL:g}. The families, "
+        f"fixed before looking: the pre-registered comparisons of the summary table, one per "
+        f"metric ({sizes['success_rate']} on test SR, {sizes['samples_to_80']} on samples to "
+        f"{100 * SUCCESS_LEVEL:.0f} %).",
+        f"- **Censored runs.** Samples to {100 * SUCCESS_LEVEL:.0f} % counts the training "
+        f"samples until the success rate over the trailing {SUCCESS_WINDOW} episodes first "
+        "reaches it; a run that never does is censored. It counts as the budget in an IQM (the "
+        "least it could have needed: a bound, shown beside its number of censored runs) and "
+        "ranks last, tied with the other censored runs, in P(CCE faster); a samples comparison's "
+        "verdict rests on P (its CI excludes 0.5), so the value given to a censored run favours "
+        "neither side.",
+        "- **Pre-registered or exploratory.** CCE at the paper's alpha against the paper's "
+        f"three baselines and {label(FIXED_T)} tests the paper's claims, by the rule of "
+        f"[the pre-registration]({PREREGISTRATION}), which was written after the first grid's "
+        "runs and before the cells it adds. CCE at other alphas was registered as descriptive: "
+        "exploratory, no verdict.",
+        "",
+    ]
+
+
+def comparison_rows(items: list[SummaryComparison]) -> list[str]:
+    lines = table_head("learner", "terrain", "alpha", "row", "baseline", "metric",
+                       "CCE - baseline [95 % CI]", "P(CCE better) [95 % CI]", "censored",
+                       "p", "Holm p", "verdict", "after Holm")
+    for item in items:
+        comparison = item.comparison
+        difference = (format_difference(comparison.difference, 0) if item.metric != "samples_to_80"
+                      else format_thousands(comparison.difference))
+        lines.append(
+            f"| {algo_label(item.algo, item.terrain)} | {short_terrain(item.terrain)} | "
+            f"{cce_alpha(item.method)} | "
+            f"{'pre-registered' if item.preregistered else 'exploratory'} | "
+            f"{label(item.baseline)} | {FAMILIES.get(item.metric, item.metric)} | {difference} "
+            f"| {format_estimate(comparison.improvement, 2)} | "
+            f"{comparison.censored[0]} vs {comparison.censored[1]} | {comparison.p_value:.4f} "
+            f"| {'-' if item.holm_p is None else f'{item.holm_p:.4f}'} | "
+            f"{verdict_word(item.raw) if item.preregistered else '(descriptive)'} | "
+            f"{verdict_word(item.after_holm) if item.holm_p is not None else '-'} |")
+    return lines
+
+
+def wider_family_line(report: Report) -> str:
+    """Holm over every test-SR comparison of the summary, exploratory ones included."""
+    items = [c for c in report.summary if c.metric == "success_rate"]
+    if not items:
+        return ""
+    adjusted = holm([c.comparison.p_value for c in items])
+    survivors = [f"{algo_label(c.algo, c.terrain)}, {short_terrain(c.terrain)}, alpha "
+                 f"{cce_alpha(c.method)}, vs "
+                 f"{label(c.baseline)} {format_difference(c.comparison.difference, 0)}"
+                 for c, p in zip(items, adjusted, strict=True) if p < LEVEL]
+    return (f"Over all {len(items)} test-SR comparisons of the table, the alpha sweep included "
+            "(a wider family than the pre-registered one), Holm's correction leaves: "
+            + ("; ".join(survivors) if survivors else "none") + ".")
 
 
 def grid_wall_seconds(invocations: list[dict]) -> float:
     """The wall time the grid has run: the union of its invocations' intervals, so that
     grids started side by side on one machine are not counted twice."""
-    timestamp_format = formats.TIMESTAMP_FORMAT
     intervals, unplaced = [], 0.0
     for invocation in invocations:
         wall = invocation.get("wall_seconds", 0.0)
         try:
-            start = time.mktime(time.strptime(invocation["started"], timestamp_format))
+            start = time.mktime(time.strptime(invocation["started"], formats.TIMESTAMP_FORMAT))
         except (KeyError, TypeError, ValueError):
             unplaced += wall  # no start time logged: counted as if it ran alone
             continue
@@ -210,26 +355,31 @@ def grid_wall_seconds(invocations: list[dict]) -> float:
     return total + unplaced
 
 
+def learner_progress(per_algo: dict[str, tuple[int, int]]) -> str:
+    return ", ".join(f"{algo_label(a)} {d} of {p}" for a, (d, p) in
+                     sorted(per_algo.items(), key=lambda item: algo_rank(item[0])))
+
+
 def grid_progress(report: Report, invocations: list[dict[str, Any]]) -> list[str]:
     """The "Grid progress" section's lines: runs done of planned, wall time, failures, and
     the commands that continue the grid (or rerun a run, once it is complete)."""
     done_runs, total, per_algo = progress_summary(report.plan, report.records)
-    progress = ", ".join(f"{a} {d} of {p}" for a, (d, p) in
-                         sorted(per_algo.items(), key=lambda item: algo_rank(item[0])))
     complete = (report.plan is not None and done_runs == total and not report.failed
                 and not report.unreadable)
-    unreadable = ([f"- Unreadable result files (their runs are left out of this page; "
-                   f"rerunning the grid redoes them): {'; '.join(report.unreadable)}."]
+    unreadable = ([f"- Unreadable result files (their runs are left out of these pages; "
+                   f"rerunning the grid redoes them): "
+                   f"{'; '.join(inert(u) for u in report.unreadable)}."]
                   if report.unreadable else [])
     return [
-        (f"- Runs done: {done_runs} of {total} planned ({progress})." if report.plan
-         is not None else f"- Runs done: {done_runs} (profile `{report.profile}` is not one "
-         "of reproduce.py's: planned runs unknown)."),
+        (f"- Runs done: {done_runs} of {total} planned ({learner_progress(per_algo)})."
+         if report.plan is not None else f"- Runs done: {done_runs} (profile "
+         f"`{inert(report.profile)}` is not one of reproduce.py's: planned runs unknown)."),
         (f"- Grid wall time{'' if complete else ' so far'}: "
          f"{grid_wall_seconds(invocations) / 3600:.2f} h over {len(invocations)} "
          "invocation(s)." if invocations else "- Grid wall time: not logged."),
         (f"- Failed (see their `error.txt`; rerunning the grid retries them): "
-         f"{', '.join(report.failed)}." if report.failed else "- Failed runs: none."),
+         f"{', '.join(inert(name) for name in report.failed)}." if report.failed
+         else "- Failed runs: none."),
         *unreadable,
         ("- The grid is complete. To rerun a run, delete its folder under "
          f"`results/{report.profile}/runs/`, then:" if complete else
@@ -241,28 +391,34 @@ def grid_progress(report: Report, invocations: list[dict[str, Any]]) -> list[str
     ]
 
 
-def write_page(report: Report, output: Path, grid_log: Path | None = None) -> Path:
-    """docs/results.md, docs/results.json and docs/figures/ from a :class:`Report`."""
-    output.mkdir(parents=True, exist_ok=True)
-    figures = output / "figures"
-    written = draw_figures(report.records, report.estimates, figures)
-    relative = Path("figures")
+def details_page(report: Report, written: dict[str, bool], invocations: list[dict[str, Any]]
+                 ) -> list[str]:
+    """docs/results-details.md: everything the summary rests on."""
     done = done_seeds(report.records)
     profile = report.profile
-    try:
-        invocations = formats.load_grid_log(grid_log)
-    except formats.UnreadableFileError as error:  # the page goes on without the wall time
-        report.unreadable.append(str(error))
-        invocations = []
-    figure_path = (relative / FIGURES[MAIN_FIGURE]).as_posix()
-    page = [
-        f"# Results: the `{profile}` profile",
+    tally, overlap = report.tally, report.overlap_tally or dict.fromkeys(report.tally, 0)
+    return [
+        f"# Results in detail: the `{inert(profile)}` profile",
         "",
-        f"Generated by `python examples/report.py --profile {profile}` from the committed run "
-        f"folders of `python examples/reproduce.py --profile {profile}` "
-        f"(`results/{profile}/runs/`); do not edit by hand.",
+        f"The appendix of [the results](results.md). Generated by `python examples/report.py "
+        f"--profile {profile}` from the committed run folders of `python examples/reproduce.py "
+        f"--profile {profile}` (`results/{profile}/runs/`); do not edit by hand.",
         "",
-        brief(report, figure_path, "results.md"),
+        *reading_guide(report),
+        "## Every comparison of the summary",
+        "",
+        "The summary table's comparisons one by one (Husky, arrival reward); samples "
+        "differences in thousands. Holm's families: the pre-registered rows, one per metric. "
+        "p: the rule's two-sided bootstrap p-value (the difference's; on samples, P's).",
+        "",
+        *(comparison_rows(report.summary) if report.summary
+          else ["*(No comparison has data yet.)*"]),
+        "",
+        wider_family_line(report),
+        "",
+        "CCE against the Ego-graph planner (the paper's claim T2, uneven terrain):",
+        "",
+        *(comparison_rows(report.planner) if report.planner else ["*(No data yet.)*"]),
         "",
         "## Grid progress",
         "",
@@ -270,21 +426,24 @@ def write_page(report: Report, output: Path, grid_log: Path | None = None) -> Pa
         "",
         "## Verdict per claim of the paper",
         "",
-        f"Per claim, per learner and reward, by the pre-registered rule "
-        f"([{PREREGISTRATION}]({PREREGISTRATION})): the 95 % bootstrap CI of IQM(CCE) - "
-        f"IQM(baseline), each method's seeds resampled independently ({BOOTSTRAP_REPS} "
-        "resamples, a fixed seed). **supported**: it excludes 0 in the paper's direction; "
-        "**contradicted**: it excludes 0 the other way; **not resolved**: it includes 0; "
-        f"**no data yet**: fewer than {MIN_SEEDS} finished seeds in a cell. A claim against "
-        "several baselines is supported when every comparison is, contradicted when any is. "
-        f"A claim of no difference (P2) is supported when the difference's CI lies within "
-        f"{COMPARABLE_RETURN_MARGIN:g} of 0 (in return); K1 and K2 (a per-run change) when "
-        "the change's CI is above 0. \"old rule\": the grid's earlier verdict (the two IQM "
-        "CIs do not overlap), kept for comparison. Each line gives CCE - baseline, IQM "
-        "[95 % CI]; P(CCE > baseline) and both rules per comparison are in the tables under "
-        "\"Every comparison\". Fixed 400 (K = T) is a baseline wherever the learner has "
-        "its cells. The paper's numbers are REINFORCE's; its text says the same holds for PPO "
-        "and SAC.",
+        "Per claim, per learner and reward: **supported** when the 95 % CI of IQM(CCE) - "
+        "IQM(baseline) excludes 0 in the paper's direction, **contradicted** when it excludes "
+        "0 the other way, **not resolved** when it includes 0, **no data yet** with fewer than "
+        f"{MIN_SEEDS} finished seeds in a cell; on samples, the CI of P(CCE faster) against "
+        "0.5 instead (censored runs ranked last). A claim against several baselines is "
+        "supported when every comparison is, contradicted when any is. A claim of no "
+        f"difference (P2) is supported when the difference's CI lies within "
+        f"{COMPARABLE_RETURN_MARGIN:g} of 0 (in return); K1 and K2 (a per-run change) when the "
+        "change's CI is above 0. \"non-overlap rule\": the rule used before the "
+        "pre-registration (the two IQM CIs do not overlap), kept for comparison. Raw verdicts: "
+        "the claims are many; the corrected ones are the summary's. The paper's numbers are "
+        "REINFORCE's; its text says the same holds for PPO and SAC.",
+        "",
+        f"Tally, one verdict per claim and learner: {tally.get('supported', 0)} supported, "
+        f"{tally.get('contradicted', 0)} contradicted, {tally.get('not resolved', 0)} not "
+        f"resolved, {tally.get('no data yet', 0)} with no data yet; by the non-overlap rule: "
+        f"{overlap.get('supported', 0)} / {overlap.get('contradicted', 0)} / "
+        f"{overlap.get('not resolved', 0)} / {overlap.get('no data yet', 0)}.",
         "",
         *(report.verdict_lines or ["*(No claim has a cell in this profile.)*"]),
         "",
@@ -292,24 +451,22 @@ def write_page(report: Report, output: Path, grid_log: Path | None = None) -> Pa
         "",
         f"Per run: training samples used up to and including the first episode that reached "
         f"the goal, and up to the first episode at which the success rate over the trailing "
-        f"{SUCCESS_WINDOW} training episodes reaches {100 * SUCCESS_LEVEL:.0f} % (a full window). "
-        "A run that never gets there counts as the budget E x T (censored: the least it could "
-        "have needed; this understates the gap to a method that does get there); "
-        "\"censored\" counts those runs. IQM over seeds [95 % CI]; the verdicts are the S "
-        "claims above.",
+        f"{SUCCESS_WINDOW} training episodes reaches {100 * SUCCESS_LEVEL:.0f} % (a full "
+        "window). A run that never gets there is censored (\"censored\" counts those runs): "
+        "its value is the budget E x T in the IQMs below, a bound.",
         "",
-        *figure_block(written, "samples", relative,
-                      f"Samples to {100 * SUCCESS_LEVEL:.0f} % (arrival reward): IQM and 95 % "
+        *figure_block(written, "samples",
+                      f"Samples to {100 * SUCCESS_LEVEL:.0f} % ({REWARD} reward): IQM and 95 % "
                       "CI per method, learner and terrain"),
         *sample_table(report.estimates, report.censored, done),
         "",
-        "## CCE's alpha (the third round, descriptive)",
+        "## CCE's alpha (exploratory)",
         "",
         "CCE at alpha 400, 800, 1600 and the paper's 3200 (K_c = round(alpha - H_c / H_0 "
-        "(alpha - k0))). No claim rests on these (pre-registered as descriptive); the SR "
+        "(alpha - k0))). No claim rests on these (registered as descriptive); the SR "
         f"difference to {label(FIXED_T)} is IQM(CCE) - IQM(fixed) [95 % CI], in points.",
         "",
-        *figure_block(written, "alpha", relative,
+        *figure_block(written, "alpha",
                       "Left: CCE's K_c per episode per alpha (mean over seeds, 95 % band). "
                       "Right: test SR against alpha (IQM, 95 % CI), the fixed lengths as "
                       "reference lines (IQM; band: 95 % CI)"),
@@ -321,27 +478,27 @@ def write_page(report: Report, output: Path, grid_log: Path | None = None) -> Pa
         "",
         *navigation_table(report.estimates, done),
         "",
-        *figure_block(written, "paths_HuskyEven", relative,
+        *figure_block(written, "paths_HuskyEven",
                       "HuskyEven: test trial 0 of one seed, per method, over the height map"),
-        *figure_block(written, "paths_HuskyUneven", relative,
+        *figure_block(written, "paths_HuskyUneven",
                       "HuskyUneven: test trial 0 of one seed, per method, over the height map"),
         "## Training (paper Figs. even/uneven training)",
         "",
-        *figure_block(written, "training_arrival", relative,
+        *figure_block(written, "training_arrival",
                       "Training success rate and return against the samples used, arrival "
                       f"reward (trailing mean over {SMOOTH_EPISODES} episodes; mean over seeds, "
-                      "95 % bootstrap band; dashed where a seed's episodes had run out and it "
-                      "holds its final value)"),
-        *figure_block(written, "training_paper", relative,
+                      f"95 % bootstrap band of {CURVE_RESAMPLES} resamples; dashed where a "
+                      "seed's episodes had run out and it holds its final value)"),
+        *figure_block(written, "training_paper",
                       "The same under the paper's reward (the control)"),
         *training_table(report.estimates, done, pointmaze=False),
         "",
-        *figure_block(written, "budget", relative,
+        *figure_block(written, "budget",
                       "Share of the training sample budget saved (IQM, 95 % CI); hatched: the "
                       "part saved by episodes that reached the goal"),
         "## CCE's schedule: K_c and the policy entropy over training",
         "",
-        *figure_block(written, "schedule", relative,
+        *figure_block(written, "schedule",
                       "CCE's K_c and every method's policy entropy per episode"),
         *schedule_table(report.estimates, done),
         "",
@@ -354,70 +511,77 @@ def write_page(report: Report, output: Path, grid_log: Path | None = None) -> Pa
         "## PointMaze (paper Fig. PointMaze)",
         "",
         "Two REINFORCEs: the grid's, at the paper's PointMaze lr 0.01 and 256-256 network on "
-        "the script's trust region, and (the third round) the script's defaults, the setting "
-        "chosen on UMaze by the pre-registered rule, never on Medium or Large "
-        f"([{POINTMAZE_SELECTION}]({POINTMAZE_SELECTION})).",
+        "the script's trust region, and the script's defaults, the setting chosen on UMaze by "
+        "the pre-registered rule, never on Medium or Large "
+        f"([{POINTMAZE_SELECTION}]({POINTMAZE_SELECTION})). Training return: the share of "
+        f"the last {LAST_EPISODES} episodes that reached the goal.",
         "",
         *maze_learning_lines(report.records),
         "",
         *training_table(report.estimates, done, pointmaze=True),
         "",
-        *figure_block(written, "pointmaze", relative,
+        *figure_block(written, "pointmaze",
                       "PointMaze training return against the samples used (REINFORCE; dashed "
                       "where a seed's episodes had run out and it holds its final value)"),
-        "## Pre-registered: the third round",
+        "## Pre-registered cells",
         "",
-        f"Cells, outcomes and tests were written before any of these runs finished: "
-        f"[{PREREGISTRATION}]({PREREGISTRATION}) (issue 20). Seeds done of planned per cell:",
+        f"Cells, outcomes and tests written before any of these runs started: "
+        f"[{PREREGISTRATION}]({PREREGISTRATION}). Seeds done of planned per cell:",
         "",
-        *round3_table(report.plan, report.records),
+        *preregistered_cells_table(report.plan, report.records),
         "",
-        "## Every comparison",
+        "## Every comparison of the claims",
         "",
         "Per claim and comparison: CCE and the baseline (IQM [95 % CI]), CCE - baseline (IQM "
-        "difference [95 % CI]), rliable's probability of improvement P(CCE > baseline) "
-        "[95 % CI], the verdict by the difference's CI and by the old rule (non-overlap). No "
-        "correction for multiple comparisons.",
+        "difference [95 % CI]), P(CCE better) [95 % CI], the verdict and the non-overlap "
+        "rule's. Raw: no correction for multiple comparisons.",
         "",
         *(report.comparison_tables or ["*(No comparison has data yet.)*", ""]),
-        "## Deviations from the paper",
-        "",
-        DEVIATIONS,
         "## Runs done per cell",
         "",
         *progress_table(profile, report.plan, report.records),
         "",
     ]
-    page_path = output / "results.md"
-    page_path.write_text("\n".join(page))
-    (output / "results.json").write_text(json.dumps(results_json(report.estimates), indent=1)
-                                         + "\n")
-    return page_path
 
 
-def results_json(estimates: dict[CellKey, dict[str, Estimate]]) -> dict[str, dict[str, list]]:
-    """``{"<algo> / <terrain> / <method>[ / <reward>]": {metric: [iqm, low, high, n]}}``;
-    SR, flip rate and budget shares in %, a value that does not exist as null."""
+# -- writing ----------------------------------------------------------------------------------
+def results_json(report: Report) -> dict[str, Any]:
+    """``cells``: ``{"<algo> / <terrain> / <method>[ / <reward>]": {metric: [iqm, low, high,
+    n]}}`` (SR, flip rate and budget shares in %, a value that does not exist as null);
+    ``summary``: the summary table's comparisons, their verdicts and Holm's families."""
     def clean(value: float) -> float | None:
         return None if math.isnan(value) else round(value, 6)
 
-    return {cell_name(key): {metric: [clean(v) for v in estimate[:3]] + [int(estimate[3])]
-                             for metric, estimate in estimates[key].items()}
-            for key in sorted(estimates, key=cell_order)}
-
-README_BRIEF_START = "<!-- results brief: generated by python examples/report.py --readme -->"
-
-README_BRIEF_END = "<!-- end of results brief -->"
+    cells = {cell_name(key): {metric: [clean(v) for v in estimate[:3]] + [int(estimate[3])]
+                              for metric, estimate in report.estimates[key].items()}
+             for key in sorted(report.estimates, key=cell_order)}
+    return {"cells": cells, "summary": summary_json(report.summary, report.planner)}
 
 
-def replace_readme_brief(readme: Path, text: str) -> None:
-    """Put ``text`` between the README's brief markers (both must be there, once)."""
-    replace_between_markers(readme, README_BRIEF_START, README_BRIEF_END, text)
+def write_page(report: Report, output: Path, grid_log: Path | None = None) -> Path:
+    """docs/results.md, results-details.md, results.json and figures/ from a :class:`Report`."""
+    output.mkdir(parents=True, exist_ok=True)
+    written = draw_figures(report.records, report.estimates, output / "figures",
+                           report.summary, report.planner)
+    try:
+        invocations = formats.load_grid_log(grid_log)
+    except formats.UnreadableFileError as error:  # the pages go on without the wall time
+        report.unreadable.append(str(error))
+        invocations = []
+    page_path = output / "results.md"
+    details = details_page(report, written, invocations)
+    formats.atomic_write(page_path, "\n".join(summary_page(report, written)))
+    formats.atomic_write(output / DETAILS, "\n".join(details))
+    formats.atomic_write(output / "results.json", json.dumps(results_json(report), indent=1) + "\n")
+    return page_path
 
 
-def readme_brief(report: Report, output: Path) -> str:
-    """The brief, with the page and figure paths as the README (at the root) links them."""
-    output = output.resolve()
-    base = output.relative_to(ROOT) if output.is_relative_to(ROOT) else output
-    return brief(report, (base / "figures" / FIGURES[MAIN_FIGURE]).as_posix(),
-                 (base / "results.md").as_posix())
+def replace_readme_table(readme: Path, results_json_path: Path) -> None:
+    """Put the results table (:func:`cce_experiments.summary.readme_table`, from
+    ``results_json_path``) between the README's markers (both must be there, once)."""
+    page = results_json_path.with_name("results.md").resolve()
+    link = (page.relative_to(readme.resolve().parent) if page.is_relative_to(
+        readme.resolve().parent) else page).as_posix()
+    table = readme_table(json.loads(results_json_path.read_text()), link)
+    replace_between_markers(readme, README_START, README_END, table)
+

@@ -1,5 +1,7 @@
-"""The paper's settings, each written once (Patel et al., Table II of the appendix, §III and
-§IV; ``/work/shared/DESIGN.md`` §4 and §5).
+"""The paper's settings, each written once: Patel et al., "Confidence-Controlled Exploration:
+Efficient Sparse-Reward Policy Learning for Robot Navigation" (arXiv 2306.06192), Table II of
+its appendix (hyper-parameters), §III (eq. 5) and §IV (the Husky and PointMaze experiments,
+Table I).
 
 The training scripts' defaults are chosen to work on a user's own env, so the grid
 (:mod:`cce_experiments.grid`) passes these explicitly; the report (:mod:`.verdicts`,
@@ -31,6 +33,8 @@ __all__ = [
     "HUSKY_TERRAINS",
     "LEARNING_RATE",
     "NETWORK",
+    "PAPER_CLAIM",
+    "PAPER_REFERENCE",
     "PAPER_TABLE",
     "POINTMAZE_ALPHA",
     "POINTMAZE_FIXED_LENGTHS",
@@ -84,3 +88,11 @@ PAPER_TABLE = {
     ("HuskyUneven", "fixed-300"): (31, 32.44, 2.236),
     ("HuskyUneven", "cce"): (72, 16.28, 1.985),
 }
+
+# -- the claim the replication tests ----------------------------------------------------------
+#: How the results page names the paper.
+PAPER_REFERENCE = "Patel et al., arXiv 2306.06192"
+#: The paper's central claim, in its abstract's words.
+PAPER_CLAIM = ('CCE "improves sample efficiency in RL-based robotic navigation without modifying '
+               'the reward function", with "an 18% higher success rate, 20-38% shorter paths, '
+               'and 9.32% lower elevation costs" than fixed-length and max-entropy baselines.')

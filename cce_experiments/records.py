@@ -32,15 +32,15 @@ from cce_experiments.grid import (
     HUSKY_METHODS,
     POINTMAZE_METHODS,
     PROFILES,
-    ROUND3_ALPHAS,
     build_runs,
 )
+from cce_experiments.grid import ROUND3_ALPHAS as SWEPT_ALPHAS  # CCE's alphas besides the paper's
 from cce_experiments.paper import HUSKY_T, POINTMAZE_LEARNING_RATE
 from cce_experiments.stats import (
     LAST_EPISODES,
     Estimate,
     first_valid,
-    iqm_with_ci,
+    iqms_with_ci,
     last_mean,
     last_valid,
 )
@@ -50,10 +50,9 @@ CellKey = tuple[str, str, str, str | None]  # algo, terrain, method, reward (Non
 
 ALGO_ORDER = ["reinforce", "reinforce-defaults", "reinforce-no-trust-region", "ppo", "sac",
               "ego-graph"]
-# Several REINFORCEs ran: the grid's (the paper's lr 1e-4 and network; on PointMaze its lr
-# 0.01, see algo_label), in the third round algos/reinforce.py at its own defaults, and on
-# UMaze only the PointMaze candidate without a trust region; every table, figure and verdict
-# line names which.
+# Several REINFORCEs ran: the grid's first (the paper's lr 1e-4 and network; on PointMaze its
+# lr 0.01, see algo_label), algos/reinforce.py at its own defaults, and on UMaze only the
+# PointMaze candidate without a trust region; every table, figure and verdict line names which.
 ALGO_LABEL = {"reinforce": "REINFORCE (paper lr 1e-4)",
               "reinforce-defaults": "REINFORCE (script defaults)",
               "reinforce-no-trust-region": "REINFORCE (paper lr 0.01, no trust region)",
@@ -63,16 +62,16 @@ REWARD_LABEL = {"arrival": "arrival reward", "paper": "paper's reward", None: ""
 
 METHOD_ORDER = ["ego-graph", "fixed-300-maxent", "fixed-200", "fixed-300", "fixed-400",
                 "fixed-100", "fixed-280", "fixed-280-maxent",
-                *(f"cce-alpha{alpha}" for alpha in ROUND3_ALPHAS), "cce"]
+                *(f"cce-alpha{alpha}" for alpha in SWEPT_ALPHAS), "cce"]
 
 METHOD_LABEL = {"ego-graph": "Ego-graph (planner)", "fixed-300-maxent": "fixed 300 + max entropy",
                 "fixed-200": "fixed 200", "fixed-300": "fixed 300",
                 f"fixed-{HUSKY_T}": f"fixed {HUSKY_T} (K = T)", "fixed-100": "fixed 100",
                 "fixed-280": "fixed 280", "fixed-280-maxent": "fixed 280 + max entropy",
                 "cce": "CCE"}
-METHOD_LABEL |= {f"cce-alpha{alpha}": f"CCE alpha {alpha}" for alpha in ROUND3_ALPHAS}
+METHOD_LABEL |= {f"cce-alpha{alpha}": f"CCE alpha {alpha}" for alpha in SWEPT_ALPHAS}
 # The baselines each claim of the paper is tested against: the grid's methods but CCE; and
-# K = T, CCE's limit at the paper's alpha (the third round), where a learner has its cells.
+# K = T, CCE's limit at the paper's alpha, where a learner has its cells.
 HUSKY_BASELINES = tuple(method for method in HUSKY_METHODS if method != "cce")
 FIXED_T = f"fixed-{HUSKY_T}"
 POINTMAZE_BASELINES = tuple(method for method in POINTMAZE_METHODS if method != "cce")
@@ -200,7 +199,7 @@ def load_runs(runs_dir: Path) -> tuple[list[RunRecord], list[str], list[str]]:
         records.append(record)
     return records, failed, unreadable
 
-# -- sample efficiency (the third round) ----------------------------------------------------
+# -- sample efficiency ------------------------------------------------------------------------
 SUCCESS_WINDOW = 10  # episodes of the trailing training success rate
 SUCCESS_LEVEL = 0.8  # "learned": the trailing success rate first reaches 80 %
 
@@ -282,9 +281,16 @@ TRAIN_METRICS: list[tuple[str, str, Callable[[RunRecord], float], int]] = [
     ("samples_to_80", f"samples to {100 * SUCCESS_LEVEL:.0f} %",
      lambda r: samples_to_level(r)[0], 0),
 ]
-# Metrics whose value can be censored at the budget: the function that says so per run.
+# Metrics whose value can be censored at the budget: the function that says so per run. A
+# censored run never got there; its value, the budget, is the least it could have needed.
 CENSORED = {"samples_first_success": lambda r: samples_first_success(r)[1],
             "samples_to_80": lambda r: samples_to_level(r)[1]}
+# Which way is better, for every metric that methods are compared on: a comparison's
+# probability of improvement reads P(CCE better) in this direction.
+HIGHER_IS_BETTER = {"success_rate": True, "path_length": False, "elevation_cost": False,
+                    "flip_rate": False, "final_return": True, "final_training_success": True,
+                    "budget_saved": True, "budget_saved_success": True,
+                    "samples_first_success": False, "samples_to_80": False}
 
 
 def runs_per_cell(records: Iterable[RunRecord]) -> dict[CellKey, list[RunRecord]]:
@@ -315,17 +321,23 @@ def cell_values(records: list[RunRecord]) -> dict[CellKey, dict[str, list[float]
     return values
 
 
-def censored_counts(records: list[RunRecord]) -> dict[CellKey, dict[str, int]]:
-    """Per cell, how many runs each censored metric counts at the budget."""
-    return {key: {metric: sum(bool(censored(r)) for r in runs if r.returns.size)
+def cell_censoring(records: list[RunRecord]) -> dict[CellKey, dict[str, list[bool]]]:
+    """Per cell and censorable metric, for each run in :func:`cell_values`' order, whether it
+    never got there (its value is then the budget)."""
+    return {key: {metric: [bool(censored(r)) for r in runs if r.returns.size]
                   for metric, censored in CENSORED.items()}
             for key, runs in runs_per_cell(records).items()}
 
 
+def censored_counts(records: list[RunRecord]) -> dict[CellKey, dict[str, int]]:
+    """Per cell, how many runs each censored metric counts at the budget."""
+    return {key: {metric: sum(flags) for metric, flags in row.items()}
+            for key, row in cell_censoring(records).items()}
+
+
 def cell_estimates(records: list[RunRecord]) -> dict[CellKey, dict[str, Estimate]]:
     """Per cell, every metric of :func:`cell_values` as ``(IQM, low, high, seeds)``."""
-    return {key: {metric: iqm_with_ci(values) for metric, values in row.items()}
-            for key, row in cell_values(records).items()}
+    return {key: iqms_with_ci(row) for key, row in cell_values(records).items()}
 
 
 def done_seeds(records: list[RunRecord]) -> dict[CellKey, list[int]]:

@@ -6,7 +6,7 @@ The policies (``omega = clip(2 zeta_goal)`` steers towards the goal in all three
 - ``park``: the same until half-way (``d_goal <= 0.5``), then stop and keep facing the goal;
 - ``turn``: never drive, only turn to face the goal and stand.
 
-``examples/scripted_returns.py`` prints the table the results page's deviations quote.
+``examples/scripted_returns.py`` prints the table that docs/environments.md quotes.
 
 Example:
     >>> import numpy as np

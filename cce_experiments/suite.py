@@ -48,15 +48,19 @@ from cce_experiments.formats import (
     write_summary,
 )
 from cce_experiments.grid import Run, run_local
-from cce_experiments.stats import fmt, iqm_with_ci
-from cce_experiments.tables import replace_between_markers
+from cce_experiments.stats import format_estimate, iqm_with_ci
 
 RESULTS = ROOT / "results" / "learning_suite"
 SB3_RESULTS = ROOT / "results" / "sb3_suite"  # examples/sb3_learning_suite.py's runs
 DOCS = ROOT / "docs"
-CLEANRL_DIR = (ROOT / ".." / "shared" / "peers" / "cleanrl").resolve()
+# CleanRL's checkout (its commit fe8d8a0 holds the script run here, unmodified): the flag
+# --cleanrl-dir, by default this environment variable; the project ships no copy of it.
+CLEANRL_DIR_VARIABLE = "CLEANRL_DIR"
+CLEANRL_COMMIT = "fe8d8a03c41a7ef5b523e2e354bd01c363e786bb"
 CLEANRL_PYTHON = ROOT / ".venv-cleanrl" / "bin" / "python"
 CLEANRL_SCRIPT = "ppo_continuous_action.py"
+# CleanRL's scripts break on Gymnasium 1.x; their venv holds these (and CleanRL on its path).
+CLEANRL_VENV_REQUIREMENTS = 'gymnasium==0.29.1 "numpy<2" torch==2.13.0 tyro tensorboard'
 
 BUDGET = paper.EPISODES * paper.HUSKY_T  # steps per run, E * T: the paper's budget
 
@@ -77,6 +81,12 @@ CLEANRL_ALGO = "cleanrl-ppo"
 SB3_ALGOS = ("sb3-ppo", "sb3-sac")
 
 SB3_METHODS = ("cce", "fixed")
+
+# What the page calls each learner and method (the run names and learning_suite.json keep
+# the keys).
+ALGO_NAMES = {"reinforce": "REINFORCE", "ppo": "PPO", "sac": "SAC",
+              CLEANRL_ALGO: "CleanRL's PPO", "sb3-ppo": "SB3 PPO", "sb3-sac": "SB3 SAC"}
+METHOD_NAMES = {"cce": "CCE", "fixed": "fixed K = T", SIDE_BY_SIDE: "CleanRL's settings"}
 
 # The flags of algos/ppo.py's docstring, "CleanRL's ppo_continuous_action settings" (a test
 # checks that they still are); its rollouts never span episodes: 2048 = update per episode.
@@ -155,7 +165,7 @@ class Selection:
     seeds: tuple[int, ...]
     episodes: int | None  # overrides E (tests, smoke runs)
     cleanrl: bool
-    cleanrl_dir: Path
+    cleanrl_dir: Path | None  # CleanRL's checkout; None: not given (no CleanRL run can start)
     cleanrl_python: Path
 
 
@@ -183,8 +193,12 @@ def our_run(algo: str, env: SuiteEnv, method: str, seed: int, selection: Selecti
 def cleanrl_run(env: SuiteEnv, seed: int, selection: Selection, runs_dir: Path) -> Run:
     name = run_name(CLEANRL_ALGO, env, SIDE_BY_SIDE, seed)
     steps = env.episodes(selection.episodes) * env.max_episode_steps
+    # Without a checkout the run can still be listed and reported, never started
+    # (cleanrl_checkout_error refuses it first).
+    script = (selection.cleanrl_dir / CLEANRL_SCRIPT if selection.cleanrl_dir is not None
+              else Path(f"${CLEANRL_DIR_VARIABLE}") / CLEANRL_SCRIPT)
     command = [str(selection.cleanrl_python), "-c", CLEANRL_LAUNCHER, str(ROOT / "envs"),
-               str(runs_dir / name), str(selection.cleanrl_dir / CLEANRL_SCRIPT),
+               str(runs_dir / name), str(script),
                "--env-id", env.env_id, "--seed", str(seed), "--total-timesteps", str(steps),
                "--no-cuda"]
     return Run(name, "learning_suite", CLEANRL_ALGO, env.env_id, SIDE_BY_SIDE, seed,
@@ -206,13 +220,23 @@ def build_runs(selection: Selection, runs_dir: Path) -> list[Run]:
     return runs
 
 
-def cleanrl_missing(selection: Selection) -> str | None:
-    """Why CleanRL cannot run here, or None."""
+def cleanrl_venv_missing(selection: Selection) -> str | None:
+    """Why CleanRL's interpreter is not there, or None (its runs are then skipped)."""
     if not selection.cleanrl_python.exists():
-        return (f"CleanRL's venv {selection.cleanrl_python} does not exist (create it as in "
-                "../shared/peers/README.md, or pass --cleanrl-python)")
-    if not (selection.cleanrl_dir / CLEANRL_SCRIPT).exists():
-        return f"{selection.cleanrl_dir / CLEANRL_SCRIPT} does not exist (see --cleanrl-dir)"
+        return (f"CleanRL's venv {selection.cleanrl_python} does not exist (a Python 3.11 venv "
+                f"with {CLEANRL_VENV_REQUIREMENTS}; or pass --cleanrl-python)")
+    return None
+
+
+def cleanrl_checkout_error(selection: Selection) -> str | None:
+    """Why CleanRL's checkout cannot be used, or None: not given, or without the script."""
+    if selection.cleanrl_dir is None:
+        return (f"CleanRL's runs need its checkout (a clone of CleanRL at {CLEANRL_COMMIT[:7]}):"
+                f" pass --cleanrl-dir DIR or set the environment variable "
+                f"{CLEANRL_DIR_VARIABLE}; --no-cleanrl skips those runs")
+    if not (selection.cleanrl_dir / CLEANRL_SCRIPT).is_file():
+        return (f"--cleanrl-dir / {CLEANRL_DIR_VARIABLE} {selection.cleanrl_dir} holds no "
+                f"{CLEANRL_SCRIPT} (CleanRL's checkout at {CLEANRL_COMMIT[:7]} has it at its top)")
     return None
 
 # -- CleanRL's output as a summary.json ---------------------------------------------------
@@ -426,7 +450,8 @@ def side_by_side(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
 def percent(estimate_: dict[str, Any]) -> str:
     values = [estimate_[key] for key in ("iqm", "ci_low", "ci_high")]
-    return fmt((*(math.nan if v is None else 100 * v for v in values), estimate_["n"]), 0)
+    return format_estimate((*(math.nan if v is None else 100 * v for v in values),
+                            estimate_["n"]), 0)
 
 
 def side_by_side_table(report: dict[str, Any]) -> list[str]:
@@ -463,48 +488,28 @@ def markdown(report: dict[str, Any]) -> str:
               "success % all | mean samples | missing seeds |", "|---|---|---|---|---|---|---|---|"]
     for row in report["rows"]:
         missing = ", ".join(map(str, row["missing"])) or "-"
-        lines.append(f"| {SUITE[row['env_id']].short} | {row['algo']} | {row['method']} | "
-                     f"{len(row['seeds'])} | {percent(row['success_last'])} | "
-                     f"{percent(row['success_all'])} | {mean_samples(row)} | {missing} |")
+        lines.append(f"| {SUITE[row['env_id']].short} | {ALGO_NAMES[row['algo']]} | "
+                     f"{METHOD_NAMES[row['method']]} | {len(row['seeds'])} | "
+                     f"{percent(row['success_last'])} | {percent(row['success_all'])} | "
+                     f"{mean_samples(row)} | {missing} |")
     lines.append("")
     if any(row["algo"] in SB3_ALGOS for row in report["rows"]):
-        lines += ["`sb3-ppo`, `sb3-sac`: Stable-Baselines3 2.9's PPO and SAC through `cce_sb3` "
-                  "(`CCEPPO`, `CCESAC`), run by `examples/sb3_learning_suite.py` (its "
-                  "docstring: settings) with the same envs, budgets, k0, alpha and fixed K.", ""]
+        lines += ["REINFORCE, PPO, SAC: `algos/reinforce.py`, `algos/ppo.py`, `algos/sac.py` "
+                  "at their defaults. SB3 PPO, SB3 SAC: Stable-Baselines3 2.9's PPO and SAC "
+                  "through `cce_sb3` (`CCEPPO`, `CCESAC`), run by "
+                  "`examples/sb3_learning_suite.py` (its docstring: settings) with the same "
+                  "envs, budgets, k0, alpha and fixed K.", ""]
     if report["side_by_side"]:
-        lines += [f"Side by side: our PPO at CleanRL's settings (`ppo`, `{SIDE_BY_SIDE}`: E "
-                  "episodes, at most 6e4 steps since episodes end at the goal) and CleanRL's "
-                  f"`ppo_continuous_action.py` (`{CLEANRL_ALGO}`: 6e4 steps, all used); the "
-                  "bar is ours >= CleanRL's - 10 points.", ""]
+        lines += [f"Side by side: our PPO at CleanRL's settings (PPO, "
+                  f"{METHOD_NAMES[SIDE_BY_SIDE]}: E episodes, at most 6e4 steps since episodes "
+                  f"end at the goal) and CleanRL's `{CLEANRL_SCRIPT}` "
+                  f"({ALGO_NAMES[CLEANRL_ALGO]}: 6e4 steps, all used); the bar is ours >= "
+                  "CleanRL's - 10 points.", ""]
         lines += [*side_by_side_table(report), ""]
     if report["missing_runs"]:
         lines += [f"Missing runs ({len(report['missing_runs'])}): "
                   + ", ".join(f"`{name}`" for name in report["missing_runs"]), ""]
     return "\n".join(lines)
-
-README_START = "<!-- learning-suite table: generated by examples/learning_suite.py --readme -->"
-
-README_END = "<!-- end of learning-suite table -->"
-
-
-def readme_tables(report: dict[str, Any]) -> str:
-    """The README's short form of the page: success per cell, and the side-by-side."""
-    lines = [f"| env | algo | method | seeds | success % over the last {report['last_n']} "
-             "episodes, IQM [95 % CI] | mean samples used |", "|---|---|---|---|---|---|"]
-    for row in report["rows"]:
-        lines.append(f"| {SUITE[row['env_id']].short} | {row['algo']} | {row['method']} | "
-                     f"{len(row['seeds'])} | {percent(row['success_last'])} | "
-                     f"{mean_samples(row)} |")
-    if report["side_by_side"]:
-        lines += ["", "Our PPO at CleanRL's settings beside CleanRL's own (success % over the "
-                  f"last {report['last_n']} episodes):", "", *side_by_side_table(report)]
-    return "\n".join(lines)
-
-
-def replace_readme_tables(readme: Path, tables: str) -> None:
-    """Put ``tables`` between the README's markers (each must be there once)."""
-    replace_between_markers(readme, README_START, README_END, tables)
-
 
 def write_report(report: dict[str, Any], output: Path) -> str:
     """Write ``build_report``'s report as ``learning_suite.json`` and ``.md``; the page."""

@@ -17,7 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-from cce_experiments.grid import ROUND3_CELLS, ROUND3_POINTMAZE_CELLS, cce_alpha, short_env
+from cce_experiments.grid import ROUND3_CELLS as PREREGISTERED_HUSKY_CELLS
+from cce_experiments.grid import ROUND3_POINTMAZE_CELLS as PREREGISTERED_POINTMAZE_CELLS
+from cce_experiments.grid import cce_alpha, short_env
 from cce_experiments.paper import PAPER_TABLE
 from cce_experiments.records import (
     EVAL_METRICS,
@@ -33,7 +35,7 @@ from cce_experiments.records import (
     runs_per_cell,
     split_env,
 )
-from cce_experiments.stats import Estimate, compare, fmt, fmt_signed
+from cce_experiments.stats import Estimate, compare, format_difference, format_estimate
 
 
 def table_head(*columns: str) -> list[str]:
@@ -104,7 +106,7 @@ def navigation_table(estimates: dict[CellKey, dict[str, Estimate]],
         row = estimates[key]
         paper = PAPER_TABLE.get((terrain, method))
         paper_text = " / ".join("-" if v is None else str(v) for v in paper) if paper else ""
-        metrics = " | ".join(fmt(row[m], d) for m, _, _, d in EVAL_METRICS)
+        metrics = " | ".join(format_estimate(row[m], d) for m, _, _, d in EVAL_METRICS)
         lines.append(f"| {reward} | {terrain} | {algo_label(algo, terrain)} | {label(method)} | "
                      f"{len(done.get(key, []))} | {metrics} | {paper_text} |")
     return lines
@@ -127,14 +129,14 @@ def training_table(estimates: dict[CellKey, dict[str, Estimate]],
         row = estimates[key]
         lines.append(f"| {terrain} | {reward or '-'} | {algo_label(algo, terrain)} | "
                      f"{label(method)} | {len(done.get(key, []))} | "
-                     + " | ".join(fmt(row[m], 3 if pointmaze and m == "final_return"
+                     + " | ".join(format_estimate(row[m], 3 if pointmaze and m == "final_return"
                                       else decimals[m]) for m in names) + " |")
     return lines
 
 
-# Issue 20, item 7's bar (docs/preregistration-round3.md): a PointMaze learner "learns Medium"
-# when, at fixed 100, its training success over the last 50 of its 100 episodes averages at
-# least 50 % over the seeds.
+# The pre-registered bar for PointMaze (docs/preregistration-round3.md): a learner "learns
+# Medium" when, at fixed 100, its training success over the last 50 of its 100 episodes
+# averages at least 50 % over the seeds.
 MAZE_BAR_CELL = ("PointMazeMedium", "fixed-100")
 MAZE_BAR_EPISODES = 50
 MAZE_BAR_LEVEL = 0.5
@@ -168,11 +170,13 @@ def schedule_table(estimates: dict[CellKey, dict[str, Estimate]],
     for key in sorted(keys, key=cell_order):
         algo, terrain, method, reward = key
         row = estimates[key]
+        k_first, k_last, h_first, h_last, h_drop = (
+            format_estimate(row[m], d) for m, d in (("k_first", 0), ("k_last", 0),
+                                                    ("entropy_first", 3), ("entropy_last", 3),
+                                                    ("entropy_drop", 3)))
         lines.append(f"| {terrain} | {reward or '-'} | {algo_label(algo, terrain)} | "
-                     f"{label(method)} | "
-                     f"{len(done.get(key, []))} | {fmt(row['k_first'], 0)} -> "
-                     f"{fmt(row['k_last'], 0)} | {fmt(row['entropy_first'], 3)} -> "
-                     f"{fmt(row['entropy_last'], 3)} | {fmt(row['entropy_drop'], 3)} |")
+                     f"{label(method)} | {len(done.get(key, []))} | {k_first} -> {k_last} | "
+                     f"{h_first} -> {h_last} | {h_drop} |")
     return lines
 
 
@@ -233,8 +237,10 @@ def sample_table(estimates: dict[CellKey, dict[str, Estimate]],
         algo, terrain, method, reward = key
         row, cut = estimates[key], censored.get(key, {})
         lines.append(f"| {terrain} | {reward} | {algo_label(algo, terrain)} | {label(method)} | "
-                     f"{len(done.get(key, []))} | {fmt(row['samples_first_success'], 0)} | "
-                     f"{cut.get('samples_first_success', 0)} | {fmt(row['samples_to_80'], 0)} | "
+                     f"{len(done.get(key, []))} | "
+                     f"{format_estimate(row['samples_first_success'], 0)} | "
+                     f"{cut.get('samples_first_success', 0)} | "
+                     f"{format_estimate(row['samples_to_80'], 0)} | "
                      f"{cut.get('samples_to_80', 0)} |")
     return lines
 
@@ -253,12 +259,12 @@ def alpha_table(estimates: dict[CellKey, dict[str, Estimate]],
                 values: dict[CellKey, dict[str, list[float]]], done: dict[CellKey, list[int]],
                 plan: dict[CellKey, list[int]] | None, min_seeds: int) -> list[str]:
     """CCE per alpha (descriptive, no verdict): test SR, K_c, samples to 80 %, and the SR
-    difference to fixed T with its CI and P(CCE > fixed T)."""
+    difference to fixed T with its CI and P(CCE better)."""
     combos = alpha_cells(set(done) | set(plan or {}))
     if not combos:
         return ["*(No cell runs CCE at several alphas.)*"]
     lines = table_head("learner", "env", "alpha", "seeds", "test SR %", "K_c first -> last",
-                       "samples to 80 %", f"SR - {label(FIXED_T)}", "P(CCE > fixed T)")
+                       "samples to 80 %", f"SR - {label(FIXED_T)}", "P(CCE better)")
     for algo, terrain, reward in combos:
         methods = sorted({k[2] for k in set(done) | set(plan or {})
                           if (k[0], k[1], k[3]) == (algo, terrain, reward)
@@ -278,20 +284,23 @@ def alpha_table(estimates: dict[CellKey, dict[str, Estimate]],
             lines.append(
                 f"| {algo_label(algo, terrain)} | {terrain} | {cce_alpha(method)} | "
                 f"{have} / {want} | "
-                f"{fmt(row.get('success_rate'), 0)} | {fmt(row.get('k_first'), 0)} -> "
-                f"{fmt(row.get('k_last'), 0)} | {fmt(row.get('samples_to_80'), 0)} | "
-                + (f"{fmt_signed(comparison.difference, 0)} | "
-                   f"{fmt(comparison.improvement, 2)} |" if comparison
+                f"{format_estimate(row.get('success_rate'), 0)} | "
+                f"{format_estimate(row.get('k_first'), 0)} -> "
+                f"{format_estimate(row.get('k_last'), 0)} | "
+                f"{format_estimate(row.get('samples_to_80'), 0)} | "
+                + (f"{format_difference(comparison.difference, 0)} | "
+                   f"{format_estimate(comparison.improvement, 2)} |" if comparison
                    else "no data yet | |"))
     return lines
 
 
-def round3_table(plan: dict[CellKey, list[int]] | None, records: list[RunRecord]
-                 ) -> list[str]:
-    """The pre-registered cells of the third round: seeds done of planned per cell."""
+def preregistered_cells_table(plan: dict[CellKey, list[int]] | None, records: list[RunRecord]
+                              ) -> list[str]:
+    """The cells registered in docs/preregistration-round3.md before they ran: seeds done of
+    planned per cell."""
     done = done_seeds(records)
     lines = table_head("learner", "env", "method", "seeds", "done / planned", "missing")
-    for cells in (*ROUND3_CELLS, *ROUND3_POINTMAZE_CELLS):
+    for cells in (*PREREGISTERED_HUSKY_CELLS, *PREREGISTERED_POINTMAZE_CELLS):
         terrain, reward = split_env(cells.env_id)
         for method in cells.methods:
             key = (cells.learner, terrain, method, reward)

@@ -1,16 +1,21 @@
 """The paper's claims, and the verdict the data gives on each.
 
 The verdict of a comparison (CCE against one baseline, same learner and terrain) is the
-pre-registered rule of the third round (docs/preregistration-round3.md): the 95 % bootstrap
-CI of IQM(CCE) - IQM(baseline), each method's seeds resampled independently. *Supported* when
-it excludes 0 in the paper's direction, *contradicted* when it excludes 0 the other way, *not
-resolved* otherwise; beside it, rliable's probability of improvement P(CCE > baseline) with
-its CI, and the grid's old rule (the two IQM CIs do not overlap) so that the rules can be
-compared. A claim against several baselines is supported when every comparison is,
-contradicted when any is. A claim of no difference is supported when the difference's CI lies
-within ``COMPARABLE_RETURN_MARGIN`` of 0. A claim that a per-run change is positive (K1, K2)
-is supported when the change's CI is above 0. A cell with fewer than ``MIN_SEEDS`` finished
-seeds has *no data yet*. A new claim goes into :data:`CLAIMS`.
+pre-registered rule (docs/preregistration-round3.md): the 95 % bootstrap CI of IQM(CCE) -
+IQM(baseline), each method's seeds resampled independently. *Supported* when it excludes 0 in
+the paper's direction, *contradicted* when it excludes 0 the other way, *not resolved*
+otherwise. Where runs can be censored (samples to 80 %: a run that never got there counts as
+the budget), the verdict rests instead on the probability of improvement with censored runs
+ranked last (its CI excludes 0.5), so that the value given to a censored run favours neither
+side (:func:`cce_experiments.stats.compare`); the pre-registered rule's word is kept beside
+it. Each comparison also gives P(CCE better) with its CI (above 0.5: CCE better, whichever way
+the metric is better) and the verdict of the rule used before the pre-registration (the two
+IQM CIs do not overlap), so that the rules can be compared. A claim against several baselines
+is supported when every comparison is, contradicted when any is. A claim of no difference is
+supported when the difference's CI lies within ``COMPARABLE_RETURN_MARGIN`` of 0. A claim that
+a per-run change is positive (K1, K2) is supported when the change's CI is above 0. A cell with
+fewer than ``MIN_SEEDS`` finished seeds has *no data yet*. A new claim goes into
+:data:`CLAIMS`.
 
 Example:
     >>> verdict((0.8, 0.7, 0.9, 5), (0.3, 0.2, 0.4, 5), higher_is_better=True)
@@ -26,22 +31,19 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from cce_experiments.grid import cce_alpha
 from cce_experiments.paper import HUSKY_K0, HUSKY_TERRAINS
 from cce_experiments.records import (
+    CENSORED,
     FIXED_T,
     HUSKY_BASELINES,
-    METHOD_ORDER,
     POINTMAZE_BASELINES,
     REWARD_LABEL,
     CellKey,
     RunRecord,
     algo_label,
-    algo_rank,
     cell_order,
     done_seeds,
     label,
-    rank,
 )
 from cce_experiments.stats import (
     LAST_EPISODES,
@@ -49,8 +51,8 @@ from cce_experiments.stats import (
     Comparison,
     Estimate,
     compare,
-    fmt,
-    fmt_signed,
+    format_difference,
+    format_estimate,
 )
 
 MIN_SEEDS = 3  # finished seeds a cell needs before a verdict rests on it
@@ -160,8 +162,9 @@ class Claim:
     higher_is_better: bool = True
     baselines: tuple[str, ...] = HUSKY_BASELINES
     paper: str = ""
-    # Also against fixed T (the third round), where the learner has fixed-T cells: for every
-    # claim against the fixed-length baselines, not for one against a single named baseline.
+    # Also against fixed T (K = T, CCE's limit at the paper's alpha), where the learner has
+    # fixed-T cells: for every claim against the fixed-length baselines, not for one against a
+    # single named baseline.
     with_fixed_t: bool = True
 
 CLAIMS = [
@@ -239,7 +242,8 @@ CLAIMS += [
 CLAIMS += [
     Claim(f"S-{short}", "Sec. IV text", "CCE learns with fewer samples than "
           f"every fixed-length baseline ({short} terrain; training samples until the success "
-          "rate over the trailing 10 episodes first reaches 80 %, censored at the budget)",
+          "rate over the trailing 10 episodes first reaches 80 %; a run that never gets there "
+          "is censored: it counts as the budget in the IQM and ranks last in P)",
           terrain, "samples_to_80", 0, higher_is_better=False,
           paper="\"similar or better reward returns with significantly fewer samples\", "
                 "no number")
@@ -249,27 +253,42 @@ CLAIMS += [
 VERDICT_WORDS = ("supported", "contradicted", "not resolved", "no data yet")
 
 
+def rank_verdict(improvement: Estimate) -> str:
+    """Where runs can be censored: the 95 % CI of P(CCE better), censored runs ranked last,
+    above 0.5 (``supported``), below it (``contradicted``), or across."""
+    if math.isnan(improvement[0]):
+        return "not resolved: no value for one side"
+    if improvement[1] > 0.5:
+        return "supported: the CI of P(CCE better) is above 0.5"
+    if improvement[2] < 0.5:
+        return "contradicted: the CI of P(CCE better) is below 0.5"
+    return "not resolved: the CI of P(CCE better) includes 0.5"
+
+
 @dataclass
 class Outcome:
-    """One claim for one learner (and reward): the verdict under the pre-registered rule
-    (the difference's CI) and under the grid's old one (non-overlap), its line, and one table
+    """One claim for one learner (and reward): the verdict (the pre-registered rule, or the
+    rank rule where runs can be censored) and the non-overlap rule's, its line, and one table
     row per comparison."""
 
     word: str
-    old_word: str
+    overlap_word: str
     line: str
     rows: list[str] = field(default_factory=list)
 
 
 def comparison_row(who: str, baseline: str, cce: Estimate, base: Estimate,
-                   comparison: Comparison | None, word: str, old_word: str,
+                   comparison: Comparison | None, word: str, overlap_word: str,
                    decimals: int) -> str:
-    """``| learner | baseline | CCE | baseline | CCE - baseline | P(CCE > baseline) | verdict
-    | old rule |``."""
-    difference = fmt_signed(comparison.difference if comparison else None, decimals)
-    improvement = fmt(comparison.improvement if comparison else None, 2)
-    return (f"| {who} | {label(baseline)} | {fmt(cce, decimals)} | {fmt(base, decimals)} | "
-            f"{difference} | {improvement} | {word} | {old_word} |")
+    """``| learner | baseline | CCE | baseline | CCE - baseline | P(CCE better) | verdict |
+    non-overlap rule |``."""
+    difference = format_difference(comparison.difference if comparison else None, decimals)
+    improvement = format_estimate(comparison.improvement if comparison else None, 2)
+    if comparison and comparison.rank_rule:
+        difference += f" ({comparison.censored[0]} vs {comparison.censored[1]} censored)"
+    return (f"| {who} | {label(baseline)} | {format_estimate(cce, decimals)} | "
+            f"{format_estimate(base, decimals)} | {difference} | {improvement} | {word} | "
+            f"{overlap_word} |")
 
 
 def claim_baselines(claim: Claim, algo: str, reward: str | None,
@@ -283,9 +302,13 @@ def claim_baselines(claim: Claim, algo: str, reward: str | None,
 
 def claim_outcomes(claim: Claim, estimates: dict[CellKey, dict[str, Estimate]],
                    values: dict[CellKey, dict[str, list[float]]], records: list[RunRecord],
-                   plan: dict[CellKey, list[int]] | None) -> list[Outcome]:
+                   plan: dict[CellKey, list[int]] | None,
+                   censoring: dict[CellKey, dict[str, list[bool]]] | None = None
+                   ) -> list[Outcome]:
     """One :class:`Outcome` per learner and reward that the plan or the data has for the
-    claim's terrain."""
+    claim's terrain (``censoring``: :func:`cce_experiments.records.cell_censoring`, needed for
+    the claims on samples)."""
+    censoring = censoring or {}
     done = done_seeds(records)
     known = set(plan or {}) | set(done)
     combos = {(k[0], k[3]) for k in known if k[1] == claim.terrain and k[2] == "cce"}
@@ -326,21 +349,23 @@ def claim_outcomes(claim: Claim, estimates: dict[CellKey, dict[str, Estimate]],
         if (claim.metric == "elevation_cost" and "success_rate" in estimates.get(cce_key, {})
                 and estimates[cce_key]["success_rate"][0] == 0):
             out.append(single("not resolved", ": CCE's policies reached no goal, and a robot "
-                              f"that hardly moves climbs nothing (EC {fmt(cce, claim.decimals)})"))
+                              "that hardly moves climbs nothing "
+                              f"(EC {format_estimate(cce, claim.decimals)})"))
             continue
-        cce_text = f"CCE {fmt(cce, claim.decimals)}"
+        cce_text = f"CCE {format_estimate(cce, claim.decimals)}"
         if claim.kind == "positive":
             word_text = sign_verdict(cce)
             row = estimates[cce_key]
-            extra = {"k_rise": f" (K_c {fmt(row.get('k_first'), 0)} -> "
-                               f"{fmt(row.get('k_last'), 0)})",
-                     "entropy_drop": f" (H {fmt(row.get('entropy_first'), 3)} -> "
-                                     f"{fmt(row.get('entropy_last'), 3)})"
+            extra = {"k_rise": f" (K_c {format_estimate(row.get('k_first'), 0)} -> "
+                               f"{format_estimate(row.get('k_last'), 0)})",
+                     "entropy_drop": f" (H {format_estimate(row.get('entropy_first'), 3)} -> "
+                                     f"{format_estimate(row.get('entropy_last'), 3)})"
                      }.get(claim.metric, "")
             word = word_text.split(":")[0]
             out.append(single(word, f"{word_text[len(word):]}; {cce_text}{extra}"))
             continue
-        parts, words, old_words, rows = [], [], [], []
+        parts, words, overlap_words, rows = [], [], [], []
+        censorable = claim.metric in CENSORED
         for method, key in keys.items():
             if method == "cce":
                 continue
@@ -348,31 +373,44 @@ def claim_outcomes(claim: Claim, estimates: dict[CellKey, dict[str, Estimate]],
                 have, want = counts(key) if key else (0, "?")
                 parts.append(f"{label(method)}: no data yet ({have}/{want} seeds)")
                 words.append("no data yet")
-                old_words.append("no data yet")
+                overlap_words.append("no data yet")
                 continue
             base = estimates.get(key, {}).get(claim.metric, NO_ESTIMATE)
+            flags = ((censoring.get(cce_key, {}).get(claim.metric, []),
+                      censoring.get(key, {}).get(claim.metric, [])) if censorable else None)
             comparison = compare(values.get(cce_key, {}).get(claim.metric, []),
-                                 values.get(key, {}).get(claim.metric, []))
+                                 values.get(key, {}).get(claim.metric, []),
+                                 claim.higher_is_better, flags)
+            usable = comparison is not None and base[3] >= MIN_SEEDS
             if claim.kind == "comparable":
-                old = comparable_verdict(cce, base, claim.margin)
-                new = (comparable_difference_verdict(comparison.difference, claim.margin)
-                       if comparison and base[3] >= MIN_SEEDS else None)
+                overlap = comparable_verdict(cce, base, claim.margin)
+                rule = (comparable_difference_verdict(comparison.difference, claim.margin)
+                        if usable else None)
             else:
-                old = verdict(cce, base, claim.higher_is_better)
-                new = (difference_verdict(comparison.difference, claim.higher_is_better)
-                       if comparison and base[3] >= MIN_SEEDS else None)
-            if new is None:  # e.g. PL of a baseline whose runs hardly ever reach the goal
-                new = f"not resolved: {claim.metric} is defined for {base[3]} of its runs"
-            words.append(new.split(":")[0])
-            old_words.append(old.split(":")[0])
+                overlap = verdict(cce, base, claim.higher_is_better)
+                rule = (rank_verdict(comparison.improvement) if usable and censorable
+                        else difference_verdict(comparison.difference, claim.higher_is_better)
+                        if usable else None)
+            if rule is None:  # e.g. PL of a baseline whose runs hardly ever reach the goal
+                rule = f"not resolved: {claim.metric} is defined for {base[3]} of its runs"
+            words.append(rule.split(":")[0])
+            overlap_words.append(overlap.split(":")[0])
             difference = comparison.difference if comparison else None
-            parts.append(f"{label(method)} {fmt_signed(difference, claim.decimals)}")
+            part = f"{label(method)} {format_difference(difference, claim.decimals)}"
+            if censorable and comparison:
+                by_difference = difference_verdict(comparison.difference, claim.higher_is_better)
+                part += (f", P(CCE faster) {format_estimate(comparison.improvement, 2)} "
+                         f"({comparison.censored[0]} vs {comparison.censored[1]} censored; "
+                         f"by the difference: {by_difference.split(':')[0]})")
+            parts.append(part)
             rows.append(comparison_row(who, method, cce, base, comparison, words[-1],
-                                       old_words[-1], claim.decimals))
-        word, old_word = combine(words), combine(old_words)
-        out.append(Outcome(word, old_word,
-                           f"  - {who}: **{word}** (old rule: {old_word}); {cce_text}; "
-                           "CCE - baseline: " + ", ".join(parts), rows))
+                                       overlap_words[-1], claim.decimals))
+        word, overlap_word = combine(words), combine(overlap_words)
+        rule_name = "; by P(CCE faster), censored runs ranked last" if censorable else ""
+        out.append(Outcome(word, overlap_word,
+                           f"  - {who}: **{word}**{rule_name} (non-overlap rule: "
+                           f"{overlap_word}); {cce_text}; CCE - baseline: " + ", ".join(parts),
+                           rows))
     return out
 
 
@@ -380,151 +418,38 @@ def claim_lines(claim: Claim, estimates: dict[CellKey, dict[str, Estimate]],
                 records: list[RunRecord], plan: dict[CellKey, list[int]] | None,
                 values: dict[CellKey, dict[str, list[float]]] | None = None
                 ) -> list[tuple[str, str]]:
-    """``(verdict word, line)`` per learner and reward (the pre-registered rule)."""
+    """``(verdict word, line)`` per learner and reward."""
     return [(o.word, o.line) for o in claim_outcomes(claim, estimates, values or {}, records,
                                                      plan)]
 
 
 COMPARISON_HEAD = ["| learner | baseline | CCE | baseline | CCE - baseline | "
-                   "P(CCE > baseline) | verdict | old rule (non-overlap) |",
+                   "P(CCE better) | verdict | non-overlap rule |",
                    "|---|---|---|---|---|---|---|---|"]
 
 
 def verdict_section(estimates: dict[CellKey, dict[str, Estimate]],
                     values: dict[CellKey, dict[str, list[float]]], records: list[RunRecord],
-                    plan: dict[CellKey, list[int]] | None
+                    plan: dict[CellKey, list[int]] | None,
+                    censoring: dict[CellKey, dict[str, list[bool]]] | None = None
                     ) -> tuple[list[str], list[str], dict[str, int], dict[str, int]]:
     """The claims, one verdict line per learner (and reward) each; every comparison as a
-    table per claim; and the tallies under the pre-registered rule and the old one."""
+    table per claim; and the tallies under the verdict's rule and the non-overlap rule."""
     lines, tables = [], []
-    tally, old_tally = dict.fromkeys(VERDICT_WORDS, 0), dict.fromkeys(VERDICT_WORDS, 0)
+    tally, overlap_tally = dict.fromkeys(VERDICT_WORDS, 0), dict.fromkeys(VERDICT_WORDS, 0)
     for claim in CLAIMS:
-        outcomes = claim_outcomes(claim, estimates, values, records, plan)
+        outcomes = claim_outcomes(claim, estimates, values, records, plan, censoring)
         if not outcomes:
             continue
         lines.append(f"- **{claim.ident}: {claim.text}.** {claim.source}; paper: {claim.paper}.")
         rows = []
         for outcome in outcomes:
             tally[outcome.word] += 1
-            old_tally[outcome.old_word] += 1
+            overlap_tally[outcome.overlap_word] += 1
             lines.append(outcome.line)
             rows += outcome.rows
         if rows:
             tables += [f"**{claim.ident}** ({claim.metric}; "
                        f"{'higher' if claim.higher_is_better else 'lower'} is better)", "",
                        *COMPARISON_HEAD, *rows, ""]
-    return lines, tables, tally, old_tally
-
-
-# -- the headline: where CCE helped, hurt or made no difference ---------------------------
-def _short(terrain: str) -> str:
-    return HUSKY_TERRAINS.get(terrain, terrain)
-
-
-def _samples(value: float) -> str:
-    return f"{value:+,.0f}"
-
-
-def _effect(values: dict[CellKey, dict[str, list[float]]], key: CellKey,
-            baselines: list[str], metric: str, decimals: int) -> str:
-    """``**hurt** (worse than fixed 200 -20 [-47, -0.3]; not resolved vs 3 of 4 fixed)``:
-    CCE's cell ``key`` against each baseline of its learner and env on ``metric`` (higher is
-    better), by the difference's CI; only the resolved differences are named."""
-    better, worse = [], []
-    for base in baselines:
-        comparison = compare(values[key][metric], values[(*key[:2], base, key[3])][metric])
-        word = difference_verdict(comparison.difference, True).split(":")[0]
-        item = f"{label(base)} {fmt_signed(comparison.difference, decimals)}"
-        (better if word == "supported" else
-         worse if word == "contradicted" else []).append(item)
-    if len(better) == len(baselines):
-        word = "helped"
-    elif better and worse:
-        word = "mixed"
-    elif worse:
-        word = "hurt"
-    elif better:
-        word = f"helped against {len(better)} of {len(baselines)}"
-    else:
-        word = "no resolved difference"
-    resolved = [f"better than {', '.join(better)}"] if better else []
-    resolved += [f"worse than {', '.join(worse)}"] if worse else []
-    open_ = len(baselines) - len(better) - len(worse)
-    if open_:
-        resolved.append(f"not resolved vs {open_} of {len(baselines)} fixed")
-    return f"**{word}** ({'; '.join(resolved)})"
-
-
-def headline(values: dict[CellKey, dict[str, list[float]]],
-             estimates: dict[CellKey, dict[str, Estimate]],
-             censored: dict[CellKey, dict[str, int]] | None = None, reward: str = "arrival"
-             ) -> list[str]:
-    """One line per learner: per terrain and alpha, whether CCE's test SR is better or worse
-    than each fixed-length baseline's (the difference's CI excludes 0), the resolved
-    differences, and the samples-to-80 % difference to the fastest fixed baseline."""
-    fixed = (*HUSKY_BASELINES, FIXED_T)
-    enough = {k for k, row in estimates.items()
-              if row.get("success_rate", NO_ESTIMATE)[3] >= MIN_SEEDS}
-    learners = rank({k[0] for k in enough if k[3] == reward and cce_alpha(k[2])},
-                    ["reinforce", "reinforce-defaults", "ppo", "sac"])
-    out = []
-    for algo in learners:
-        parts = []
-        for terrain in sorted(HUSKY_TERRAINS):
-            bases = [m for m in fixed if (algo, terrain, m, reward) in enough]
-            methods = [m for m in rank({k[2] for k in enough if k[:2] == (algo, terrain)
-                                        and k[3] == reward and cce_alpha(k[2])},
-                                       METHOD_ORDER)]
-            methods.sort(key=lambda m: cce_alpha(m) or 0)
-            if not bases or not methods:
-                continue
-            for method in methods:
-                key = (algo, terrain, method, reward)
-                text = (f"{_short(terrain)}, alpha {cce_alpha(method)}: "
-                        + _effect(values, key, bases, "success_rate", 0))
-                speed = [m for m in bases if "samples_to_80" in values.get(
-                    (algo, terrain, m, reward), {})]
-
-                def never(cell: CellKey) -> bool:  # every run of the cell censored
-                    return (censored or {}).get(cell, {}).get("samples_to_80", 0) == len(
-                        values.get(cell, {}).get("samples_to_80", [None]))
-
-                if "samples_to_80" in values.get(key, {}) and speed and all(
-                        never((algo, terrain, m, reward)) for m in (method, *speed)):
-                    text += "; no run of CCE or the fixed baselines reached 80 % in training"
-                elif "samples_to_80" in values.get(key, {}) and speed:
-                    fastest = min(speed, key=lambda m: (estimates[(algo, terrain, m, reward)]
-                                                        ["samples_to_80"][0], m))
-                    comparison = compare(values[key]["samples_to_80"],
-                                         values[(algo, terrain, fastest, reward)]
-                                         ["samples_to_80"])
-                    d = comparison.difference
-                    text += (f"; samples to 80 % vs {label(fastest)} {_samples(d[0])} "
-                             f"[{_samples(d[1])}, {_samples(d[2])}]")
-                parts.append(text)
-        if parts:
-            out.append(f"- **{algo_label(algo)}**: " + "; ".join(parts) + ".")
-    return out + maze_headline(values)
-
-
-def maze_headline(values: dict[CellKey, dict[str, list[float]]]) -> list[str]:
-    """One line per PointMaze learner: per maze, CCE's training return (the share of the last
-    LAST_EPISODES episodes that reached the goal) against each baseline, as :func:`headline`
-    does for the Husky's test SR."""
-    def seeds(key: CellKey) -> int:
-        return len(values.get(key, {}).get("final_return", []))
-
-    cce_cells = sorted((k for k in values if k[1].startswith("PointMaze") and k[2] == "cce"
-                        and seeds(k) >= MIN_SEEDS), key=cell_order)
-    out = []
-    for algo in sorted({k[0] for k in cce_cells}, key=algo_rank):
-        parts = []
-        for key in (k for k in cce_cells if k[0] == algo):
-            bases = [m for m in POINTMAZE_BASELINES if seeds((*key[:2], m, None)) >= MIN_SEEDS]
-            if bases:
-                parts.append(f"{key[1].removeprefix('PointMaze')}: "
-                             + _effect(values, key, bases, "final_return", 2))
-        if parts:
-            out.append(f"- **{algo_label(algo, 'PointMaze')}, PointMaze** (training return, "
-                       f"last {LAST_EPISODES} episodes): " + "; ".join(parts) + ".")
-    return out
+    return lines, tables, tally, overlap_tally

@@ -19,13 +19,20 @@ script's defaults except ``--env-id --total-episodes --max-episode-steps --k0 --
 Side by side (method ``cleanrl-settings``), on the envs that run under Gymnasium 0.29: our
 PPO at CleanRL's settings (the flags ``algos/ppo.py``'s docstring lists) for E episodes, i.e.
 at most 6e4 steps, and (``--cleanrl``, the default) CleanRL's ``ppo_continuous_action.py``,
-unmodified, for 6e4 steps (``--total-timesteps``: its budget is in steps). CleanRL runs in
-its own venv (``--cleanrl-python``, Gymnasium 0.29, see ``../shared/peers/README.md``) from
-its folder (``--cleanrl-dir``, default ``../shared/peers/cleanrl``, or your own clone of
-CleanRL at commit fe8d8a0), through a tiny launcher that makes ``envs/`` importable as
-``cce_envs`` (which registers the suite's ids) and runs the script in the run folder; its
-per-episode returns are parsed from its stdout (reward is 1 only on success, so success =
-return > 0). Without that venv the CleanRL runs are skipped with a message.
+unmodified, for 6e4 steps (``--total-timesteps``: its budget is in steps). CleanRL is not
+part of the project; it needs:
+
+- a checkout of CleanRL (https://github.com/vwxyzjn/cleanrl) at commit fe8d8a0, given as
+  ``--cleanrl-dir DIR`` or the environment variable ``CLEANRL_DIR`` (the flag wins); without
+  either, a command that would run CleanRL stops with an error naming both;
+- its own venv, since CleanRL's scripts break on Gymnasium 1.x (``--cleanrl-python``, default
+  ``.venv-cleanrl/bin/python``): ``python3.11 -m venv .venv-cleanrl`` and
+  ``.venv-cleanrl/bin/pip install gymnasium==0.29.1 "numpy<2" torch==2.13.0 tyro
+  tensorboard``. Without that venv the CleanRL runs are skipped with a message.
+
+A tiny launcher makes ``envs/`` importable as ``cce_envs`` (which registers the suite's ids)
+and runs the script in the run folder, with ``--no-cuda``; its per-episode returns are parsed
+from its stdout (reward is 1 only on success, so success = return > 0).
 
 Runs go to ``results/learning_suite/runs/<algo>__<env>__<method>__s<seed>/``; a run is
 finished when its ``summary.json`` exists (format: ``cce_experiments.formats``), and a rerun
@@ -37,13 +44,16 @@ episodes and over all of them, as IQM over seeds with a 95 % stratified-bootstra
 missing. The report also has the Stable-Baselines3 rows (``sb3-ppo``, ``sb3-sac``: ``cce_sb3`` at
 SB3's defaults, CCE and fixed K, same envs, budgets, k0, alpha and fixed K) from
 ``examples/sb3_learning_suite.py``'s runs in ``results/sb3_suite`` (``--no-sb3``: without
-them). The runner and the report are ``cce_experiments.suite``; this is its command line.
+them). The runner and the report are ``cce_experiments.suite``; this is its command line. The table
+lives in ``docs/learning_suite.md`` only: ``--readme``, which used to copy it into the README,
+is refused with a message that says to use ``--report``.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -51,7 +61,8 @@ from cce_experiments import ROOT
 from cce_experiments.suite import (
     ALGOS,
     CLEANRL_ALGO,
-    CLEANRL_DIR,
+    CLEANRL_COMMIT,
+    CLEANRL_DIR_VARIABLE,
     CLEANRL_PYTHON,
     CLEANRL_SCRIPT,
     DOCS,
@@ -64,11 +75,10 @@ from cce_experiments.suite import (
     Selection,
     build_report,
     build_runs,
-    cleanrl_missing,
+    cleanrl_checkout_error,
+    cleanrl_venv_missing,
     dry_run,
     random_policy_success,
-    readme_tables,
-    replace_readme_tables,
     run_all,
     write_report,
 )
@@ -92,12 +102,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--cleanrl", action=argparse.BooleanOptionalAction, default=True,
                         help=f"run CleanRL's PPO for the {SIDE_BY_SIDE} side by side "
                              "(default: on; skipped with a message when its venv is missing)")
-    parser.add_argument("--cleanrl-dir", type=Path, default=CLEANRL_DIR,
-                        help=f"CleanRL's folder, holding {CLEANRL_SCRIPT} (default: "
-                             "../shared/peers/cleanrl, or a clone of CleanRL at fe8d8a0)")
+    checkout = os.environ.get(CLEANRL_DIR_VARIABLE)
+    parser.add_argument("--cleanrl-dir", type=Path, default=Path(checkout) if checkout else None,
+                        help=f"CleanRL's checkout (a clone of CleanRL at {CLEANRL_COMMIT[:7]}, "
+                             f"holding {CLEANRL_SCRIPT}); default: the environment variable "
+                             f"{CLEANRL_DIR_VARIABLE}. Needed only to run CleanRL's side by "
+                             "side (not for --report)")
     parser.add_argument("--cleanrl-python", type=Path, default=CLEANRL_PYTHON,
-                        help="the interpreter of CleanRL's Gymnasium 0.29 venv "
-                             "(default: .venv-cleanrl/bin/python)")
+                        help="the interpreter of CleanRL's Gymnasium 0.29 venv (default: "
+                             ".venv-cleanrl/bin/python; how to make it: the epilog)")
     parser.add_argument("--jobs", type=int, default=1, help="parallel runs (default: 1)")
     parser.add_argument("--results-dir", type=Path, default=RESULTS,
                         help="where runs/ goes (default: results/learning_suite)")
@@ -114,12 +127,15 @@ def main(argv: list[str] | None = None) -> int:
     mode.add_argument("--report", action="store_true",
                       help="write the table from the finished runs, run nothing")
     mode.add_argument("--readme", type=Path, nargs="?", const=ROOT / "README.md", default=None,
-                      help="--report, and put its short tables between the README's "
-                           "learning-suite markers")
+                      help="refused: the table is no longer copied into the README; use "
+                           "--report (docs/learning_suite.md)")
     mode.add_argument("--random-policy", type=int, metavar="EPISODES", default=None,
                       help="measure the selected envs' success rate under the initial policy "
                            "(clipped standard Gaussian actions) over EPISODES episodes")
     args = parser.parse_args(argv)
+    if args.readme is not None:
+        parser.error("--readme no longer writes into the README: the learning-suite table "
+                     "lives in docs/learning_suite.md only; use --report")
     if args.jobs < 1:
         parser.error(f"--jobs must be >= 1, got {args.jobs}")
     if args.episodes is not None and args.episodes < 1:
@@ -127,7 +143,8 @@ def main(argv: list[str] | None = None) -> int:
 
     selection = Selection(tuple(args.envs), tuple(args.algos), tuple(args.methods),
                           tuple(args.seeds), args.episodes, args.cleanrl,
-                          args.cleanrl_dir.resolve(), args.cleanrl_python)
+                          args.cleanrl_dir.resolve() if args.cleanrl_dir else None,
+                          args.cleanrl_python)
     if args.random_policy is not None:
         for env_id in args.envs:
             rate = random_policy_success(env_id, args.random_policy)
@@ -138,16 +155,16 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     runs_dir = args.results_dir / "runs"
     runs = build_runs(selection, runs_dir)
-    if args.report or args.readme is not None:
+    if args.report:
         report = build_report(runs, runs_dir, args.sb3_results_dir if args.sb3 else None)
         print(write_report(report, args.report_dir))
-        if args.readme is not None:
-            replace_readme_tables(args.readme, readme_tables(report))
         return 0
-    reason = cleanrl_missing(selection) if selection.cleanrl else None
-    if reason and any(run.algo == CLEANRL_ALGO for run in runs):
-        print(f"skipping CleanRL's runs: {reason}")
-        runs = [run for run in runs if run.algo != CLEANRL_ALGO]
+    if any(run.algo == CLEANRL_ALGO for run in runs):
+        if reason := cleanrl_venv_missing(selection):
+            print(f"skipping CleanRL's runs: {reason}")
+            runs = [run for run in runs if run.algo != CLEANRL_ALGO]
+        elif reason := cleanrl_checkout_error(selection):
+            parser.error(reason)
     if args.dry_run:
         dry_run(runs, selection, args.jobs)
         return 0

@@ -1,54 +1,39 @@
-"""Aggregate an experiment grid into tables, figures and ``docs/results.md``.
+"""Aggregate an experiment grid into the results pages, results.json and figures.
 
     python examples/report.py                       # the full profile -> docs/
     python examples/report.py --profile quick       # another profile of reproduce.py
-    python examples/report.py --brief               # print the "Results in brief" block only
+    python examples/report.py --readme              # also the README's results table
+    python examples/report.py --time                # say how long the rebuild took
+
+Writes ``docs/results.md`` (the answer on one screen: CCE against each baseline, the interval
+figure, the conclusions), ``docs/results-details.md`` (every comparison, the claims' verdicts,
+runs per cell, grid progress), ``docs/results.json`` and ``docs/figures/``. ``--readme``
+then puts a results table of at most 15 lines, generated from ``results.json``, between the
+README's ``<!-- results table: ... -->`` and ``<!-- end of results table -->`` lines.
 
 Reads only the small files every run folder commits (``run.json``, ``summary.json``,
 ``eval.json``, ``done``), so it works on a fresh clone and on a grid that is still running:
-what is missing is listed per cell (seeds done of seeds planned, from
-``cce_experiments.grid.build_runs``) with the command that continues the grid. The page is
-built by ``cce_experiments.page`` (statistics: ``cce_experiments.stats``; claims:
-``cce_experiments.verdicts``).
-
-Cells are named ``<algo> / <terrain> / <method>[ / <reward>]``: the terrain without the
-reward suffix (``HuskyEven``, ``HuskyUneven``, ``PointMazeMedium``, ...) and, for every Husky
-cell, ``arrival`` (``cce/Husky*Arrival-v0``, the full grid's main cells) or ``paper`` (the
-paper's reward, ``cce/HuskyEven-v0`` and ``cce/HuskyUneven-v0``). The Ego-graph planner's
-cells carry the reward of the env it was evaluated in; its test metrics do not depend on it.
-
-Statistics follow Agarwal et al. (2021): per cell, the interquartile mean (IQM) over seeds
-with a 95 % percentile-bootstrap confidence interval (seeds resampled: rliable's stratified
-bootstrap for one task, vectorised in numpy; rliable itself took 0.4 s per interval here).
-A claim of the paper is *supported* when CCE's interval and the baseline's do not overlap
-in the paper's direction, *contradicted* when they do not overlap the other way, and *not
-resolved* when they overlap. A claim of no difference is *supported* only when the intervals
-overlap and every difference they allow is within ``COMPARABLE_RETURN_MARGIN``. A cell with
-fewer than ``MIN_SEEDS`` finished seeds has *no data yet*. Learning curves are a trailing
-mean over ``SMOOTH_EPISODES`` episodes against the training samples used (the paper's budget
-axis), averaged over seeds with a 95 % bootstrap band; a seed whose episodes ran out on fewer
-samples holds its final value from there on, where the curve is dashed.
+what is missing is listed per cell with the command that continues the grid. The pages are
+built by ``cce_experiments.page`` (statistics: ``cce_experiments.stats``; the summary and its
+Holm families: ``cce_experiments.summary``; the claims: ``cce_experiments.verdicts``); how to
+read them is the first section of ``docs/results-details.md``.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+import time
 from pathlib import Path
 
 from cce_experiments import ROOT
-from cce_experiments.page import (
-    README_BRIEF_END,
-    README_BRIEF_START,
-    build_report,
-    readme_brief,
-    replace_readme_brief,
-    write_page,
-)
+from cce_experiments.page import build_report, replace_readme_table, write_page
+from cce_experiments.summary import README_END, README_START
 from cce_experiments.tables import progress_summary
 
 
 def main(argv: list[str] | None = None) -> int:
+    started = time.perf_counter()
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter,
                                      epilog=__doc__.split("\n\n", 2)[2])
@@ -57,16 +42,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--results", type=Path, default=ROOT / "results",
                         help="where reproduce.py wrote its runs (results/<profile>/runs)")
     parser.add_argument("--output", type=Path, default=None,
-                        help="folder for results.md and results.json (figures go to its "
+                        help="folder for the pages and results.json (figures go to its "
                              "figures/); default: docs/ for the full profile, "
                              "docs/<profile>/ for the others")
-    parser.add_argument("--brief", action="store_true",
-                        help="print the 'Results in brief' block for the README and exit "
-                             "(writes nothing)")
     parser.add_argument("--readme", type=Path, nargs="?", const=ROOT / "README.md",
                         default=None,
-                        help="also replace the brief between the README's "
-                             f"'{README_BRIEF_START}' and '{README_BRIEF_END}' lines")
+                        help="also write the results table between the README's "
+                             f"'{README_START}' and '{README_END}' lines (default path: "
+                             "the repository's README.md)")
+    parser.add_argument("--time", action="store_true",
+                        help="print the wall time of the rebuild")
     args = parser.parse_args(argv)
     if args.output is None:  # the full grid's page is docs/results.md; no profile overwrites it
         args.output = ROOT / "docs" if args.profile == "full" else ROOT / "docs" / args.profile
@@ -74,18 +59,21 @@ def main(argv: list[str] | None = None) -> int:
     if not runs_dir.is_dir():  # a grid that has started has this folder, even if no run is done
         parser.error(f"no runs at {runs_dir}: run examples/reproduce.py --profile "
                      f"{args.profile} first")
+    if args.readme is not None and not args.readme.is_file():
+        parser.error(f"--readme {args.readme}: no such file (it needs the lines "
+                     f"'{README_START}' and '{README_END}')")
     report = build_report(args.profile, args.results)
-    if args.brief:
-        print(readme_brief(report, args.output))
-        return 0
     page = write_page(report, args.output, grid_log=args.results / args.profile / "grid.json")
     if args.readme is not None:
-        replace_readme_brief(args.readme, readme_brief(report, args.output))
+        replace_readme_table(args.readme, args.output / "results.json")
     for problem in report.unreadable:
         print(f"warning: left out, unreadable: {problem}", file=sys.stderr)
     done, total, _ = progress_summary(report.plan, report.records)
-    print(f"wrote {page}, results.json and figures/ from {done} of {total or '?'} planned runs "
-          f"({len(report.records)} finished)")
+    print(f"wrote {page}, results-details.md, results.json and figures/ from {done} of "
+          f"{total or '?'} planned runs ({len(report.records)} finished)"
+          + (f"; README table in {args.readme}" if args.readme is not None else ""))
+    if args.time:
+        print(f"rebuilt in {time.perf_counter() - started:.1f} s (imports not counted)")
     return 0
 
 

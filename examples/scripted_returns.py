@@ -9,9 +9,9 @@ The policies (``omega = clip(2 zeta_goal)`` steers towards the goal in all three
 - ``turn``: never drive, only turn to face the goal and stand.
 
 Each episode (seeds ``0..episodes-1``, the same start and goal for every policy) is run once
-per reward. The table compares the policies on the episodes where the driver arrives, as
-the issue that introduced the variant asks; ``drive/park`` and ``drive/turn`` are the ratios
-of the mean returns.
+per reward. The table compares the policies on the episodes where the driver arrives (a
+reward that makes arriving pay must rank ``drive`` first there); ``drive/park`` and
+``drive/turn`` are the ratios of the mean returns. docs/environments.md quotes the table.
 """
 
 from __future__ import annotations

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import ast
 import json
+import sys
 from dataclasses import asdict
 from pathlib import Path
 
@@ -22,7 +23,7 @@ learning_suite = script("examples/learning_suite.py")
 def selection(**changes) -> Selection:
     fields = {"envs": tuple(SUITE), "algos": suite.ALGOS,
               "methods": suite.METHODS, "seeds": (0,), "episodes": None,
-              "cleanrl": True, "cleanrl_dir": suite.CLEANRL_DIR,
+              "cleanrl": True, "cleanrl_dir": Path("/opt/cleanrl"),
               "cleanrl_python": suite.CLEANRL_PYTHON}
     return Selection(**(fields | changes))
 
@@ -70,8 +71,8 @@ def test_tiny_suite_end_to_end_resumes_and_reports(tmp_path, capsys):
     assert learning_suite.main([*argv, "--report"]) == 0
     page = (tmp_path / "docs" / "learning_suite.md").read_text()
     assert page in capsys.readouterr().out
-    assert "| LineGoal | reinforce | cce | 1 |" in page
-    assert "| LineGoal | reinforce | fixed | 1 |" in page
+    assert "| LineGoal | REINFORCE | CCE | 1 |" in page
+    assert "| LineGoal | REINFORCE | fixed K = T | 1 |" in page
     report = json.loads((tmp_path / "docs" / "learning_suite.json").read_text())
     assert [row["method"] for row in report["rows"]] == ["cce", "fixed"]
     assert report["missing_runs"] == []
@@ -111,9 +112,9 @@ def test_sb3_runs_become_rows_beside_ours_with_their_missing_seeds(tmp_path):
     assert "sb3-ppo__LineGoal__cce__s1" in report["missing_runs"]
     assert "sb3-ppo__PointGoal__cce__s1" not in report["missing_runs"]
     page = suite.markdown(report)
-    assert "| LineGoal | sb3-ppo | cce | 2 |" in page
-    assert "| LineGoal | sb3-sac | fixed | 0 | n/a" in page
-    assert "`sb3-ppo`, `sb3-sac`: Stable-Baselines3" in page
+    assert "| LineGoal | SB3 PPO | CCE | 2 |" in page
+    assert "| LineGoal | SB3 SAC | fixed K = T | 0 | n/a" in page
+    assert "SB3 PPO, SB3 SAC: Stable-Baselines3" in page
 
 
 def test_cleanrl_stdout_becomes_a_summary(tmp_path):
@@ -132,7 +133,8 @@ def test_cleanrl_stdout_becomes_a_summary(tmp_path):
     assert suite.success_rates(summary) == (2 / 3, 2 / 3)
 
 
-def test_cleanrl_is_skipped_with_a_message_without_its_venv(tmp_path, capsys):
+def test_cleanrl_is_skipped_with_a_message_without_its_venv(tmp_path, capsys, monkeypatch):
+    monkeypatch.delenv(suite.CLEANRL_DIR_VARIABLE, raising=False)
     argv = ["--envs", "cce/PointGoal-v0", "--algos", "ppo", "--seeds", "0", "--dry-run",
             "--cleanrl-python", str(tmp_path / "missing" / "python"),
             "--results-dir", str(tmp_path)]
@@ -180,13 +182,39 @@ def test_random_policy_success_counts_successful_episodes(capsys):
         capsys.readouterr().out)
 
 
-def test_readme_tables_replace_the_block_between_the_markers(tmp_path: Path) -> None:
+def test_cleanrl_needs_its_checkout_from_the_flag_or_the_environment(tmp_path, capsys,
+                                                                      monkeypatch):
+    """With CleanRL's venv there, a command that would run CleanRL needs its checkout: the
+    flag, else CLEANRL_DIR; without either, one error names both; --report needs neither."""
+    monkeypatch.delenv(suite.CLEANRL_DIR_VARIABLE, raising=False)
+    argv = ["--envs", "cce/PointGoal-v0", "--algos", "ppo", "--seeds", "0", "--dry-run",
+            "--cleanrl-python", sys.executable, "--results-dir", str(tmp_path / "results")]
+    with pytest.raises(SystemExit):
+        learning_suite.main(argv)
+    error = capsys.readouterr().err
+    assert "pass --cleanrl-dir DIR or set the environment variable CLEANRL_DIR" in error
+    checkout = tmp_path / "cleanrl"
+    checkout.mkdir()
+    monkeypatch.setenv(suite.CLEANRL_DIR_VARIABLE, str(checkout))
+    with pytest.raises(SystemExit):  # a folder without CleanRL's script
+        learning_suite.main(argv)
+    assert f"holds no {suite.CLEANRL_SCRIPT}" in capsys.readouterr().err
+    (checkout / suite.CLEANRL_SCRIPT).write_text("")
+    assert learning_suite.main(argv) == 0
+    assert "cleanrl-ppo__PointGoal__cleanrl-settings__s0" in capsys.readouterr().out
+    monkeypatch.setenv(suite.CLEANRL_DIR_VARIABLE, str(tmp_path / "elsewhere"))  # the flag wins
+    assert learning_suite.main([*argv, "--cleanrl-dir", str(checkout)]) == 0
+    monkeypatch.delenv(suite.CLEANRL_DIR_VARIABLE)
+    assert learning_suite.main(["--envs", "cce/PointGoal-v0", "--algos", "ppo", "--report",
+                                "--cleanrl-python", sys.executable, "--no-sb3",
+                                "--results-dir", str(tmp_path / "r"),
+                                "--report-dir", str(tmp_path / "docs")]) == 0
+
+
+def test_readme_is_refused_the_table_lives_in_docs_only(tmp_path, capsys):
     readme = tmp_path / "README.md"
-    readme.write_text(f"intro\n{suite.README_START}\nold\n"
-                      f"{suite.README_END}\noutro\n")
-    suite.replace_readme_tables(readme, "| new |")
-    assert readme.read_text() == (f"intro\n{suite.README_START}\n| new |\n"
-                                  f"{suite.README_END}\noutro\n")
-    readme.write_text("no markers\n")
-    with pytest.raises(SystemExit, match="needs the lines"):
-        suite.replace_readme_tables(readme, "| new |")
+    readme.write_text("untouched\n")
+    with pytest.raises(SystemExit):
+        learning_suite.main(["--readme", str(readme)])
+    assert "use --report" in capsys.readouterr().err
+    assert readme.read_text() == "untouched\n"

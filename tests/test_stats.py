@@ -1,13 +1,18 @@
 """The numbers behind the verdicts: the IQM difference and the probability of improvement
-with their bootstrap CIs (against rliable itself), samples to the first success and to 80 %
-(censoring included), and the verdict word each rule gives."""
+with their bootstrap CIs (against the exact resample distribution and rliable), 50,000
+resamples, P(CCE better) oriented for every metric, Holm's correction, censored runs ranked
+last, samples to the first success and to 80 %, and the verdict word each rule gives."""
 
 from __future__ import annotations
+
+import itertools
+import math
 
 import numpy as np
 import pytest
 from rliable import library as rly
 from rliable import metrics
+from scipy.stats import trim_mean
 
 from cce_experiments import stats, verdicts
 from cce_experiments.records import (
@@ -60,38 +65,107 @@ def test_probability_of_improvement_is_rliables(x, y):
     assert ours == theirs
 
 
-def test_bootstrap_intervals_are_rliables_to_the_last_bit():
-    """Same seed, same resamples: our vectorised CIs are rliable's (its stratified
-    independent bootstrap draws from numpy's global generator)."""
-    x = np.array([0.1, 0.5, 0.5, 0.9, 0.3, 0.7])
-    y = np.array([0.2, 0.5, 0.0, 0.4])
-    ours = stats.compare(x, y, seed=7, reps=300)
+def test_the_bootstrap_draws_the_resample_distribution():
+    """Three runs a side: 27 x 27 equally likely pairs of resamples, enumerated. Each value the
+    IQM difference can take is drawn with its exact probability, within 5 standard errors of
+    the 50,000 resamples."""
+    x, y = np.array([0.0, 1.0, 5.0]), np.array([2.0, 3.0, 7.0])
+    exact: dict[float, float] = {}
+    for ix in itertools.product(range(3), repeat=3):
+        for iy in itertools.product(range(3), repeat=3):
+            key = round(float(trim_mean(x[list(ix)], 0.25) - trim_mean(y[list(iy)], 0.25)), 6)
+            exact[key] = exact.get(key, 0.0) + 1 / 729
+    differences = np.round(stats.resampled_iqms(np.sort(x), 1)
+                           - stats.resampled_iqms(np.sort(y), 2), 6)
+    values, counts = np.unique(differences, return_counts=True)
+    drawn = dict(zip(values.tolist(), (counts / differences.size).tolist(), strict=True))
+    assert set(drawn) <= set(exact)
+    for value, probability in exact.items():
+        error = math.sqrt(probability * (1 - probability) / differences.size)
+        assert abs(drawn.get(value, 0.0) - probability) <= 5 * error + 1e-12
+
+
+def test_intervals_agree_with_rliables_bootstrap():
+    """The same statistics and the same kind of resampling as rliable's stratified independent
+    bootstrap: its 2,000-resample CIs and ours (50,000) agree to within its own noise."""
+    x = np.array([0.1, 0.5, 0.5, 0.9, 0.3, 0.7, 0.2, 0.8])
+    y = np.array([0.2, 0.5, 0.0, 0.4, 0.1, 0.3])
+    ours = stats.compare(x, y)
     scores = {"p": [x[:, None], y[:, None]]}
     np.random.seed(7)  # noqa: NPY002 - rliable draws from numpy's global generator
     _, p_interval = rly.get_interval_estimates(
-        scores, lambda a, b: np.array([metrics.probability_of_improvement(a, b)]), reps=300)
+        scores, lambda a, b: np.array([metrics.probability_of_improvement(a, b)]), reps=2000)
     np.random.seed(7)  # noqa: NPY002 - rliable draws from numpy's global generator
     _, d_interval = rly.get_interval_estimates(
         scores, lambda a, b: np.array([metrics.aggregate_iqm(a) - metrics.aggregate_iqm(b)]),
-        reps=300)
-    assert ours.improvement[1:3] == (p_interval["p"][0, 0], p_interval["p"][1, 0])
-    # IQMs over a flattened array (rliable) or per row (ours) round alike to ~1e-16.
-    np.testing.assert_allclose(ours.difference[1:3], d_interval["p"][:, 0], rtol=0,
-                               atol=1e-12)
+        reps=2000)
+    np.testing.assert_allclose(ours.improvement[1:3], p_interval["p"][:, 0], atol=0.04)
+    np.testing.assert_allclose(ours.difference[1:3], d_interval["p"][:, 0], atol=0.04)
 
 
-def test_the_same_runs_give_the_same_intervals():
-    first = stats.compare([1.0, 5.0, 2.0, 8.0], [3.0, 3.0, 4.0])
-    assert stats.compare([1.0, 5.0, 2.0, 8.0], [3.0, 3.0, 4.0]) == first
+def test_at_least_50000_resamples_and_the_order_of_the_runs_does_not_matter():
+    assert stats.BOOTSTRAP_RESAMPLES >= 50_000
+    comparison = stats.compare([1.0, 5.0, 2.0, 8.0, 4.0], [3.0, 3.0, 4.0, 6.0])
+    assert comparison.resamples == stats.BOOTSTRAP_RESAMPLES
+    assert stats.resample_counts(5, 1).shape == (stats.BOOTSTRAP_RESAMPLES, 5)
+    assert (stats.resample_counts(5, 1).sum(axis=1) == 5).all()  # 5 draws per resample
+    assert stats.compare([8.0, 4.0, 1.0, 2.0, 5.0], [6.0, 3.0, 4.0, 3.0]) == comparison
+    assert stats.iqm_with_ci([3.0, 1.0, 2.0, 9.0]) == stats.iqm_with_ci([9.0, 2.0, 1.0, 3.0])
+    row = {"a": [3.0, 1.0, 2.0, 9.0], "b": [1.0, 1.0], "c": [], "d": [4.0, 0.5, 2.0, 2.5]}
+    assert stats.iqms_with_ci(row) == {m: stats.iqm_with_ci(v) for m, v in row.items()}
 
 
-def test_signed_format_never_writes_minus_zero_and_keeps_a_bound_s_side_of_zero():
-    assert stats.fmt_signed((-0.0001, -0.04, 0.0002, 3), 0) == "+0 [+0, +0]"
-    # A resolved CI whose bound rounds to 0 still shows that it excludes 0.
-    assert stats.fmt_signed((-20.1, -47.2, -0.2, 20), 0) == "-20 [-47, -0.2]"
-    assert stats.fmt_signed((5.0, 0.3, 29.4, 10), 0) == "+5 [+0.3, +29]"
-    assert stats.fmt_signed((-31.4, -66.0, 3.2, 10), 0) == "-31 [-66, +3]"
-    assert stats.fmt_signed(None, 0) == "n/a"
+def test_p_of_improvement_above_one_half_means_cce_is_better_for_every_metric():
+    # Higher is better (test SR): CCE's runs are higher.
+    assert stats.compare([80.0, 90.0, 85.0], [40.0, 50.0, 45.0]).improvement[0] == 1.0
+    # Lower is better (samples, path length, elevation cost): CCE's runs are lower, and P
+    # still says CCE is better; the difference keeps the metric's sign.
+    fewer = stats.compare([1000.0, 1200.0, 900.0], [3000.0, 2500.0, 2800.0],
+                          higher_is_better=False)
+    assert fewer.improvement[0] == 1.0 and fewer.improvement[1] > 0.5
+    assert fewer.difference[0] < 0 and fewer.favours_cce is True
+    more = stats.compare([3000.0, 2500.0, 2800.0], [1000.0, 1200.0, 900.0],
+                         higher_is_better=False)
+    assert more.improvement[0] == 0.0 and more.favours_cce is False
+    mixed = stats.compare([1.0, 4.0], [2.0, 3.0], higher_is_better=False)
+    assert mixed.improvement[0] == 0.5  # (1 < 2) + (1 < 3) of 4 pairs: one half
+
+
+def test_holm_adjusts_as_the_step_down_procedure():
+    # Sorted: 0.005 x 4 = 0.02, 0.01 x 3 = 0.03, 0.03 x 2 = 0.06, 0.04 x 1 = 0.04 -> 0.06.
+    assert stats.holm([0.01, 0.04, 0.03, 0.005]) == pytest.approx([0.03, 0.06, 0.06, 0.02])
+    assert stats.holm([0.5, 0.9]) == [1.0, 1.0]  # capped at 1
+    assert stats.holm([0.02]) == [0.02]  # a family of one: no correction
+    assert stats.holm([]) == []
+
+
+def test_p_value_follows_the_interval():
+    clear = stats.compare([10.0, 11.0, 12.0, 13.0], [1.0, 2.0, 3.0, 4.0])
+    assert clear.difference[1] > 0 and clear.difference_p < stats.LEVEL and clear.resolved
+    overlap = stats.compare([1.0, 5.0, 9.0], [2.0, 4.0, 8.0])
+    assert overlap.difference[1] < 0 < overlap.difference[2]
+    assert overlap.difference_p >= stats.LEVEL and not overlap.resolved
+
+
+def test_censored_runs_rank_last_whatever_value_they_are_given():
+    """A run that never reached 80 % counts as the budget in the IQM (the least it could have
+    needed). The comparison rests on P(CCE faster), censored runs ranked last: giving the
+    censored run any larger value changes the IQM difference, never P or its verdict."""
+    cce = [4000.0, 4500.0, 5000.0, 5200.0, 60_000.0]
+    flags = ([False, False, False, False, True], [False] * 5)
+    baseline = [5500.0, 6000.0, 6500.0, 7000.0, 7500.0]
+    at_budget = stats.compare(cce, baseline, False, flags)
+    longer = stats.compare([*cce[:4], 10 ** 9], baseline, False, flags)
+    assert at_budget.rank_rule and at_budget.censored == (1, 0)
+    assert at_budget.improvement == longer.improvement
+    assert at_budget.p_value == longer.p_value == at_budget.improvement_p
+    assert at_budget.difference != longer.difference
+    assert at_budget.improvement[0] == pytest.approx(20 / 25)  # the censored run loses 5 pairs
+    # Two censored runs tie with each other, whatever their values.
+    both = stats.compare([60_000.0], [59_000.0], False, ([True], [True]))
+    assert both.improvement[0] == 0.5
+    # Without flags a value at the budget is a value: the difference rule.
+    assert not stats.compare(cce, baseline, False).rank_rule
 
 
 # -- samples to the first success and to 80 % ---------------------------------------------
