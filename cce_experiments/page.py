@@ -85,6 +85,7 @@ from cce_experiments.summary import (
     readme_table,
     schedule_note,
     seed_block_note,
+    seed_block_table,
     short_terrain,
     summary_comparisons,
     summary_json,
@@ -190,7 +191,7 @@ def build_report(profile: str, results: Path) -> Report:
                     planner_comparisons(values))
     rows = {c.cce_key[:3] for c in summary}
     buffer_note(records, runs_dir, rows, report.notes)
-    seed_block_note(values, records, rows, report.notes)
+    seed_block_note(records, rows, report.notes)
     schedule_note(records, runs_dir, rows, report.notes)
     return report
 
@@ -301,7 +302,7 @@ def reading_guide(report: Report) -> list[str]:
 
 
 def comparison_rows(items: list[SummaryComparison]) -> list[str]:
-    lines = table_head("learner", "terrain", "alpha", "row", "baseline", "metric",
+    lines = table_head("learner", "terrain", "alpha", "status", "baseline", "metric",
                        "CCE - baseline [95 % CI]", "P(CCE better) [95 % CI]", "censored",
                        "p", "Holm p", "verdict", "after Holm")
     for item in items:
@@ -314,11 +315,22 @@ def comparison_rows(items: list[SummaryComparison]) -> list[str]:
             f"{'pre-registered' if item.preregistered else 'exploratory'} | "
             f"{label(item.baseline)} | {FAMILIES.get(item.metric, item.metric)} | {difference} "
             f"| {format_estimate(comparison.improvement, 2)} | "
-            f"{comparison.censored[0]} vs {comparison.censored[1]} | {comparison.p_value:.4f} "
-            f"| {'-' if item.holm_p is None else f'{item.holm_p:.4f}'} | "
+            f"{comparison.censored[0]} vs {comparison.censored[1]} | "
+            f"{format_p(comparison.p_value)} | "
+            f"{'-' if item.holm_p is None else format_p(item.holm_p)} | "
             f"{verdict_word(item.raw) if item.preregistered else '(descriptive)'} | "
             f"{verdict_word(item.after_holm) if item.holm_p is not None else '-'} |")
     return lines
+
+
+def format_p(p: float) -> str:
+    """A bootstrap p-value: four decimals, or ``< 0.0001`` (50,000 resamples resolve no
+    finer).
+
+    >>> format_p(0.02352), format_p(0.0)
+    ('0.0235', '< 0.0001')
+    """
+    return "< 0.0001" if p < 1e-4 else f"{p:.4f}"
 
 
 def wider_family_line(report: Report) -> str:
@@ -420,6 +432,7 @@ def details_page(report: Report, written: dict[str, bool], invocations: list[dic
         "",
         *(comparison_rows(report.planner) if report.planner else ["*(No data yet.)*"]),
         "",
+        *seed_block_table(report.records),
         "## Grid progress",
         "",
         *grid_progress(report, invocations),

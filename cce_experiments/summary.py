@@ -263,18 +263,18 @@ def buffer_note(records: list[RunRecord], runs_dir: Path, rows: set[tuple[str, s
                     + ", ".join(fixed) + ", so SAC's CCE rows also compare buffer sizes.")
 
 
-def seed_block_note(values: dict[CellKey, dict[str, list[float]]], records: list[RunRecord],
-                    rows: set[tuple[str, str, str]], notes: Notes) -> None:
+def seed_blocks(records: list[RunRecord]) -> list[tuple[str, str, int, int, list]]:
     """Cells whose seeds were extended by a later pre-registered block (PPO uneven, seeds
-    10-19) ran that block on another CPU model: give each method's IQM per block."""
+    10-19, run on another CPU model): per block, ``(learner, terrain, first seed of the late
+    block, its last seed, [(method, IQM test SR of the early seeds, of the late ones)])``."""
+    out = []
     for block in PREREGISTERED_BLOCKS:
         terrain, reward = split_env(block.env_id)
         first = min(block.seeds)
-        mine = sorted(row for row in rows if row[:2] == (block.learner, terrain))
-        if first == 0 or reward != REWARD or not mine:
+        if first == 0 or reward != REWARD:
             continue
-        parts = []
-        for method in block.methods:
+        methods = []
+        for method in (*block.methods, FIXED_T):
             runs = [r for r in records if r.key == (block.learner, terrain, method, reward)
                     and r.evaluation]
             early = iqm_with_ci(100 * r.evaluation["metrics"]["success_rate"] for r in runs
@@ -282,17 +282,38 @@ def seed_block_note(values: dict[CellKey, dict[str, list[float]]], records: list
             late = iqm_with_ci(100 * r.evaluation["metrics"]["success_rate"] for r in runs
                                if r.seed >= first)
             if early[3] and late[3]:
-                parts.append((abs(early[0] - late[0]), method, early[0], late[0]))
-        if not parts:
+                methods.append((method, early, late))
+        if methods:
+            out.append((block.learner, terrain, first, max(block.seeds), methods))
+    return out
+
+
+def seed_block_note(records: list[RunRecord], rows: set[tuple[str, str, str]],
+                    notes: Notes) -> None:
+    """Name the later block of seeds on the rows of its cells, with the largest gap."""
+    for learner, terrain, first, last, methods in seed_blocks(records):
+        mine = sorted(row for row in rows if row[:2] == (learner, terrain))
+        if not mine:
             continue
-        _, method, early, late = max(parts)
-        notes.add(mine, f"{algo_label(block.learner)}, {short_terrain(terrain)}: seeds "
-                        f"{first}-{max(block.seeds)} were a later block, run on another CPU "
-                        "model (the run files record none: grid.json logs each invocation's "
-                        f"start, host and CPU count). Test SR IQM by block, largest gap: "
-                        f"{label(method)} {early:.0f} (s0-{first - 1}) vs {late:.0f} "
-                        f"(s{first}-{max(block.seeds)}).")
-        return
+        method, early, late = max(methods, key=lambda m: abs(m[1][0] - m[2][0]))
+        notes.add(mine, f"{algo_label(learner)}, {short_terrain(terrain)}: seeds "
+                        f"{first}-{last} were a later block, run on another CPU model (the "
+                        "run files record none: grid.json logs each invocation's start, host "
+                        f"and CPU count). Test SR IQM by block, largest gap: {label(method)} "
+                        f"{early[0]:.0f} (s0-{first - 1}) vs {late[0]:.0f} (s{first}-{last}).")
+
+
+def seed_block_table(records: list[RunRecord]) -> list[str]:
+    """Per block of seeds of :func:`seed_blocks`: each method's test SR, early and late."""
+    lines = []
+    for learner, terrain, first, last, methods in seed_blocks(records):
+        lines += [f"{algo_label(learner)}, {short_terrain(terrain)} terrain: test SR % (IQM "
+                  f"[95 % CI]) of seeds 0-{first - 1} and of seeds {first}-{last}, which ran "
+                  "on another CPU model.", "",
+                  "| method | seeds 0-" f"{first - 1} | seeds {first}-{last} |", "|---|---|---|",
+                  *(f"| {label(m)} | {format_estimate(early, 0)} | {format_estimate(late, 0)} |"
+                    for m, early, late in methods), ""]
+    return lines
 
 
 def schedule_note(records: list[RunRecord], runs_dir: Path, rows: set[tuple[str, str, str]],
