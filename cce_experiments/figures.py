@@ -471,7 +471,7 @@ def plot_summary_intervals(comparisons: list[SummaryComparison],
                if any(c.comparison.censored) else "") for c in found], fontsize=7)
         axis.set_ylim(len(found) - 0.4, -0.6)  # the first comparison on top
         unit = ("test SR, points" if metric == "success_rate"
-                else "samples to 80 %, thousands (censored runs at the budget)")
+                else "samples to 80 %, thousands (censored at the budget)")
         axis.set_xlabel(f"IQM(CCE) - IQM(baseline), {unit}", fontsize=8)
         axis.set_title(f"{FAMILIES[metric]}, {short_terrain(terrain)} terrain", fontsize=9)
         axis.grid(alpha=0.3, axis="x")

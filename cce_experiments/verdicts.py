@@ -97,15 +97,21 @@ def comparable_verdict(cce: Estimate, baseline: Estimate, margin: float) -> str:
             f"> {margin:g}")
 
 
+def interval_verdict(estimate: Estimate, middle: float, subject: str, missing: str) -> str:
+    """``supported`` when the estimate's CI lies above ``middle``, ``contradicted`` below it,
+    ``not resolved`` across it (or ``missing``, without a value)."""
+    if math.isnan(estimate[0]):
+        return f"not resolved: {missing}"
+    if estimate[1] > middle:
+        return f"supported: {subject} is above {middle:g}"
+    if estimate[2] < middle:
+        return f"contradicted: {subject} is below {middle:g}"
+    return f"not resolved: {subject} includes {middle:g}"
+
+
 def sign_verdict(estimate: Estimate) -> str:
     """For a claim that a per-run change is positive: its CI above 0, below 0, or across."""
-    if math.isnan(estimate[0]):
-        return "not resolved: no value"
-    if estimate[1] > 0:
-        return "supported: the 95 % CI is above 0"
-    if estimate[2] < 0:
-        return "contradicted: the 95 % CI is below 0"
-    return "not resolved: the 95 % CI includes 0"
+    return interval_verdict(estimate, 0.0, "the 95 % CI", "no value")
 
 
 def difference_verdict(difference: Estimate, higher_is_better: bool) -> str:
@@ -256,13 +262,8 @@ VERDICT_WORDS = ("supported", "contradicted", "not resolved", "no data yet")
 def rank_verdict(improvement: Estimate) -> str:
     """Where runs can be censored: the 95 % CI of P(CCE better), censored runs ranked last,
     above 0.5 (``supported``), below it (``contradicted``), or across."""
-    if math.isnan(improvement[0]):
-        return "not resolved: no value for one side"
-    if improvement[1] > 0.5:
-        return "supported: the CI of P(CCE better) is above 0.5"
-    if improvement[2] < 0.5:
-        return "contradicted: the CI of P(CCE better) is below 0.5"
-    return "not resolved: the CI of P(CCE better) includes 0.5"
+    return interval_verdict(improvement, 0.5, "the CI of P(CCE better)",
+                            "no value for one side")
 
 
 @dataclass

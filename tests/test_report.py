@@ -634,6 +634,8 @@ def test_readme_table_is_generated_from_results_json_between_its_markers(grid, t
     again.write_text(f"{summary.README_START}\n{summary.README_END}\n")
     results_page.replace_readme_table(again, docs / "results.json")
     assert again.read_text().splitlines()[1:-1] == table
+    with pytest.raises(SystemExit):  # no such README: refused before any work
+        report.main(["--results", str(results), "--readme", str(tmp_path / "missing.md")])
     # Without the markers: a clear error, the file untouched.
     readme.write_text("no markers\n")
     with pytest.raises(SystemExit, match="needs the lines"):
