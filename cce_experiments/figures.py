@@ -72,7 +72,6 @@ FIGURES = {
 OLD_FIGURES = ("learning_curves.png", "trajectory_length.png", "policy_entropy.png",
                "pointmaze_learning_curves.png")
 
-MAIN_FIGURE = "summary"
 
 # -- figures ----------------------------------------------------------------------------
 def curve_on_samples(runs: list[RunRecord], attribute: str, scale: float = 1.0,
