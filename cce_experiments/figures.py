@@ -32,8 +32,8 @@ from cce_experiments.records import (
     algo_rank,
     cell_order,
     censored_counts,
-    label,
-    rank,
+    in_order,
+    method_label,
 )
 from cce_experiments.stats import SMOOTH_EPISODES, Estimate, mean_with_band, smoothed
 from cce_experiments.summary import FAMILIES, PLANNER, SummaryComparison, short_terrain
@@ -104,7 +104,7 @@ def draw_curves(axis, runs: list[RunRecord], attribute: str, scale: float = 1.0,
     the samples axis the curve is dashed where some seed's training had ended (it holds its
     final value there)."""
     drawn = False
-    for method in rank({r.method for r in runs} if methods is None else methods, METHOD_ORDER):
+    for method in in_order({r.method for r in runs} if methods is None else methods, METHOD_ORDER):
         mine = [r for r in runs if r.method == method]
         if by_samples:
             curve = curve_on_samples(mine, attribute, scale)
@@ -123,7 +123,7 @@ def draw_curves(axis, runs: list[RunRecord], attribute: str, scale: float = 1.0,
         mean, low, high = mean_with_band(matrix)
         color = METHOD_COLOR.get(method)
         axis.plot(x[:solid], mean[:solid], color=color, lw=1.5,
-                  label=f"{label(method)} (n={len(matrix)})")
+                  label=f"{method_label(method)} (n={len(matrix)})")
         if solid < x.size:  # dashed from the last solid point on, so the two pieces join
             axis.plot(x[max(solid - 1, 0):], mean[max(solid - 1, 0):], color=color, lw=1.0,
                       ls="--")
@@ -150,7 +150,7 @@ def plot_training(records: list[RunRecord], reward: str, path: Path) -> bool:
     algorithm, for each terrain a success-rate and a return panel."""
     runs = [r for r in records if r.reward == reward and r.returns.size
             and not is_alpha_variant(r.method)]
-    algos = rank({r.algo for r in runs}, ALGO_ORDER)
+    algos = in_order({r.algo for r in runs}, ALGO_ORDER)
     terrains = sorted({r.terrain for r in runs})
     if not runs:
         return False
@@ -226,7 +226,7 @@ def plot_budget_saved(estimates: dict[CellKey, dict[str, Estimate]], path: Path)
     figure, axes = plt.subplots(rows, columns, squeeze=False,
                                 figsize=(3.4 * columns, 2.9 * rows))
     for axis, (algo, reward, terrain) in zip(axes.flat, panels, strict=False):
-        methods = rank({k[2] for k in keys if (k[0], k[3], k[1]) == (algo, reward, terrain)},
+        methods = in_order({k[2] for k in keys if (k[0], k[3], k[1]) == (algo, reward, terrain)},
                        METHOD_ORDER)
         cells = [estimates[(algo, terrain, m, reward)] for m in methods]
         x = np.arange(len(methods))
@@ -242,7 +242,7 @@ def plot_budget_saved(estimates: dict[CellKey, dict[str, Estimate]], path: Path)
             axis.legend(fontsize=6, loc="upper left")
         top = np.nanmax([c["budget_saved"][2] for c in cells])
         axis.set_ylim(0, 1.35 * top if top > 0 else 1.0)  # room for the legend
-        axis.set_xticks(x, [label(m) for m in methods], rotation=25, ha="right", fontsize=7)
+        axis.set_xticks(x, [method_label(m) for m in methods], rotation=25, ha="right", fontsize=7)
         axis.set_title(f"{algo_label(algo, terrain)} ({reward}), {terrain}", fontsize=8)
         axis.set_ylabel("% of budget saved", fontsize=8)
         axis.grid(alpha=0.3, axis="y")
@@ -295,14 +295,14 @@ def plot_test_paths(records: list[RunRecord], terrain: str, path: Path) -> bool:
                    or (r.algo, r.reward) == (algo, reward)]
     seed = min(r.seed for r in chosen_runs if r.algo != "ego-graph")
     chosen = {r.method: r for r in sorted(chosen_runs, key=lambda r: r.name) if r.seed == seed}
-    methods = rank(chosen, METHOD_ORDER)
+    methods = in_order(chosen, METHOD_ORDER)
     trial = chosen[methods[0]].evaluation["episodes"][0]
     terrain_seed = trial.get("terrain_seed")
     height_map = flat_height_map() if terrain_seed is None else uneven_height_map(terrain_seed)
     figure = plt.figure(figsize=(5.5, 5.5))
     axis = figure.add_subplot()
     plot_paths(height_map, [chosen[m].evaluation["episodes"][0]["path"] for m in methods],
-               goals=[trial["goal"]], labels=[label(m) for m in methods], ax=axis)
+               goals=[trial["goal"]], labels=[method_label(m) for m in methods], ax=axis)
     # plot_paths draws three lines per path (path, start, end) in the default colour cycle:
     # give each method its colour of the other figures, then rebuild the legend.
     lines = axis.get_lines()
@@ -329,7 +329,7 @@ def plot_sample_intervals(estimates: dict[CellKey, dict[str, Estimate]], budget:
     keys = [k for k in estimates if k[3] == reward and "samples_to_80" in estimates[k]]
     if not keys:
         return False
-    algos = rank({k[0] for k in keys}, ALGO_ORDER)
+    algos = in_order({k[0] for k in keys}, ALGO_ORDER)
     terrains = sorted({k[1] for k in keys})
     height = max(len({k[2] for k in keys if k[0] == a}) for a in algos)
     figure, axes = plt.subplots(len(algos), len(terrains), squeeze=False, sharex=True,
@@ -338,7 +338,7 @@ def plot_sample_intervals(estimates: dict[CellKey, dict[str, Estimate]], budget:
     for i, algo in enumerate(algos):
         for j, terrain in enumerate(terrains):
             axis = axes[i, j]
-            methods = rank({k[2] for k in keys if k[:2] == (algo, terrain)}, METHOD_ORDER)
+            methods = in_order({k[2] for k in keys if k[:2] == (algo, terrain)}, METHOD_ORDER)
             for row, method in enumerate(methods):
                 point, low, high, _ = estimates[(algo, terrain, method, reward)]["samples_to_80"]
                 color = METHOD_COLOR.get(method, "tab:gray")
@@ -349,7 +349,7 @@ def plot_sample_intervals(estimates: dict[CellKey, dict[str, Estimate]], budget:
             for method in methods:
                 key = (algo, terrain, method, reward)
                 cut = (censored or {}).get(key, {}).get("samples_to_80", 0)
-                names.append(f"{label(method)} (n={estimates[key]['samples_to_80'][3]}"
+                names.append(f"{method_label(method)} (n={estimates[key]['samples_to_80'][3]}"
                              + (f", {cut} at budget)" if cut else ")"))
             axis.set_yticks(range(len(methods)), names, fontsize=7)
             axis.set_ylim(-0.7, max(len(methods), 1) - 0.3)
@@ -393,10 +393,12 @@ def plot_alpha(records: list[RunRecord], estimates: dict[CellKey, dict[str, Esti
         drawn = draw_curves(axis, mine, "trajectory_lengths", by_samples=False,
                             methods=methods, legend=False)
         for line in axis.get_lines():  # name the curves by alpha
-            method = next((m for m in methods if line.get_label().startswith(label(m) + " ")),
+            method = next((m for m in methods
+                           if line.get_label().startswith(method_label(m) + " ")),
                           None)
             if method is not None:
-                line.set_label(f"alpha {cce_alpha(method)}" + line.get_label()[len(label(method)):])
+                line.set_label(f"alpha {cce_alpha(method)}"
+                               + line.get_label()[len(method_label(method)):])
         if drawn:
             axis.axhline(400, color="black", ls=":", lw=0.8, label="T = 400")
             axis.legend(fontsize=6, loc="best")
@@ -411,7 +413,8 @@ def plot_alpha(records: list[RunRecord], estimates: dict[CellKey, dict[str, Esti
             if fixed is None:
                 continue
             color = METHOD_COLOR.get(method)
-            axis.axhline(fixed[0], color=color, lw=1.0, label=f"{label(method)} (n={fixed[3]})")
+            axis.axhline(fixed[0], color=color, lw=1.0,
+                         label=f"{method_label(method)} (n={fixed[3]})")
             axis.axhspan(fixed[1], fixed[2], color=color, alpha=0.12, lw=0)
         if alphas:
             x = np.array([a for a, _ in alphas], dtype=float)
@@ -465,7 +468,7 @@ def plot_summary_intervals(comparisons: list[SummaryComparison],
                       markerfacecolor=color if resolved else "white")
         axis.axvline(0.0, color="black", lw=0.8)
         axis.set_yticks(range(len(found)), [
-            f"{algo_label(c.algo, c.terrain)} vs {label(c.baseline)}"
+            f"{algo_label(c.algo, c.terrain)} vs {method_label(c.baseline)}"
             + (f" ({c.comparison.censored[0]} vs {c.comparison.censored[1]} censored)"
                if any(c.comparison.censored) else "") for c in found], fontsize=7)
         axis.set_ylim(len(found) - 0.4, -0.6)  # the first comparison on top

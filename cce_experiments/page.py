@@ -51,8 +51,8 @@ from cce_experiments.records import (
     cell_order,
     cell_values,
     done_seeds,
-    label,
     load_runs,
+    method_label,
     planned_seeds,
 )
 from cce_experiments.stats import (
@@ -213,7 +213,7 @@ def method_lines(report: Report) -> list[str]:
             f"- **Here.** The paper's Husky navigation in PyBullet (not its Unity world; "
             f"[deviations]({DEVIATIONS})), the arrival reward, T = {HUSKY_T}, {EPISODES} episodes, "
             f"k0 {k0} (even / uneven), alpha {ALPHA}, against fixed K = {fixed}, "
-            f"{HUSKY_FIXED_LENGTHS[-1]} + max entropy and {label(FIXED_T)}.",
+            f"{HUSKY_FIXED_LENGTHS[-1]} + max entropy and {method_label(FIXED_T)}.",
             f"- **Runs.** Seeds per CCE cell: {counts}; 100 test trials per run on held-out "
             f"terrain; IQM over seeds with 95 % bootstrap CIs ({BOOTSTRAP_RESAMPLES:,} "
             f"resamples; [how to read]({DETAILS}#how-to-read-these-pages))."]
@@ -293,7 +293,7 @@ def reading_guide(report: Report) -> list[str]:
         "verdict rests on P (its CI excludes 0.5), so the value given to a censored run favours "
         "neither side.",
         "- **Pre-registered or exploratory.** CCE at the paper's alpha against the paper's "
-        f"three baselines and {label(FIXED_T)} tests the paper's claims, by the rule of "
+        f"three baselines and {method_label(FIXED_T)} tests the paper's claims, by the rule of "
         f"[the pre-registration]({PREREGISTRATION}), which was written after the first grid's "
         "runs and before the cells it adds. CCE at other alphas was registered as descriptive: "
         "exploratory, no verdict.",
@@ -313,7 +313,8 @@ def comparison_rows(items: list[SummaryComparison]) -> list[str]:
             f"| {algo_label(item.algo, item.terrain)} | {short_terrain(item.terrain)} | "
             f"{cce_alpha(item.method)} | "
             f"{'pre-registered' if item.preregistered else 'exploratory'} | "
-            f"{label(item.baseline)} | {FAMILIES.get(item.metric, item.metric)} | {difference} "
+            f"{method_label(item.baseline)} | {FAMILIES.get(item.metric, item.metric)} | "
+            f"{difference} "
             f"| {format_estimate(comparison.improvement, 2)} | "
             f"{comparison.censored[0]} vs {comparison.censored[1]} | "
             f"{format_p(comparison.p_value)} | "
@@ -341,7 +342,7 @@ def wider_family_line(report: Report) -> str:
     adjusted = holm([c.comparison.p_value for c in items])
     survivors = [f"{algo_label(c.algo, c.terrain)}, {short_terrain(c.terrain)}, alpha "
                  f"{cce_alpha(c.method)}, vs "
-                 f"{label(c.baseline)} {format_difference(c.comparison.difference, 0)}"
+                 f"{method_label(c.baseline)} {format_difference(c.comparison.difference, 0)}"
                  for c, p in zip(items, adjusted, strict=True) if p < LEVEL]
     return (f"Over all {len(items)} test-SR comparisons of the table, the alpha sweep included "
             "(a wider family than the pre-registered one), Holm's correction leaves: "
@@ -477,7 +478,7 @@ def details_page(report: Report, written: dict[str, bool], invocations: list[dic
         "",
         "CCE at alpha 400, 800, 1600 and the paper's 3200 (K_c = round(alpha - H_c / H_0 "
         "(alpha - k0))). No claim rests on these (registered as descriptive); the SR "
-        f"difference to {label(FIXED_T)} is IQM(CCE) - IQM(fixed) [95 % CI], in points.",
+        f"difference to {method_label(FIXED_T)} is IQM(CCE) - IQM(fixed) [95 % CI], in points.",
         "",
         *figure_block(written, "alpha",
                       "Left: CCE's K_c per episode per alpha (mean over seeds, 95 % band). "

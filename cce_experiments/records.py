@@ -93,7 +93,8 @@ def cell_name(key: CellKey) -> str:
     return " / ".join(part for part in key if part)
 
 
-def label(method: str) -> str:
+def method_label(method: str) -> str:
+    """What the pages call a method: ``fixed-300-maxent`` -> ``fixed 300 + max entropy``."""
     return METHOD_LABEL.get(method, method)
 
 
@@ -105,7 +106,8 @@ def algo_label(algo: str, terrain: str = "") -> str:
     return ALGO_LABEL.get(algo, algo)
 
 
-def rank(items: Iterable[str], order: list[str]) -> list[str]:
+def in_order(items: Iterable[str], order: list[str]) -> list[str]:
+    """``items`` sorted by their place in ``order``, the others after them, by name."""
     return sorted(items, key=lambda x: (order.index(x) if x in order else len(order), x))
 
 

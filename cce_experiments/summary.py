@@ -45,7 +45,7 @@ from cce_experiments.records import (
     RunRecord,
     algo_label,
     algo_rank,
-    label,
+    method_label,
     split_env,
 )
 from cce_experiments.stats import (
@@ -214,7 +214,7 @@ def summary_table(comparisons: list[SummaryComparison],
     for item in comparisons:
         by_cell.setdefault(item.cce_key, {})[(item.baseline, item.metric)] = item
     lines = ["| (a) learner | terrain | alpha | status | CCE test SR % | "
-             + " | ".join(f"vs {label(b)}" for b in BASELINES) + " |",
+             + " | ".join(f"vs {method_label(b)}" for b in BASELINES) + " |",
              "|" + "---|" * (5 + len(BASELINES))]
     for key, cells in by_cell.items():
         algo, terrain, method, _ = key
@@ -256,7 +256,7 @@ def buffer_note(records: list[RunRecord], runs_dir: Path, rows: set[tuple[str, s
     capacity = {method: int(times * max(np.nanmax(r.trajectory_lengths) for r in sac
                                         if r.method == method))
                 for method in ("cce", *HUSKY_BASELINES) if any(r.method == method for r in sac)}
-    fixed = [f"{capacity[m]:,} for {label(m)}" for m in capacity if m != "cce"]
+    fixed = [f"{capacity[m]:,} for {method_label(m)}" for m in capacity if m != "cce"]
     top = max(np.nanmax(r.trajectory_lengths) for r in sac if r.method == "cce")
     notes.add(mine, f"SAC's replay holds {times} x K_c transitions: CCE's buffer reaches "
                     f"{capacity.get('cce', 0):,} (K_c up to {top:.0f}) against "
@@ -299,7 +299,8 @@ def seed_block_note(records: list[RunRecord], rows: set[tuple[str, str, str]],
         notes.add(mine, f"{algo_label(learner)}, {short_terrain(terrain)}: seeds "
                         f"{first}-{last} were a later block, run on another CPU model (the "
                         "run files record none: grid.json logs each invocation's start, host "
-                        f"and CPU count). Test SR IQM by block, largest gap: {label(method)} "
+                        "and CPU count). Test SR IQM by block, largest gap: "
+                        f"{method_label(method)} "
                         f"{early[0]:.0f} (s0-{first - 1}) vs {late[0]:.0f} (s{first}-{last}).")
 
 
@@ -311,7 +312,8 @@ def seed_block_table(records: list[RunRecord]) -> list[str]:
                   f"[95 % CI]) of seeds 0-{first - 1} and of seeds {first}-{last}, which ran "
                   "on another CPU model.", "",
                   "| method | seeds 0-" f"{first - 1} | seeds {first}-{last} |", "|---|---|---|",
-                  *(f"| {label(m)} | {format_estimate(early, 0)} | {format_estimate(late, 0)} |"
+                  *(f"| {method_label(m)} | {format_estimate(early, 0)} | "
+                    f"{format_estimate(late, 0)} |"
                     for m, early, late in methods), ""]
     return lines
 
@@ -344,7 +346,7 @@ def schedule_note(records: list[RunRecord], runs_dir: Path, rows: set[tuple[str,
                   f"stays in [{low:.0f}, {high:.0f}], and a run makes "
                   f"{iqm_with_ci(updates((algo, terrain, method, REWARD)))[0]:.0f} updates "
                   f"(IQM) against {baselines} for "
-                  + " / ".join(label(m) for m in fixed) + ".")
+                  + " / ".join(method_label(m) for m in fixed) + ".")
 
 
 # -- the conclusions, in plain words ------------------------------------------------------------
@@ -360,7 +362,7 @@ def _sr(estimates: dict[CellKey, dict[str, Estimate]], key: CellKey) -> float:
 
 def _who(item: SummaryComparison) -> str:
     return (f"{algo_label(item.algo, item.terrain)}, {short_terrain(item.terrain)}, vs "
-            f"{label(item.baseline)}")
+            f"{method_label(item.baseline)}")
 
 
 def _tally(items: list[SummaryComparison], better: bool) -> tuple[int, int]:
@@ -393,7 +395,7 @@ def table_one_line(comparisons: list[SummaryComparison],
             paper.append(f"{gain:+d} ({short_terrain(terrain)})")
             ours.append(format_difference(found.comparison.difference, 0))
             held.append(found.after_holm is True)
-    names = " and ".join(sorted({label(b) for b in strongest.values()}))
+    names = " and ".join(sorted({method_label(b) for b in strongest.values()}))
     idle = [a for a in learners[1:] if all(
         _sr(estimates, k) == 0 for k in estimates if k[0] == a and k[3] == REWARD)]
     verdict = ("reproduces" if held and all(held) else
@@ -427,7 +429,7 @@ def fixed_t_line(comparisons: list[SummaryComparison],
     """CCE's resolved gains against K = T, beside what the paper's fixed K gain against it."""
     gains = [c for c in _preregistered(comparisons, "success_rate", (FIXED_T,)) if c.raw]
     if not gains:
-        return f"**Against {label(FIXED_T)}** no pre-registered comparison shows CCE better."
+        return f"**Against {method_label(FIXED_T)}** no pre-registered comparison shows CCE better."
     ours: dict[str, list[str]] = {}
     theirs, as_much = [], True
     for gain in gains:
@@ -441,8 +443,8 @@ def fixed_t_line(comparisons: list[SummaryComparison],
         low, high = (f"{min(fixed):+.0f}", f"{max(fixed):+.0f}") if fixed else ("n/a", "n/a")
         theirs.append(low if low == high else f"{low} to {high}")
         as_much = as_much and bool(fixed) and max(fixed) >= round(gain.comparison.difference[0])
-    short = label(FIXED_T).split(" (")[0]
-    return (f"**CCE's resolved SR gains are against {label(FIXED_T)} only**: "
+    short = method_label(FIXED_T).split(" (")[0]
+    return (f"**CCE's resolved SR gains are against {method_label(FIXED_T)} only**: "
             + "; ".join(f"{who} {', '.join(found)}" for who, found in ours.items())
             + (f". The paper's fixed K gain as much over {short} there ({'; '.join(theirs)}): "
                "the gain is not CCE's own." if as_much else
@@ -468,7 +470,7 @@ def planner_line(planner: list[SummaryComparison], estimates: dict[CellKey, dict
               else f"{min(gaps):+.0f} to {max(gaps):+.0f}")
     return (f"**On {short_terrain(terrain)} terrain the Ego-graph planner** "
             f"({planner_sr:.0f} %) {word} every CCE learner that learns by {spread} points, and "
-            f"the best fixed-K learner ({algo_label(best[0])} {label(best[2])}, "
+            f"the best fixed-K learner ({algo_label(best[0])} {method_label(best[2])}, "
             f"{_sr(estimates, best):.0f} %) {'beats it' if above < 0 else 'trails it'} by "
             f"{abs(above):.0f}.")
 
@@ -572,7 +574,7 @@ def readme_table(results: dict[str, Any], page: str) -> str:
             continue
         difference = format_difference((*entry["difference"], 0), 0)
         lines.append(f"| {algo_label(algo, terrain)} | {short_terrain(terrain)} | "
-                     f"{estimate(sr(algo, terrain, 'cce'))} | {label(best)} "
+                     f"{estimate(sr(algo, terrain, 'cce'))} | {method_label(best)} "
                      f"{estimate(scores[best])} | {difference} | "
                      f"{entry['verdict_after_holm']} |")
     lines += [f"| {algo_label(PLANNER)}: no learning | {short_terrain(t)} | planner: "

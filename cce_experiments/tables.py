@@ -30,8 +30,8 @@ from cce_experiments.records import (
     algo_label,
     cell_order,
     done_seeds,
-    label,
     late_success,
+    method_label,
     runs_per_cell,
     split_env,
 )
@@ -70,7 +70,7 @@ def progress_table(profile: str, plan: dict[CellKey, list[int]] | None,
         missing = sorted(set(want) - set(have))
         planned = str(len(want)) if plan is not None else "?"
         lines.append(f"| {algo_label(algo, terrain)} | {terrain} | {reward or '-'} | "
-                     f"{label(method)} | {len(have)} / {planned} | "
+                     f"{method_label(method)} | {len(have)} / {planned} | "
                      f"{seed_ranges(missing) or '-'} |")
     return lines
 
@@ -107,7 +107,8 @@ def navigation_table(estimates: dict[CellKey, dict[str, Estimate]],
         paper = PAPER_TABLE.get((terrain, method))
         paper_text = " / ".join("-" if v is None else str(v) for v in paper) if paper else ""
         metrics = " | ".join(format_estimate(row[m], d) for m, _, _, d in EVAL_METRICS)
-        lines.append(f"| {reward} | {terrain} | {algo_label(algo, terrain)} | {label(method)} | "
+        lines.append(f"| {reward} | {terrain} | {algo_label(algo, terrain)} | "
+                     f"{method_label(method)} | "
                      f"{len(done.get(key, []))} | {metrics} | {paper_text} |")
     return lines
 
@@ -128,7 +129,7 @@ def training_table(estimates: dict[CellKey, dict[str, Estimate]],
         algo, terrain, method, reward = key
         row = estimates[key]
         lines.append(f"| {terrain} | {reward or '-'} | {algo_label(algo, terrain)} | "
-                     f"{label(method)} | {len(done.get(key, []))} | "
+                     f"{method_label(method)} | {len(done.get(key, []))} | "
                      + " | ".join(format_estimate(row[m], 3 if pointmaze and m == "final_return"
                                       else decimals[m]) for m in names) + " |")
     return lines
@@ -175,7 +176,7 @@ def schedule_table(estimates: dict[CellKey, dict[str, Estimate]],
                                                     ("entropy_first", 3), ("entropy_last", 3),
                                                     ("entropy_drop", 3)))
         lines.append(f"| {terrain} | {reward or '-'} | {algo_label(algo, terrain)} | "
-                     f"{label(method)} | {len(done.get(key, []))} | {k_first} -> {k_last} | "
+                     f"{method_label(method)} | {len(done.get(key, []))} | {k_first} -> {k_last} | "
                      f"{h_first} -> {h_last} | {h_drop} |")
     return lines
 
@@ -236,7 +237,8 @@ def sample_table(estimates: dict[CellKey, dict[str, Estimate]],
     for key in sorted(keys, key=cell_order):
         algo, terrain, method, reward = key
         row, cut = estimates[key], censored.get(key, {})
-        lines.append(f"| {terrain} | {reward} | {algo_label(algo, terrain)} | {label(method)} | "
+        lines.append(f"| {terrain} | {reward} | {algo_label(algo, terrain)} | "
+                     f"{method_label(method)} | "
                      f"{len(done.get(key, []))} | "
                      f"{format_estimate(row['samples_first_success'], 0)} | "
                      f"{cut.get('samples_first_success', 0)} | "
@@ -264,7 +266,7 @@ def alpha_table(estimates: dict[CellKey, dict[str, Estimate]],
     if not combos:
         return ["*(No cell runs CCE at several alphas.)*"]
     lines = table_head("learner", "env", "alpha", "seeds", "test SR %", "K_c first -> last",
-                       "samples to 80 %", f"SR - {label(FIXED_T)}", "P(CCE better)")
+                       "samples to 80 %", f"SR - {method_label(FIXED_T)}", "P(CCE better)")
     for algo, terrain, reward in combos:
         methods = sorted({k[2] for k in set(done) | set(plan or {})
                           if (k[0], k[1], k[3]) == (algo, terrain, reward)
@@ -307,7 +309,7 @@ def preregistered_cells_table(plan: dict[CellKey, list[int]] | None, records: li
             have = set(done.get(key, [])) & set(cells.seeds)
             missing = sorted(set(cells.seeds) - have)
             lines.append(f"| {algo_label(cells.learner, terrain)} | "
-                         f"{short_env(cells.env_id)} | {label(method)} | "
+                         f"{short_env(cells.env_id)} | {method_label(method)} | "
                          f"{seed_ranges(cells.seeds)} | {len(have)} / {len(cells.seeds)} | "
                          f"{seed_ranges(missing) or '-'} |")
     return lines

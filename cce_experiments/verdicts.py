@@ -43,7 +43,7 @@ from cce_experiments.records import (
     algo_label,
     cell_order,
     done_seeds,
-    label,
+    method_label,
 )
 from cce_experiments.stats import (
     LAST_EPISODES,
@@ -287,7 +287,7 @@ def comparison_row(who: str, baseline: str, cce: Estimate, base: Estimate,
     improvement = format_estimate(comparison.improvement if comparison else None, 2)
     if comparison and comparison.rank_rule:
         difference += f" ({comparison.censored[0]} vs {comparison.censored[1]} censored)"
-    return (f"| {who} | {label(baseline)} | {format_estimate(cce, decimals)} | "
+    return (f"| {who} | {method_label(baseline)} | {format_estimate(cce, decimals)} | "
             f"{format_estimate(base, decimals)} | {difference} | {improvement} | {word} | "
             f"{overlap_word} |")
 
@@ -336,7 +336,7 @@ def claim_outcomes(claim: Claim, estimates: dict[CellKey, dict[str, Estimate]],
                               else (algo, claim.terrain, baseline, reward))
         missing = {m for m, k in keys.items() if k is None or counts(k)[0] < MIN_SEEDS}
         if "cce" in missing or len(missing) == len(keys):
-            seeds_text = ", ".join(f"{label(m)} {counts(k)[0]}/{counts(k)[1]}"
+            seeds_text = ", ".join(f"{method_label(m)} {counts(k)[0]}/{counts(k)[1]}"
                                    for m, k in keys.items() if k is not None)
             out.append(single("no data yet", f" (seeds done/planned: {seeds_text}; a verdict "
                                              f"needs {MIN_SEEDS})"))
@@ -372,7 +372,7 @@ def claim_outcomes(claim: Claim, estimates: dict[CellKey, dict[str, Estimate]],
                 continue
             if method in missing:
                 have, want = counts(key) if key else (0, "?")
-                parts.append(f"{label(method)}: no data yet ({have}/{want} seeds)")
+                parts.append(f"{method_label(method)}: no data yet ({have}/{want} seeds)")
                 words.append("no data yet")
                 overlap_words.append("no data yet")
                 continue
@@ -397,7 +397,7 @@ def claim_outcomes(claim: Claim, estimates: dict[CellKey, dict[str, Estimate]],
             words.append(rule.split(":")[0])
             overlap_words.append(overlap.split(":")[0])
             difference = comparison.difference if comparison else None
-            part = f"{label(method)} {format_difference(difference, claim.decimals)}"
+            part = f"{method_label(method)} {format_difference(difference, claim.decimals)}"
             if censorable and comparison:
                 by_difference = difference_verdict(comparison.difference, claim.higher_is_better)
                 part += (f", P(CCE faster) {format_estimate(comparison.improvement, 2)} "
