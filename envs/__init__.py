@@ -9,7 +9,7 @@ id                              environment                                    t
                                 ``terrain="uneven"``
 ``cce/HuskyEvenArrival-v0``     the same, ``terrain="even"``,                  400
                                 ``reward="arrival"`` (arriving pays: not the
-                                paper's reward, see ``HuskyNavigationEnv``)
+                                paper's reward: docs/environments.md)
 ``cce/HuskyUnevenArrival-v0``   the same, ``terrain="uneven"``,                400
                                 ``reward="arrival"``
 ``cce/PointMazeMedium-v0``      :class:`~cce_envs.pointmaze.PointMazeEnv`,     2000

@@ -81,7 +81,7 @@ TRACK_WIDTH = 0.5708  # m, between left and right wheel centres
 EFFECTIVE_TRACK_FACTOR = 1.2
 WHEEL_TORQUE_LIMIT = 100.0  # N m per wheel; traction, not torque, limits the robot
 # Bullet's friction anisotropy along (rolling, lateral, normal): lower lateral friction lets
-# the skid-steer turn smoothly instead of juddering (measured; see DESIGN.md §3).
+# the skid-steer turn smoothly instead of juddering (measured; docs/environments.md).
 WHEEL_ANISOTROPIC_FRICTION = (1.0, 0.5, 1.0)
 # Rubber on dirt. At Bullet's default 0.5 the robot cannot climb onto rocks: a straight-line
 # driver then got stuck in 32 % of episodes and flipped in 3 % (33 % flips at 1.0).
@@ -197,103 +197,31 @@ def _check_point(name: str, value: Any, size: int) -> tuple[float, ...]:
 class HuskyNavigationEnv(gym.Env[np.ndarray, np.ndarray]):
     r"""Drive a Clearpath Husky to a goal 10-15 m away, on even or uneven terrain.
 
-    **Action** ``(v, omega)``: forward speed in m/s and yaw rate in rad/s, a float32 Box
-    ``[-max_linear_velocity, max_linear_velocity] x [-max_angular_velocity,
-    max_angular_velocity]``. Out-of-range actions are clipped to the box; non-finite ones
-    raise ``ValueError``. Each action is held for one 0.1 s control step (6 physics steps of
-    1/60 s). The wheel speeds come from the skid-steer kinematics plus an integral correction
-    on the measured velocities, so on flat ground the robot achieves the command within 10 %
-    (typically 2-5 %) from 1 s on; it needs about 0.3 s to accelerate to full speed.
+    - **Action** ``(v, omega)``: forward speed (m/s) and yaw rate (rad/s), a float32 Box
+      bounded by ``max_linear_velocity`` and ``max_angular_velocity``; out-of-range actions are
+      clipped, non-finite ones raise ``ValueError``. Each is held for one 0.1 s control step.
+    - **Observation** (float32): ``[d_goal, zeta_goal]``, plus ``[roll, pitch]`` on uneven
+      terrain: the goal distance over the distance at reset, and the *signed* angle from the
+      heading to the goal in ``[-pi, pi]`` (the paper's is unsigned: a stated deviation).
+    - **Reward**: the paper's ``r_dist + r_head`` (``- r_elev`` on uneven terrain) by default;
+      ``reward="arrival"`` adds the arrival bonus ``(horizon - t) * r_max`` at the step that
+      reaches the goal (:attr:`goal_reward` is ``r_max``; ``info["arrival_bonus"]`` holds it),
+      so that arriving pays. The bonus counts to the time limit ``gym.make`` applies
+      (:class:`TimeLimitHorizon`); a ``horizon`` that disagrees with it raises.
+    - **Episode end**: terminated on success (within ``goal_radius``), flip-over (tilt past
+      ``flip_threshold``) or leaving the 100 m x 100 m region; truncated by the time limit.
+    - **Info**: ``"is_success"`` (bool), ``"navigation"`` (the paper's test metrics so far:
+      ``success``, ``flipped``, ``out_of_bounds``, ``path_length``, ``elevation_cost``) and
+      ``"position"`` (the chassis' ``(x, y, z)``).
+    - **Tasks**: ``goal="random"`` draws a new start and goal at every reset; ``goal="fixed"``
+      keeps them until the next seeded reset. Reset options (unknown keys raise):
+      ``terrain_seed`` (uneven only), ``start`` ``(x, y, yaw)``, ``goal`` ``(x, y)``.
+    - **Attributes** on ``env.unwrapped``: :attr:`height_map`, :attr:`terrain_seed`,
+      :attr:`goal`, :attr:`start`, :meth:`robot_pose`, :attr:`bullet_client`,
+      :attr:`robot_id`.
 
-    **Observation** (float32), after the paper:
-
-    * ``d_goal``: horizontal distance to the goal divided by the distance at reset, in
-      ``[0, d_max]`` (it exceeds 1 if the robot drives away; ``d_max`` is the region's
-      diagonal over the smallest goal distance, and the value is clipped to it);
-    * ``zeta_goal``: *signed* angle from the robot's heading to the goal, in ``[-pi, pi]``,
-      positive when the goal is to the left. (The paper gives ``[0, pi]``; an unsigned angle
-      does not say which way to turn, so a memoryless policy could not steer.)
-    * uneven terrain only: ``roll`` in ``[-pi, pi]`` and ``pitch`` in ``[-pi/2, pi/2]``
-      (radians, ZYX Euler angles of the chassis).
-
-    **Reward**, exactly the paper's, with N the Gaussian *density* (normaliser
-    ``1/(sigma sqrt(2 pi))`` included, so with the defaults ``r_dist`` peaks at about 2.04):
-
-    * ``r_dist = beta/2 N(d_goal; 0.5, sigma^2) + beta N(d_goal; 0, sigma^2)``;
-    * ``r_head = 1{|zeta_goal| <= pi/3}``;
-    * ``r_elev = 1{|roll| >= pi/6 or |pitch| >= pi/6}``;
-    * even terrain ``r_dist + r_head``; uneven ``r_dist + r_head - r_elev``.
-
-    **Reward variant** ``reward="arrival"`` (a stated deviation from the paper; ids
-    ``cce/HuskyEvenArrival-v0``, ``cce/HuskyUnevenArrival-v0``). Under the paper's reward
-    arriving does not pay: success ends the episode, while standing at the half-way peak
-    facing the goal earns about 2.08 per step until T, so parking half-way out-scores driving
-    to the goal (scripted returns ~790 vs ~230; the paper's own policies arrive, so its setup
-    must have paid for arriving in a way its text does not state). The variant keeps every
-    per-step term and adds, at the step that succeeds, the *arrival bonus*
-    ``(horizon - t) * r_max``: ``t`` is the step's index in the episode (1 for the first
-    step) and ``r_max = max r_dist + r_head`` (:func:`max_distance_reward`; 3.042 with the
-    defaults) the per-step reward of standing on the goal facing it, the largest the reward
-    pays anywhere (:attr:`goal_reward`). It is what the robot
-    would collect by staying at the goal for the rest of the episode, without those steps
-    being simulated or counted as samples. Since no state pays more than ``r_max`` per step,
-    reaching the goal is return-maximising for any learner that sums rewards up to T (and
-    with a discount ``gamma < 1`` the lump sum is worth more than the stream it replaces), and
-    every step sooner pays ``r_max - r_t >= 0`` more. A lump sum was chosen over spreading the
-    bonus because a Gymnasium episode that ended cannot pay later steps, and because the
-    reward-to-go of the arrival step is then exactly that of an absorbing goal. Measured
-    (``examples/scripted_returns.py``, seeds 0-19, on the episodes where the straight-line
-    driver arrives), mean return even / uneven: drive to the goal 1057 / 1068, park half-way
-    facing it 778 / 748, turn to face it and stand 409 / 415; drive/park >= 1.33 in every
-    such episode. Paying instead the arrival step's own reward for the steps left gave
-    >= 1.31, with no guarantee that no state pays more. ``info``
-    carries ``"arrival_bonus"`` (float, 0.0 except at success) at every step of this variant.
-    Flip-over and leaving the region end the episode as in the paper, forfeiting the rest.
-    The bonus counts to ``horizon``, the episode's time limit T: under ``gym.make`` the env
-    learns it from the ``TimeLimit`` it runs under (``gym.make(id, max_episode_steps=n)``
-    counts to ``n``; see :class:`TimeLimitHorizon`), and a ``horizon`` kwarg that disagrees
-    with that limit raises ``ValueError`` at ``gym.make``. Constructed directly (no
-    ``TimeLimit`` to learn from) or made with ``max_episode_steps=-1``, it counts to the
-    ``horizon`` kwarg, by default the paper's T = 400, and a step past it raises.
-    The paper's range ``r in [0, r_max]`` (its Sec. III) does not hold for the uneven reward
-    either way (``r_elev`` makes it as low as -1); the variant keeps that term unchanged.
-
-    **Episode end**: terminated on success (horizontal distance to the goal at most
-    ``goal_radius``, not flipped), on flip-over (the chassis' up axis more than
-    ``flip_threshold`` from vertical) or on leaving the 100 m x 100 m region; truncated by the
-    registered time limit (the paper's T = 400 steps).
-
-    **Info** at every step: ``"position"``, the chassis' centre of mass ``(x, y, z)`` in
-    metres (a fresh tuple), and ``"navigation"``, the paper's test metrics for the episode so far:
-    ``success`` and ``flipped`` (bool), ``out_of_bounds`` (bool), ``path_length`` (m, the 3-D
-    distance driven, summed over control steps) and ``elevation_cost`` (the paper's
-    ``||grad z_r||``, discretised as the Euclidean norm of the chassis' height changes between
-    consecutive 0.1 s control steps, in m). At the last step of an episode these are the
-    episode's SR / PL / EC values. ``"is_success"`` repeats ``navigation["success"]`` under
-    the key ``cce_wrappers.episode_success`` reads (the gymnasium-robotics convention).
-
-    **Tasks**: a reset draws the start (uniform in the central 50 m x 50 m, random heading)
-    and a goal at a distance uniform in ``goal_distance`` in a random direction, both away
-    from steep ground. With ``goal="random"`` (default) every reset draws a new start and
-    goal: the paper's test protocol runs many trials with different goals, and a policy
-    trained on one goal does not learn to navigate. With ``goal="fixed"`` the start and goal
-    are drawn at a seeded reset (or the first one) and kept until the next seeded reset, as in
-    the paper's training ("the start location and goal are constant between episodes").
-
-    **Terrain**: ``terrain_seed=None`` draws the uneven map from :data:`TRAIN_TERRAIN_SEEDS`
-    at each seeded reset (and the first one); other resets keep it, because building a
-    heightfield costs about 0.1 s. Pass a seed from :data:`TEST_TERRAIN_SEEDS` (or the reset
-    option ``terrain_seed``) to evaluate on unseen terrain.
-
-    **Reset options** (all optional; unknown keys raise ``ValueError``):
-    ``terrain_seed`` (int, uneven only), ``start`` ``(x, y, yaw)`` and ``goal`` ``(x, y)`` -
-    explicit values are used as given, without the steepness checks.
-
-    **Attributes** for evaluation harnesses and planners (on ``env.unwrapped``):
-    :attr:`height_map` (a :class:`~cce_envs.terrain.HeightMap`: ``heights``, ``extent``,
-    ``height_at(x, y)``), :attr:`terrain_seed`, :attr:`goal`, :attr:`start`,
-    :meth:`robot_pose` (and :meth:`heading` of its quaternion), :attr:`bullet_client` and
-    :attr:`robot_id`.
+    The rewards' formulas, why the arrival variant exists and what it was measured to do,
+    the physics settings and the test-terrain protocol: docs/environments.md.
 
     Args:
         terrain: ``"even"`` (flat ground) or ``"uneven"`` (seeded procedural terrain).
@@ -304,13 +232,11 @@ class HuskyNavigationEnv(gym.Env[np.ndarray, np.ndarray]):
         max_angular_velocity: yaw-rate limit in rad/s.
         goal_radius: success distance in metres (about the robot's length).
         flip_threshold: tilt of the chassis from vertical, in radians, beyond which the robot
-            counts as flipped. The default, 1.309 rad = 75 deg, is past the static tipping
-            angle (about 60 deg): in trials on rocks, robots that tilted up to 68 deg fell
-            back on their wheels, and all that passed 88 deg rolled over.
+            counts as flipped (1.309 rad = 75 deg, past the static tipping angle).
         beta: amplitude of ``r_dist``.
         sigma: standard deviation of the two ``r_dist`` peaks (the paper's 0.2).
         reward: ``"paper"`` (default, exactly the paper's) or ``"arrival"`` (adds the arrival
-            bonus above).
+            bonus).
         horizon: the ``T`` the arrival bonus counts the remaining steps to (``"arrival"``
             only); ``None`` (default): the time limit of ``gym.make``, else the paper's 400.
             Given, it must equal the time limit.
