@@ -10,7 +10,9 @@ Python-Markdown's ``toc`` names them (mkdocs' own rule).
 
 from __future__ import annotations
 
+import doctest
 import importlib
+import importlib.util
 import os
 import re
 import subprocess
@@ -221,6 +223,17 @@ def test_python_examples_run_and_print_what_the_page_says(page: Path, index: int
     assert result.returncode == 0, f"{page_id(page)} block {index}: {result.stderr[-2000:]}"
     if output is not None:
         assert result.stdout == output, f"{page_id(page)} block {index} printed:\n{result.stdout}"
+
+
+def test_the_docstring_converter_examples_run() -> None:
+    """docs/_griffe/rst_markup.py turns the docstrings' reST markup into Markdown for the API
+    pages; its examples are its specification."""
+    pytest.importorskip("griffe", reason="the docs extra: pip install -e '.[docs]'")
+    spec = importlib.util.spec_from_file_location("rst_markup", DOCS / "_griffe/rst_markup.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    result = doctest.testmod(module)
+    assert result.attempted >= 3 and result.failed == 0, result
 
 
 def test_mkdocs_builds_strictly_and_offline(tmp_path: Path) -> None:

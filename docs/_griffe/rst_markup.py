@@ -10,6 +10,8 @@ parses a docstring this extension rewrites, in the docstring's text only:
 - ``:class:`~a.b.C``` and the other Sphinx roles to a code span that links to the object
   when the API pages render it (an optional cross-reference: no warning when they do not);
 - reST simple tables (columns under runs of ``=``) to Markdown tables;
+- reST definition lists (a term, then its definition indented under it) to a bold term and
+  its definition, dedented (indented, Markdown would make it a code block);
 - a paragraph's closing ``::`` to ``:`` (the indented block after it is code either way);
 - a page named as ``docs/<page>.md`` (the docstrings' way of linking to these pages) to a
   link to it, relative to the API pages in ``docs/api/``;
@@ -82,16 +84,43 @@ def _table(lines: list[str], columns: list[tuple[int, int]], indent: str) -> lis
     return out
 
 
+def _definition_lists(lines: list[str]) -> list[str]:
+    """A term line at the margin with its definition indented right under it (and no Google
+    section header, admonition or example title) becomes a bold term and a dedented body."""
+    out: list[str] = []
+    i = 0
+    while i < len(lines):
+        line = lines[i]
+        term = (line.strip() and not line[0].isspace() and i + 1 < len(lines)
+                and lines[i + 1].startswith("    ") and lines[i + 1].strip()
+                and (i == 0 or not lines[i - 1].strip())
+                and not _SECTION.match(line) and not _EXAMPLE.match(line))
+        if not term:
+            out.append(line)
+            i += 1
+            continue
+        out += [f"**{line.strip()}**", ""]
+        i += 1
+        while i < len(lines) and (not lines[i].strip() or lines[i].startswith("    ")):
+            out.append(lines[i][4:])
+            i += 1
+    return out
+
+
 def to_markdown(text: str) -> str:
-    """The docstring ``text`` with the reST markup above rewritten as Markdown.
+    r"""The docstring ``text`` with the reST markup above rewritten as Markdown.
 
     Example:
         >>> print(to_markdown("A :meth:`step` and a :class:`~a.b.Env`::"))
         A `step` and a <autoref identifier="a.b.Env" optional><code>Env</code></autoref>:
         >>> print(to_markdown("See docs/concepts.md, not ``docs/x.md``."))
         See [docs/concepts.md](../concepts.md), not ``docs/x.md``.
+        >>> print(to_markdown("``done``\n    marks a finished run"))
+        **``done``**
+        <BLANKLINE>
+        marks a finished run
     """
-    lines = text.splitlines()
+    lines = _definition_lists(text.splitlines())
     out: list[str] = []
     i, in_args = 0, False
     while i < len(lines):
