@@ -42,6 +42,7 @@ TIMEOUT_S = 900
 FENCE = re.compile(r"^(```|~~~)([\w-]*)[^\n]*\n(.*?)^\1[ \t]*$", re.DOTALL | re.MULTILINE)
 LINK = re.compile(r"!?\[[^\]\n]*\]\(([^)\s]+)(?:\s+\"[^\"]*\")?\)")
 INLINE_CODE = re.compile(r"(``)(.+?)``|(`)([^`]+)`", re.DOTALL)
+COMMENT = re.compile(r"<!--.*?-->", re.DOTALL)
 SNIPPET = re.compile(r'^--8<-- "([^"]+)"\s*$', re.MULTILINE)
 
 
@@ -50,8 +51,9 @@ def page_id(page: Path) -> str:
 
 
 def prose(text: str) -> str:
-    """The page without its fenced code blocks (a link or a name in code is not one)."""
-    return FENCE.sub("", text)
+    """The page without its fenced code blocks and HTML comments (a link or a name in code is
+    not one, and a comment is not shown)."""
+    return COMMENT.sub("", FENCE.sub("", text))
 
 
 def fenced_blocks(text: str) -> list[tuple[str, str, int, int]]:
