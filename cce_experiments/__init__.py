@@ -12,10 +12,14 @@ module                    holds
 ========================= ===================================================================
 :mod:`.formats`           every file a run leaves: ``summary.json``, ``policy.pt`` +
                           ``args.json``, ``eval.json``, ``run.json``, ``done``, ``error.txt``,
-                          ``grid.json`` (one writer and one reader each)
+                          ``grid.json`` (one writer and one reader each; each reader
+                          checks every field it returns)
 :mod:`.paper`             the paper's settings (k0, alpha, T, E, learning rates, network,
                           PointMaze, the headline table), each written once
-:mod:`.grid`              the grid: runs, profiles, local and Ray execution, the grid log
+:mod:`.plan`              the grid's plan: learners, methods, cells, profiles, the runs
+                          they make, and what a finished run's files must say
+:mod:`.grid`              running the plan: local processes or Ray, one grid per results
+                          folder (its lock), the grid log
 :mod:`.suite`             the learning suite (sparse goal envs, CleanRL side by side)
 :mod:`.records`           what the report knows of a finished run, grouped into cells
 :mod:`.stats`             IQM, bootstrap intervals, smoothing

@@ -18,7 +18,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from cce_experiments.grid import cce_alpha
+from cce_experiments.plan import cce_alpha
 from cce_experiments.records import (
     ALGO_ORDER,
     FIXED_T,

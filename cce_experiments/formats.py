@@ -19,7 +19,8 @@ run.json       :func:`write_run_record`     :func:`load_run_record`
 done           :func:`mark_done`            :func:`is_done`
 error.txt      :func:`write_error`,         :func:`has_error`
                :func:`clear_error`
-grid.json      :func:`update_grid_log`      :func:`load_grid_log`
+grid.json      :func:`update_grid_log`,     :func:`load_grid_log`
+               :func:`close_abandoned_invocations`
 ============== ============================ ===================================================
 
 An evaluation harness or the report reads through the readers, without the training scripts'
@@ -79,15 +80,21 @@ Episode success (:func:`cce_wrappers.episode_success`, re-exported here for the 
 ``info["is_success"]`` at an episode's last step, ``None`` when the env reports none.
 
 ``eval.json`` (written compact: a grid commits one per run)
-    ``env_id``; ``policy`` (a label); ``seed`` (selects the test trials); ``terrain_seed``
+    ``env_id``; ``policy`` (:func:`policy_label`: the script and the run folder's name, or
+    :data:`PLANNER_LABEL`); ``seed`` (selects the test trials); ``terrain_seed``
     (``null``: a held-out terrain per trial); ``metrics`` (:func:`cce_envs.evaluation.summarize`:
     ``episodes``, ``success_rate``, ``path_length``, ``elevation_cost``, ``flip_rate``, ...);
     ``wall_time_s``; ``episodes`` (every trial, :func:`cce_envs.evaluation.as_json`).
 
 ``run.json``
-    The grid's :class:`~cce_experiments.grid.Run` as a dict (``name``, ``group``, ``algo``,
-    ``env_id``, ``method``, ``seed``, ``folder`` as a string, ``commands``) and ``seconds``
-    (wall time of the run's commands).
+    The grid's :class:`~cce_experiments.plan.Run` as a dict (``name``, ``group``, ``algo``,
+    ``env_id``, ``method``, ``seed``, ``folder`` as a string, ``commands`` as they ran) and
+    ``seconds`` (wall time of the run's commands); a Ray run adds ``worker`` (``node_id``,
+    ``host``, ``folder``). Runs written since the CPU was recorded add ``cpu``: ``model``
+    (``/proc/cpuinfo``'s model name, or the platform's processor name; ``null`` if unknown)
+    and ``torch_capability`` (``torch.backends.cpu.get_cpu_capability()`` of the Python that
+    trained, e.g. ``"AVX2"`` or ``"AVX512"``: which vectorised float paths torch took;
+    ``null`` for a run that does not train). Older runs lack ``cpu``.
 
 ``done``, ``error.txt``
     ``done`` (empty) marks a finished run; a run that failed has ``error.txt`` (exit code and
@@ -96,13 +103,22 @@ Episode success (:func:`cce_wrappers.episode_success`, re-exported here for the 
 ``grid.json``
     ``{"profile": str, "invocations": [...]}``, one entry per invocation of the grid (its
     ``id``, ``started``/``finished`` as :data:`TIMESTAMP_FORMAT`, ``wall_seconds``, ``runs``,
-    ``ran``, ``to_run``, ``failed``, ``workers``, ``backend``, ``cpus``, ``command``).
+    ``ran``, ``to_run``, ``failed``, ``interrupted``, ``stopped_by``, ``workers``,
+    ``backend``, ``cpus``, ``command``). An invocation that ended without closing its entry
+    (``finished: null``: killed by SIGKILL, a crash, a power cut) is closed by the next one
+    on the folder (:func:`close_abandoned_invocations`): ``abandoned: true``, ``finished``
+    its last logged moment (``started`` + ``wall_seconds``) and ``closed_by`` the closing
+    invocation's ``id``.
+
+``grid.lock``
+    Held (``flock``) by the one grid that writes a results folder, for its whole invocation,
+    and holding that grid's ``pid``, ``host``, ``started`` and ``command``
+    (:func:`cce_experiments.grid.hold_results_folder`); not a result, never committed.
 """
 
 from __future__ import annotations
 
 import contextlib
-import fcntl
 import io
 import json
 import math
@@ -112,7 +128,7 @@ import tempfile
 import time
 import warnings
 import zipfile
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -122,6 +138,7 @@ from cce_wrappers import budget_saved_by_success, episode_success
 
 __all__ = [
     "EPISODE_KEYS",
+    "PLANNER_LABEL",
     "POLICY_FORMAT",
     "SUMMARY_FORMAT",
     "TIMESTAMP_FORMAT",
@@ -130,6 +147,7 @@ __all__ = [
     "atomic_write",
     "build_summary",
     "clear_error",
+    "close_abandoned_invocations",
     "episode_success",
     "has_error",
     "has_evaluation",
@@ -142,9 +160,11 @@ __all__ = [
     "load_summary",
     "mark_done",
     "observation_normalization",
+    "policy_label",
     "save_policy",
     "summary_line",
     "update_grid_log",
+    "why_unwritable",
     "write_error",
     "write_evaluation",
     "write_run_record",
@@ -194,12 +214,82 @@ def atomic_write(path: str | os.PathLike[str], data: bytes | str) -> Path:
     return path
 
 
+def why_unwritable(folder: str | os.PathLike[str]) -> str | None:
+    """Why no result file can be written into ``folder`` (None: one can). A file is created
+    there and removed, so that a missing permission or a read-only mount shows before any
+    work, whoever runs it (a permission check alone says yes to root).
+
+    >>> why_unwritable(tempfile.mkdtemp()) is None
+    True
+    """
+    try:
+        with tempfile.TemporaryFile(dir=folder):
+            return None
+    except OSError as error:
+        return error.strerror or type(error).__name__
+
+
 def _read_json(path: Path, what: str) -> Any:
-    """``path`` parsed as JSON; an :class:`UnreadableFileError` naming it if it does not."""
+    """``path`` parsed as JSON; an :class:`UnreadableFileError` naming it if it does not
+    (a ``FileNotFoundError`` if it does not exist)."""
     try:
         return json.loads(path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as error:
         raise UnreadableFileError(path, f"not a readable {what} ({error})") from None
+    except IsADirectoryError:
+        raise UnreadableFileError(path, f"is a directory, not a {what}") from None
+    except PermissionError as error:
+        raise UnreadableFileError(path, f"cannot be read ({error.strerror})") from None
+
+
+# -- what the fields of a result file may hold ------------------------------------------------
+def _shown(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else f"{text[:30]}... ({len(text)} characters)"
+
+
+def is_finite_number(value: Any) -> bool:
+    """Whether ``value`` is an int or a float (not a bool) that a float holds finitely.
+
+    >>> [is_finite_number(v) for v in (3, 0.5, True, "1", float("nan"), 10**400, None)]
+    [True, True, False, False, False, False, False]
+    """
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return False
+    try:
+        return math.isfinite(float(value))
+    except OverflowError:  # an int beyond a float's range
+        return False
+
+
+#: Field kinds: (what the error says it must be, the test).
+_TEXT = ("a string", lambda value: isinstance(value, str))
+_INTEGER = ("an integer", lambda value: isinstance(value, int) and is_finite_number(value))
+_NUMBER = ("a finite number", is_finite_number)
+_NUMBER_OR_NULL = ("a finite number or null",
+                  lambda value: value is None or is_finite_number(value))
+_INTEGER_OR_NULL = ("an integer or null",
+                   lambda value: value is None or _INTEGER[1](value))
+_FLAG_OR_NULL = ("true, false or null", lambda value: value is None or isinstance(value, bool))
+_OBJECT = ("an object", lambda value: isinstance(value, dict))
+_ARRAY = ("a list", lambda value: isinstance(value, list))
+_Kind = tuple[str, Any]
+
+
+def _check_fields(path: Path, content: Mapping[str, Any], kinds: Mapping[str, _Kind],
+                  required: Sequence[str] = (), where: str = "") -> None:
+    """An :class:`UnreadableFileError` naming ``path`` and the first field of ``content``
+    that is missing (``required``) or not of its kind (a field absent and not required is
+    not checked)."""
+    for key in required:
+        if key not in content:
+            raise UnreadableFileError(path, f"it lacks {where}{key!r}")
+    for key, (what, test) in kinds.items():
+        if key in content and not test(content[key]):
+            raise UnreadableFileError(path, f"{where}{key!r} must be {what}, got "
+                                            f"{_shown(content[key])}")
+
+
 #: The per-episode lists of ``summary.json``, in this order.
 EPISODE_KEYS = (
     "return", "length", "success", "trajectory_length", "policy_entropy", "samples_used"
@@ -297,8 +387,7 @@ def save_policy(
         raise ValueError(f"squash must be one of {_SQUASHES}, got {squash!r}")
     low = np.asarray(action_low, dtype=np.float64).reshape(-1)
     high = np.asarray(action_high, dtype=np.float64).reshape(-1)
-    if low.shape != high.shape or not (np.all(np.isfinite(low)) and np.all(np.isfinite(high))):
-        raise ValueError(f"action bounds must be finite and of one shape, got {low} and {high}")
+    _check_action_bounds(low, high)
     weights, biases = _linear_layers(actor, activation)
     if weights[-1].shape[0] != low.size:
         raise ValueError(f"the actor outputs {weights[-1].shape[0]} values but the action "
@@ -337,6 +426,29 @@ def save_policy(
     atomic_write(path, buffer.getvalue())
     atomic_write(path.parent / "args.json", json.dumps(args_json, indent=2, sort_keys=True) + "\n")
     return path
+
+
+_FLOAT32_MAX = float(np.finfo(np.float32).max)
+
+
+def _check_action_bounds(low: np.ndarray, high: np.ndarray) -> None:
+    """A ``ValueError`` unless ``low`` and ``high`` are one-dimensional, of one length,
+    ``low <= high``, and the actions between them computable in float32 (the policy's
+    arithmetic): both bounds and the span ``high - low`` finite and within float32's range.
+    An unbounded ``Box`` (e.g. +-1.7e308) is not an action range: its span overflows and
+    every action would be NaN."""
+    if (low.ndim != 1 or low.shape != high.shape or not np.all(np.isfinite(low))
+            or not np.all(np.isfinite(high)) or np.any(low > high)):
+        raise ValueError(f"the action bounds must be finite, of one length, and low <= high, "
+                         f"got low={low.tolist()} high={high.tolist()}")
+    with np.errstate(over="ignore"):  # an overflow is what this looks for
+        span = high - low
+    if (np.any(np.abs(low) > _FLOAT32_MAX) or np.any(np.abs(high) > _FLOAT32_MAX)
+            or not np.all(np.isfinite(span)) or np.any(span > _FLOAT32_MAX)):
+        raise ValueError(f"the action bounds must lie within float32's range (+-{_FLOAT32_MAX:.4g}"
+                         f") with a finite span high - low, got low={low.tolist()} "
+                         f"high={high.tolist()}: an unbounded Box is not an action range "
+                         "(its actions would be NaN); bound the action space")
 
 
 class Policy:
@@ -462,12 +574,9 @@ def _check_policy_payload(payload: Any) -> None:
     try:
         low = np.asarray(payload["action_low"], dtype=np.float64)
         high = np.asarray(payload["action_high"], dtype=np.float64)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ValueError("action_low and action_high must be lists of numbers") from None
-    if (low.ndim != 1 or low.shape != high.shape or not np.all(np.isfinite(low))
-            or not np.all(np.isfinite(high)) or np.any(low > high)):
-        raise ValueError(f"the action bounds must be finite, of one length, and low <= high, "
-                         f"got low={low.tolist()} high={high.tolist()}")
+    _check_action_bounds(low, high)
     weights, biases = payload["weights"], payload["biases"]
     inputs = math.prod(shape)
     if not weights or len(weights) != len(biases):
@@ -610,11 +719,40 @@ def load_summary(path: str | os.PathLike[str]) -> dict[str, Any]:
         found = summary.get("format") if isinstance(summary, dict) else type(summary).__name__
         raise UnreadableFileError(path, f"not a {SUMMARY_FORMAT} file: format={found!r}")
     episodes = summary.get("per_episode")
-    if (not isinstance(episodes, dict) or any(key not in episodes for key in EPISODE_KEYS)
+    if (not isinstance(episodes, dict)
+            or any(not isinstance(episodes.get(key), list) for key in EPISODE_KEYS)
             or len({len(episodes[key]) for key in EPISODE_KEYS}) != 1):
         raise UnreadableFileError(path, f"per_episode must hold the lists {EPISODE_KEYS}, "
                                         "all of one length")
+    _check_fields(path, summary, _SUMMARY_FIELDS, required=("budget_saved",))
+    _check_fields(path, summary.get("args", {}), _SUMMARY_ARGS, where="args ")
+    for key, (what, test) in _EPISODE_FIELDS.items():
+        for index, value in enumerate(episodes[key]):
+            if not test(value):
+                raise UnreadableFileError(path, f"per_episode {key!r}[{index}] must be "
+                                                f"{what}, got {_shown(value)}")
     return summary
+
+
+# What the report and the grid read of a summary; each is checked where the file has it.
+_SUMMARY_FIELDS: dict[str, _Kind] = {
+    "algo": _TEXT, "env_id": _TEXT, "trajectory": _TEXT, "run_name": _TEXT, "seed": _INTEGER,
+    "episodes": _INTEGER, "samples_used": _NUMBER, "budget": _NUMBER_OR_NULL,
+    "budget_saved": _NUMBER, "budget_saved_success": _NUMBER, "budget_saved_failure": _NUMBER,
+    "updates": _INTEGER, "trajectories": _INTEGER, "initial_entropy": _NUMBER_OR_NULL,
+    "entropy_floor": _NUMBER_OR_NULL, "last_n": _INTEGER, "mean_return_last": _NUMBER_OR_NULL,
+    "success_rate_last": _NUMBER_OR_NULL, "sps": _NUMBER_OR_NULL, "wall_time_s": _NUMBER,
+    "args": _OBJECT,
+}
+_SUMMARY_ARGS: dict[str, _Kind] = {
+    "max_episode_steps": _INTEGER_OR_NULL, "fixed_length": _INTEGER, "k0": _INTEGER,
+    "alpha": _NUMBER, "seed": _INTEGER, "env_id": _TEXT, "run_name": _TEXT,
+}
+_EPISODE_FIELDS: dict[str, _Kind] = {
+    "return": _NUMBER, "length": _NUMBER, "success": _FLAG_OR_NULL,
+    "trajectory_length": _NUMBER_OR_NULL, "policy_entropy": _NUMBER_OR_NULL,
+    "samples_used": _NUMBER,
+}
 
 
 def has_summary(run_dir: str | os.PathLike[str]) -> bool:
@@ -641,16 +779,39 @@ def write_evaluation(
         separators=(",", ":")))  # compact: grids commit one per run
 
 
+#: The ``policy`` label of the Ego-graph planner's evaluations.
+PLANNER_LABEL = "Ego-graph planner"
+
+
+def policy_label(algo: str, run_name: str) -> str:
+    """The ``policy`` label of a trained policy's evaluation: its script and its run.
+
+    >>> policy_label("ppo", "ppo__HuskyEvenArrival__cce__s0")
+    'ppo (ppo__HuskyEvenArrival__cce__s0)'
+    """
+    return f"{algo} ({run_name})"
+
+
 def has_evaluation(folder: str | os.PathLike[str]) -> bool:
     return (Path(folder) / "eval.json").exists()
 
 
+_EVALUATION_FIELDS: dict[str, _Kind] = {
+    "env_id": _TEXT, "policy": _TEXT, "seed": _INTEGER, "terrain_seed": _INTEGER_OR_NULL,
+    "metrics": _OBJECT, "wall_time_s": _NUMBER, "episodes": _ARRAY,
+}
+
+
 def load_evaluation(folder: str | os.PathLike[str]) -> dict[str, Any]:
-    """Read ``<folder>/eval.json``; an :class:`UnreadableFileError` if it does not parse."""
+    """Read ``<folder>/eval.json``; an :class:`UnreadableFileError` if it does not parse
+    or a field has the wrong kind (every metric is a finite number or null)."""
     path = Path(folder) / "eval.json"
     evaluation = _read_json(path, "JSON file")
     if not isinstance(evaluation, dict) or not isinstance(evaluation.get("metrics"), dict):
         raise UnreadableFileError(path, "not an evaluation: it has no 'metrics' object")
+    _check_fields(path, evaluation, _EVALUATION_FIELDS)
+    _check_fields(path, evaluation["metrics"],
+                  dict.fromkeys(evaluation["metrics"], _NUMBER_OR_NULL), where="metrics ")
     return evaluation
 
 
@@ -664,14 +825,25 @@ def write_run_record(folder: str | os.PathLike[str], run: Mapping[str, Any],
 
 
 def load_run_record(folder: str | os.PathLike[str]) -> dict[str, Any]:
-    """Read ``<folder>/run.json``; an :class:`UnreadableFileError` if it does not parse."""
+    """Read ``<folder>/run.json``; an :class:`UnreadableFileError` if it does not parse or
+    a field has the wrong kind."""
     path = Path(folder) / "run.json"
     record = _read_json(path, "JSON file")
-    missing = [key for key in ("name", "group", "algo", "env_id", "method", "seed")
+    missing = [key for key in _RUN_RECORD_FIELDS
                if not isinstance(record, dict) or key not in record]
     if missing:
         raise UnreadableFileError(path, f"not a run record: it lacks {missing}")
+    _check_fields(path, record, _RUN_RECORD_FIELDS | _RUN_RECORD_EXTRAS)
     return record
+
+
+_RUN_RECORD_FIELDS: dict[str, _Kind] = {
+    "name": _TEXT, "group": _TEXT, "algo": _TEXT, "env_id": _TEXT, "method": _TEXT,
+    "seed": _INTEGER,
+}
+_RUN_RECORD_EXTRAS: dict[str, _Kind] = {
+    "folder": _TEXT, "commands": _ARRAY, "seconds": _NUMBER, "worker": _OBJECT, "cpu": _OBJECT,
+}
 
 
 def mark_done(folder: str | os.PathLike[str]) -> None:
@@ -702,34 +874,70 @@ def has_error(folder: str | os.PathLike[str]) -> bool:
 TIMESTAMP_FORMAT = "%Y-%m-%d %H:%M:%S"
 
 
+def _rewrite_grid_log(log_path: Path, profile: str,
+                      change: Callable[[list[dict[str, Any]]], None]) -> None:
+    """Re-read ``grid.json``, apply ``change`` to its invocations in place, write it back.
+
+    A log that does not parse (written by hand, or by a version that wrote in place and was
+    killed mid-write) is kept beside it as ``grid.json.unreadable-<time>``, with a warning,
+    and a new log is started: the runs themselves are not in it."""
+    log_path = Path(log_path)
+    try:
+        invocations = load_grid_log(log_path)
+    except UnreadableFileError as error:
+        kept = log_path.with_name(f"{log_path.name}.unreadable-{time.time():.0f}")
+        os.replace(log_path, kept)
+        print(f"warning: {error}; kept it as {kept.name} and started a new log",
+              file=sys.stderr)
+        invocations = []
+    change(invocations)
+    atomic_write(log_path, json.dumps({"profile": profile, "invocations": invocations},
+                                      indent=2))
+
+
 def update_grid_log(log_path: Path, profile: str, invocation: dict) -> None:
     """Write ``invocation`` into ``grid.json``, keeping every other invocation's entry.
 
-    The log is re-read on every write under an exclusive lock (of ``grid.json.lock``: the
-    log itself is replaced by :func:`atomic_write`, so a lock on it would not hold), so grids
-    started side by side on one machine (say ``--only PointMaze`` next to ``--algos sac``)
-    log both. A log that does not parse (written by hand, or by a version that wrote in
-    place and was killed mid-write) is kept beside it as ``grid.json.unreadable-<time>``,
-    with a warning, and a new log is started: the runs themselves are not in it."""
-    log_path = Path(log_path)
-    with open(log_path.with_name(log_path.name + ".lock"), "a") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
-        try:
-            invocations = load_grid_log(log_path)
-        except UnreadableFileError as error:
-            kept = log_path.with_name(f"{log_path.name}.unreadable-{time.time():.0f}")
-            os.replace(log_path, kept)
-            print(f"warning: {error}; kept it as {kept.name} and started a new log",
-                  file=sys.stderr)
-            invocations = []
+    Only the grid that holds the folder's ``grid.lock`` writes the log (one grid per results
+    folder: :func:`cce_experiments.grid.hold_results_folder`); the log is re-read on every
+    write all the same, so that no entry of an earlier invocation is lost."""
+    def put(invocations: list[dict[str, Any]]) -> None:
         for index, entry in enumerate(invocations):
             if entry.get("id") == invocation["id"]:
                 invocations[index] = invocation
-                break
-        else:
-            invocations.append(invocation)
-        atomic_write(log_path, json.dumps({"profile": profile, "invocations": invocations},
-                                          indent=2))
+                return
+        invocations.append(invocation)
+
+    _rewrite_grid_log(log_path, profile, put)
+
+
+def close_abandoned_invocations(log_path: Path, profile: str, closed_by: str
+                                ) -> list[dict[str, Any]]:
+    """Close every entry of ``grid.json`` that never finished (``finished: null``), other
+    than ``closed_by``'s own: its grid was killed (SIGKILL, a crash, a power cut) before it
+    could close it. Call it only while holding the folder's lock, when no other grid can be
+    running. Each gets ``abandoned: true``, ``closed_by`` and, as ``finished``, its last
+    logged moment (``started`` + ``wall_seconds``; the closing time when that is unknown).
+    Returns the entries closed (none when there is no log)."""
+    if not Path(log_path).exists():
+        return []
+    closed: list[dict[str, Any]] = []
+
+    def close(invocations: list[dict[str, Any]]) -> None:
+        for entry in invocations:
+            if (isinstance(entry, dict) and entry.get("finished") is None
+                    and entry.get("id") != closed_by):
+                try:
+                    last = (time.mktime(time.strptime(entry["started"], TIMESTAMP_FORMAT))
+                            + float(entry.get("wall_seconds", 0.0)))
+                except (KeyError, TypeError, ValueError, OverflowError):
+                    last = time.time()
+                entry.update(finished=time.strftime(TIMESTAMP_FORMAT, time.localtime(last)),
+                             abandoned=True, closed_by=closed_by)
+                closed.append(entry)
+
+    _rewrite_grid_log(log_path, profile, close)
+    return closed
 
 
 def load_grid_log(log_path: Path | None) -> list[dict[str, Any]]:

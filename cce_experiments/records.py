@@ -28,14 +28,17 @@ from pathlib import Path
 import numpy as np
 
 from cce_experiments import formats
-from cce_experiments.grid import (
+from cce_experiments.paper import HUSKY_T, POINTMAZE_LEARNING_RATE
+from cce_experiments.plan import ALPHA_SWEEP as ROUND3_ALPHAS
+from cce_experiments.plan import (
     HUSKY_METHODS,
     POINTMAZE_METHODS,
     PROFILES,
-    ROUND3_ALPHAS,
+    Run,
     build_runs,
+    read_finished_run,
+    run_of_record,
 )
-from cce_experiments.paper import HUSKY_T, POINTMAZE_LEARNING_RATE
 from cce_experiments.stats import (
     LAST_EPISODES,
     Estimate,
@@ -152,7 +155,8 @@ class RunRecord:
 
 
 def load_training(record: RunRecord, summary: dict) -> None:
-    """Per-episode curves of ``summary.json`` (format: :mod:`cce_experiments.formats`)."""
+    """Per-episode curves of ``summary.json`` (format: :mod:`cce_experiments.formats`, whose
+    reader has checked every value read here)."""
     episodes = summary["per_episode"]
     record.returns = np.asarray(episodes["return"], dtype=float)
     record.trajectory_lengths = np.asarray(episodes["trajectory_length"], dtype=float)
@@ -173,30 +177,60 @@ def load_training(record: RunRecord, summary: dict) -> None:
     record.budget = math.nan if budget is None else float(budget)
 
 
-def load_runs(runs_dir: Path) -> tuple[list[RunRecord], list[str], list[str]]:
+def planned_runs(runs_dir: Path) -> dict[str, Run] | None:
+    """The plan's runs by name for ``<results>/<profile>/runs`` when ``profile`` is one of
+    the grid's (None otherwise)."""
+    profile = runs_dir.parent.name
+    if profile not in PROFILES:
+        return None
+    return {run.name: run for run in build_runs(profile, runs_dir.parent.parent)}
+
+
+def load_runs(runs_dir: Path, plan: dict[str, Run] | None = None
+              ) -> tuple[list[RunRecord], list[str], list[str]]:
     """The finished runs under ``runs_dir`` (a ``done`` marker), the names of the failed
-    ones (an ``error.txt`` and no ``done``), and the files that do not read back, each as
-    ``"<path>: <why>"`` (their runs are left out; the grid redoes them). Runs still going are
-    none of these."""
+    ones (an ``error.txt`` and no ``done``), and the finished ones left out, each as
+    ``"<path>: <why>"``. Runs still going are none of these; hidden folders are not runs.
+
+    A finished run is left out (never counted) when a file it must hold is missing or does
+    not read back (a field of the wrong kind: ``budget_saved: null``, ``seed: "zero"``, a
+    number beyond a float's range), or when its files name another run than its folder's:
+    :func:`cce_experiments.plan.read_finished_run` checks them against ``plan`` (by default
+    :func:`planned_runs`; a folder the plan does not name is left out too) or, for a profile
+    the grid does not know, against the folder's own ``run.json``.
+    """
+    plan = planned_runs(runs_dir) if plan is None else plan
     records, failed, unreadable = [], [], []
-    for folder in sorted(p for p in runs_dir.iterdir() if p.is_dir()):
+    for folder in sorted(p for p in runs_dir.iterdir()
+                         if p.is_dir() and not p.name.startswith(".")):
         if not formats.is_done(folder):
             if formats.has_error(folder):
                 failed.append(folder.name)
             continue
-        try:
-            run = formats.load_run_record(folder)
-            terrain, reward = split_env(run["env_id"])
-            record = RunRecord(name=run["name"], group=run["group"], algo=run["algo"],
-                               terrain=terrain, reward=reward, method=run["method"],
-                               seed=int(run["seed"]))
-            if formats.has_summary(folder):
-                load_training(record, formats.load_summary(folder))
-            if formats.has_evaluation(folder):
-                record.evaluation = formats.load_evaluation(folder)
-        except (formats.UnreadableFileError, FileNotFoundError) as error:
-            unreadable.append(str(error))
+        if plan is not None:
+            run = plan.get(folder.name)
+            if run is None:
+                unreadable.append(f"{folder}: not a run of the {runs_dir.parent.name!r} "
+                                  "profile's plan (no planned run has this name): a copy or a "
+                                  "renamed run? Rename or remove it")
+                continue
+        else:
+            try:
+                run = run_of_record(formats.load_run_record(folder), folder)
+            except (formats.UnreadableFileError, FileNotFoundError) as error:
+                unreadable.append(str(error))
+                continue
+        finished = read_finished_run(run, folder)
+        if finished.problems:
+            unreadable.append("; ".join(f"{folder}/{problem}" for problem in finished.problems))
             continue
+        terrain, reward = split_env(run.env_id)
+        record = RunRecord(name=run.name, group=run.group, algo=run.algo, terrain=terrain,
+                           reward=reward, method=run.method, seed=run.seed)
+        if finished.summary is not None:
+            load_training(record, finished.summary)
+        if finished.evaluation is not None:
+            record.evaluation = finished.evaluation
         records.append(record)
     return records, failed, unreadable
 

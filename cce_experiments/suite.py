@@ -47,7 +47,8 @@ from cce_experiments.formats import (
     write_error,
     write_summary,
 )
-from cce_experiments.grid import Run, run_local
+from cce_experiments.grid import run_local
+from cce_experiments.plan import Run
 from cce_experiments.stats import fmt, iqm_with_ci
 from cce_experiments.tables import replace_between_markers
 

@@ -17,8 +17,10 @@ from pathlib import Path
 
 import numpy as np
 
-from cce_experiments.grid import ROUND3_CELLS, ROUND3_POINTMAZE_CELLS, cce_alpha, short_env
 from cce_experiments.paper import PAPER_TABLE
+from cce_experiments.plan import CHOSEN_POINTMAZE_CELLS as ROUND3_POINTMAZE_CELLS
+from cce_experiments.plan import PREREGISTERED_HUSKY_CELLS as ROUND3_CELLS
+from cce_experiments.plan import cce_alpha, short_env
 from cce_experiments.records import (
     EVAL_METRICS,
     FIXED_T,

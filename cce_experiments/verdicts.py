@@ -26,8 +26,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from cce_experiments.grid import cce_alpha
 from cce_experiments.paper import HUSKY_K0, HUSKY_TERRAINS
+from cce_experiments.plan import cce_alpha
 from cce_experiments.records import (
     FIXED_T,
     HUSKY_BASELINES,

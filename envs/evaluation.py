@@ -21,7 +21,10 @@ import numpy as np
 
 from cce_envs.terrain import TEST_TERRAIN_SEEDS, is_test_terrain_seed
 
-__all__ = ["EpisodeResult", "evaluate", "evaluation_trials", "held_out_terrain_seed", "summarize"]
+__all__ = [
+    "EpisodeResult", "evaluate", "evaluation_trials", "held_out_terrain_seed", "space_mismatch",
+    "summarize",
+]
 
 #: The paper's test trials: "the goal 10 meters away".
 TEST_GOAL_DISTANCE = (10.0, 10.0)
@@ -95,6 +98,23 @@ def evaluation_trials(env_id: str, episodes: int, seed: int, terrain_seed: int |
         options = {"terrain_seed": terrain} if uneven else {}
         tasks.append({"seed": seed * 1000 + episode, "options": options})
     return tasks
+
+
+def space_mismatch(env_id: str, observation_shape: tuple[int, ...],
+                   action_shape: tuple[int, ...]) -> str | None:
+    """How a policy's observation and action shapes differ from ``env_id``'s spaces (the env
+    is made, not reset), or None when they fit: a policy trained on another env fails here,
+    before any trial, and not at the first step."""
+    env = gym.make(env_id)
+    try:
+        expected = (env.observation_space.shape, env.action_space.shape)
+    finally:
+        env.close()
+    if (tuple(observation_shape), tuple(action_shape)) == expected:
+        return None
+    return (f"the policy takes observations of shape {tuple(observation_shape)} and gives "
+            f"actions of shape {tuple(action_shape)}, but {env_id} has observations of shape "
+            f"{expected[0]} and actions of shape {expected[1]}: it was trained on another env")
 
 
 def evaluate(

@@ -21,9 +21,37 @@ from pathlib import Path
 from tqdm import tqdm
 
 from cce_envs.ego_graph import EgoGraphPlanner
-from cce_envs.evaluation import HUSKY_IDS, as_json, evaluate, markdown_table, summarize
+from cce_envs.evaluation import (
+    HUSKY_IDS,
+    as_json,
+    evaluate,
+    evaluation_trials,
+    markdown_table,
+    space_mismatch,
+    summarize,
+)
 from cce_envs.plotting import plot_trials
-from cce_experiments.formats import load_policy, write_evaluation
+from cce_experiments.formats import (
+    PLANNER_LABEL,
+    load_policy,
+    policy_label,
+    why_unwritable,
+    write_evaluation,
+)
+
+
+def output_folder_problem(folder: Path) -> str | None:
+    """Why the results cannot be written into ``folder`` (created if need be), or None."""
+    if folder.exists() and not folder.is_dir():
+        return "is a file; it must be a folder"
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except (FileExistsError, NotADirectoryError):
+        return "cannot be created: a file stands where one of its folders belongs"
+    except PermissionError as error:
+        return f"cannot be created ({error.strerror})"
+    why = why_unwritable(folder)
+    return None if why is None else f"cannot be written ({why})"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -38,8 +66,8 @@ def main(argv: list[str] | None = None) -> int:
                              "--planner)")
     parser.add_argument("--episodes", type=int, default=100, help="test trials")
     parser.add_argument("--seed", type=int, default=10_000,
-                        help="selects the trials; the same seed gives every method the same, "
-                             "and consecutive seeds meet disjoint test terrains (uneven)")
+                        help="selects the trials (>= 0); the same seed gives every method the "
+                             "same, and consecutive seeds meet disjoint test terrains (uneven)")
     parser.add_argument("--terrain-seed", type=int, default=None,
                         help="run every trial on this terrain (uneven; default: a different "
                              "held-out terrain per trial)")
@@ -47,17 +75,35 @@ def main(argv: list[str] | None = None) -> int:
                         help="trials whose paths are saved, for figures")
     parser.add_argument("--figure", type=Path, default=None,
                         help="also draw the recorded test paths (--record-paths trials, each "
-                             "over its terrain) into this PNG")
+                             "over its terrain) into this image (.png, .pdf, .svg, ...)")
     parser.add_argument("--output-dir", type=Path,
                         help="where eval.json/eval.md go (default: --run-dir)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
+    # Every input is checked here, before the first trial: nothing fails after the work.
     if args.episodes < 1:
         parser.error(f"--episodes must be >= 1, got {args.episodes}")
-    if args.figure is not None and args.record_paths < 1:
-        parser.error("--figure draws the recorded paths: --record-paths must be >= 1")
+    if args.seed < 0:
+        parser.error(f"--seed must be >= 0, got {args.seed}")
+    if args.record_paths < 0:
+        parser.error(f"--record-paths must be >= 0, got {args.record_paths}")
+    if args.figure is not None:
+        if args.record_paths < 1:
+            parser.error("--figure draws the recorded paths: --record-paths must be >= 1")
+        if args.figure.is_dir():
+            parser.error(f"--figure {args.figure} is a folder; it must name an image file")
+        from matplotlib.backend_bases import FigureCanvasBase
+
+        kinds = FigureCanvasBase.get_supported_filetypes()
+        if args.figure.suffix.lower().lstrip(".") not in kinds:
+            parser.error(f"--figure {args.figure}: matplotlib writes "
+                         f"{', '.join('.' + kind for kind in sorted(kinds))}; the file name "
+                         "must end in one of them")
 
     if args.run_dir is not None:
+        if args.run_dir.is_file():
+            parser.error(f"--run-dir {args.run_dir} is a file: pass the run's folder, the one "
+                         f"holding policy.pt (--run-dir {args.run_dir.parent})")
         try:
             policy = load_policy(args.run_dir)
         except (FileNotFoundError, ValueError) as error:
@@ -65,17 +111,27 @@ def main(argv: list[str] | None = None) -> int:
         env_id = args.env_id or policy.env_id
         if env_id not in HUSKY_IDS:
             parser.error(f"the policy was trained on {env_id!r}; evaluation runs on {HUSKY_IDS}")
-        label = f"{policy.algo} ({args.run_dir.name})"
+        if mismatch := space_mismatch(env_id, policy.observation_shape,
+                                      policy.action_low.shape):
+            parser.error(f"--run-dir {args.run_dir}: {mismatch}")
+        label = policy_label(policy.algo, args.run_dir.resolve().name)
         def make_policy(env):  # a trained policy does not need the env
             return policy
     else:
         if args.env_id is None:
             parser.error("--planner needs --env-id")
-        env_id, label = args.env_id, "Ego-graph planner"
+        env_id, label = args.env_id, PLANNER_LABEL
         def make_policy(env):
             return EgoGraphPlanner(env.unwrapped)
+    try:
+        evaluation_trials(env_id, args.episodes, args.seed, args.terrain_seed)
+    except ValueError as error:
+        parser.error(str(error))
     output = args.output_dir or args.run_dir
-    output.mkdir(parents=True, exist_ok=True)
+    if problem := output_folder_problem(output):
+        parser.error(f"{'--output-dir' if args.output_dir else '--run-dir'} {output} {problem}")
+    if args.figure is not None and (problem := output_folder_problem(args.figure.parent)):
+        parser.error(f"--figure {args.figure}: its folder {problem}")
 
     started = time.time()
     with tqdm(total=args.episodes, unit="trial", disable=args.no_progress or None,
@@ -91,7 +147,6 @@ def main(argv: list[str] | None = None) -> int:
     (output / "eval.md").write_text(f"Evaluation on {env_id}, seed {args.seed}\n\n{table}\n")
     print(table)
     if args.figure is not None:
-        args.figure.parent.mkdir(parents=True, exist_ok=True)
         plot_trials(as_json(results)[:args.record_paths],
                     title=f"{label} on {env_id}: held-out test trials").savefig(args.figure,
                                                                                 dpi=100)

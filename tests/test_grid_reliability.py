@@ -1,7 +1,8 @@
-"""Nothing lost, nothing silently wrong (issue 22): the grid stops cleanly, every result file
-is written atomically, a damaged ``done`` run is redone, the report names a file it cannot read
-and goes on, evaluation refuses a bad checkpoint with one line, and the Ray backend brings a
-run's files home to the driver."""
+"""Nothing lost, nothing silently wrong: the grid stops cleanly, one grid at a time writes a
+results folder, its runs die with it, every result file is written atomically, a ``done`` run
+whose files are damaged or another run's is redone and never counted, the report names a file
+it cannot read and goes on, evaluation refuses a bad checkpoint with one line, and the Ray
+backend brings every file of a run home to the driver."""
 
 from __future__ import annotations
 
@@ -12,20 +13,23 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
 import pytest
 import torch
 
-from cce_experiments import formats
+from cce_experiments import formats, plan
 from cce_experiments import grid as experiment_grid
+from cce_experiments import records as records_module
 from cce_experiments.page import build_report
 from tests.scripts import script
 
 ROOT = Path(__file__).resolve().parent.parent
 COMMITTED = ROOT / "results" / "full" / "runs"
 evaluate = script("examples/evaluate.py")
+reproduce = script("examples/reproduce.py")
 
 
 # -- stopping the grid ------------------------------------------------------------------------
@@ -76,9 +80,9 @@ def test_a_stopped_grid_skips_queued_runs_without_touching_their_folders(tmp_pat
     folder = tmp_path / "queued"
     folder.mkdir()
     (folder / "kept").write_text("an earlier attempt's file")
-    run = experiment_grid.Run("queued", "husky", "x", "cce/HuskyEven-v0", "cce", 0, folder,
+    run = plan.Run("queued", "husky", "x", "cce/HuskyEven-v0", "cce", 0, folder,
                               [[sys.executable, "-c", "open('never', 'w')"]])
-    stop = experiment_grid.threading.Event()
+    stop = threading.Event()
     stop.set()
     assert experiment_grid.execute(run, stop)["skipped"]
     assert [p.name for p in folder.iterdir()] == ["kept"]
@@ -142,7 +146,7 @@ def finished_copy(tmp_path: Path, name: str) -> Path:
 
 
 def test_a_done_run_whose_files_do_not_read_back_is_redone(tmp_path):
-    runs = {run.name: run for run in experiment_grid.build_runs("full", tmp_path)}
+    runs = {run.name: run for run in plan.build_runs("full", tmp_path)}
     whole = "reinforce__HuskyEvenArrival__cce__s0"
     truncated = "reinforce__HuskyEvenArrival__fixed-200__s0"
     no_eval = "ppo__HuskyEvenArrival__cce__s0"
@@ -233,6 +237,10 @@ def args_not_a_dict(payload: dict) -> None:
     payload["args"] = "tampered"
 
 
+def unbounded_actions(payload: dict) -> None:
+    payload["action_low"], payload["action_high"] = [-1.7e308], [1.7e308]
+
+
 @pytest.mark.parametrize(("make", "message"), [
     (garbage, "refused: not a cce-rl/policy-v1 file"),
     (truncated, "truncated"),
@@ -242,6 +250,7 @@ def args_not_a_dict(payload: dict) -> None:
     (lambda folder: tampered(folder, reversed_bounds), "low <= high"),
     (lambda folder: tampered(folder, wrong_shapes), "layer 1: expected a float weight"),
     (lambda folder: tampered(folder, args_not_a_dict), "args (a Mapping)"),
+    (lambda folder: tampered(folder, unbounded_actions), "within float32's range"),
 ])
 def test_evaluation_refuses_a_bad_checkpoint_with_one_line(tmp_path, capsys, make, message):
     folder = make(tmp_path / "run")
@@ -287,3 +296,269 @@ def test_ray_runs_on_another_node_and_its_files_arrive_in_the_drivers_results(tm
         assert not Path(record["worker"]["folder"]).exists()  # the scratch folder is gone
         assert record["commands"][0][1].endswith("algos/reinforce.py")
         assert not record["commands"][0][1].startswith(str(ROOT))  # Ray's copy of the code
+
+
+# -- a finished run's files must be its own ----------------------------------------------------
+CCE_RUN = "reinforce__HuskyEvenArrival__cce__s0"
+FIXED_RUN = "reinforce__HuskyEvenArrival__fixed-300__s0"
+
+
+def planned(tmp_path: Path, name: str) -> plan.Run:
+    return next(run for run in plan.build_runs("full", tmp_path) if run.name == name)
+
+
+def redone(tmp_path: Path, name: str) -> list[str]:
+    """What the grid says when it redoes the planned run ``name`` ([] if it would not)."""
+    heard: dict[str, list[str]] = {}
+    pending = experiment_grid.pending_runs(
+        [planned(tmp_path, name)], on_damaged=lambda run, problems: heard.update(
+            {run.name: problems}))
+    assert [run.name for run in pending] == ([name] if heard else [])
+    return heard.get(name, [])
+
+
+def dry_run(tmp_path: Path, capsys, *only: str) -> tuple[str, str]:
+    assert reproduce.main(["--profile", "full", "--dry-run", "--results-dir", str(tmp_path),
+                           "--algos", "reinforce", "--only", *only]) == 0
+    captured = capsys.readouterr()
+    return captured.out, captured.err
+
+
+def test_a_summary_copied_from_another_run_is_redone_and_never_counted(tmp_path, capsys):
+    folder = finished_copy(tmp_path, CCE_RUN)
+    shutil.copy(COMMITTED / FIXED_RUN / "summary.json", folder / "summary.json")
+    problems = redone(tmp_path, CCE_RUN)
+    assert f"summary.json: run_name is '{FIXED_RUN}', but this folder's run has " \
+           f"'{CCE_RUN}'" in problems
+    assert "summary.json: trajectory is 'fixed', but this folder's run has 'cce'" in problems
+    out, _ = dry_run(tmp_path, capsys, CCE_RUN)
+    assert f"redoing {CCE_RUN}: it is marked done but summary.json: run_name" in out
+    assert "profile full: 1 runs to do" in out
+    report = build_report("full", tmp_path)
+    assert report.records == []
+    assert len(report.unreadable) == 1 and f"{folder}/summary.json: run_name" in \
+        report.unreadable[0]
+
+
+def test_a_copy_of_a_run_folder_is_named_and_never_counted_twice(tmp_path, capsys):
+    copy = finished_copy(tmp_path, CCE_RUN).with_name(f"{CCE_RUN} (copy)")
+    shutil.copytree(COMMITTED / CCE_RUN, copy)
+    report = build_report("full", tmp_path)
+    assert [record.name for record in report.records] == [CCE_RUN]  # n = 1, not 2
+    assert len(report.unreadable) == 1 and report.unreadable[0].startswith(
+        f"{copy}: not a run of the 'full' profile's plan")
+    assert redone(tmp_path, CCE_RUN) == []
+    out, err = dry_run(tmp_path, capsys, CCE_RUN)
+    assert "profile full: 0 runs to do" in out
+    assert f"warning: {copy} is no planned run's folder" in err
+    # Without a plan (a profile the grid does not know) the folder's name must be its run's.
+    custom = tmp_path / "custom" / "runs"
+    shutil.copytree(copy, custom / copy.name)
+    records, _, unreadable = records_module.load_runs(custom)
+    assert records == [] and unreadable == [
+        f"{custom / copy.name}/run.json: name is '{CCE_RUN}', but its folder is named "
+        f"'{copy.name}'"]
+
+
+def test_a_run_record_edited_to_another_method_is_redone_and_never_counted(tmp_path, capsys):
+    folder = finished_copy(tmp_path, FIXED_RUN)
+    record = json.loads((folder / "run.json").read_text())
+    (folder / "run.json").write_text(json.dumps(record | {"method": "cce"}))
+    assert redone(tmp_path, FIXED_RUN) == [
+        "run.json: method is 'cce', but this folder's run has 'fixed-300'"]
+    report = build_report("full", tmp_path)
+    assert report.records == []  # counted neither as fixed 300 nor as CCE
+    assert "run.json: method is 'cce'" in report.unreadable[0]
+
+
+def test_a_done_training_run_without_its_summary_is_redone_and_never_counted(tmp_path):
+    folder = finished_copy(tmp_path, CCE_RUN)
+    (folder / "summary.json").unlink()
+    assert redone(tmp_path, CCE_RUN) == ["summary.json is missing"]
+    report = build_report("full", tmp_path)
+    assert report.records == [] and report.unreadable == [
+        f"{folder}/summary.json is missing"]
+
+
+def test_every_committed_run_agrees_with_its_plan():
+    runs = plan.build_runs("full")
+    assert len(runs) == 570
+    assert {run.name: plan.finished_run_problems(run) for run in runs
+            if plan.finished_run_problems(run)} == {}
+    records, failed, unreadable = records_module.load_runs(COMMITTED)
+    assert (len(records), failed, unreadable) == (570, [], [])
+
+
+# -- one grid per results folder; its runs die with it -----------------------------------------
+def sleeping_grid(folder: Path, runs: int = 2) -> subprocess.Popen:
+    """tests/sleeping_grid.py on ``folder``, once its runs have written their pids."""
+    driver = subprocess.Popen([sys.executable, "-m", "tests.sleeping_grid", str(folder),
+                               str(runs), str(runs)], cwd=ROOT, stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True)
+    pid_files = folder / "runs"
+    wait_for(lambda: len(list(pid_files.glob("*/pids"))) == runs
+             and all(p.read_text().count(" ") == 1 for p in pid_files.glob("*/pids")))
+    return driver
+
+
+def run_pids(folder: Path) -> list[int]:
+    return [int(pid) for path in (folder / "runs").glob("*/pids")
+            for pid in path.read_text().split()]
+
+
+def snapshot(folder: Path) -> dict[str, bytes]:
+    return {str(path.relative_to(folder)): path.read_bytes()
+            for path in sorted(folder.rglob("*")) if path.is_file()}
+
+
+def test_a_second_grid_on_a_results_folder_refuses_and_leaves_the_first_alone(tmp_path):
+    folder = tmp_path / "micro"
+    driver = sleeping_grid(folder)
+    try:
+        before = snapshot(folder)
+        second = subprocess.run(
+            [sys.executable, "examples/reproduce.py", "--profile", "micro", "--results-dir",
+             str(tmp_path)], capture_output=True, text=True, cwd=ROOT, timeout=300)
+        assert second.returncode == 1, second.stdout + second.stderr
+        assert second.stdout == "" and len(second.stderr.strip().splitlines()) == 1
+        assert f"is in use by another grid (pid {driver.pid} on " in second.stderr
+        assert "python -m tests.sleeping_grid" in second.stderr
+        assert snapshot(folder) == before  # not one file of the first grid changed
+        assert all(alive(pid) for pid in run_pids(folder))
+        assert len(json.loads((folder / "grid.json").read_text())["invocations"]) == 1
+    finally:
+        driver.terminate()
+        driver.communicate(timeout=120)
+    assert driver.returncode == 128 + signal.SIGTERM
+
+
+def test_a_killed_grid_takes_its_runs_with_it_and_the_resume_closes_its_entry(tmp_path):
+    driver = sleeping_grid(tmp_path)
+    pids = run_pids(tmp_path)
+    assert len(pids) == 4 and all(alive(pid) for pid in pids)
+    driver.kill()  # SIGKILL: the grid cannot stop its runs itself
+    driver.communicate(timeout=60)
+    wait_for(lambda: not any(alive(pid) for pid in pids), seconds=5)
+    killed = json.loads((tmp_path / "grid.json").read_text())["invocations"][0]
+    assert killed["finished"] is None
+    with experiment_grid.hold_results_folder(tmp_path, "resume") as lock:  # the lock is free
+        outcome = experiment_grid.run_grid("sleep", [], [], lock=lock, backend="local",
+                                           workers=1, ray_address=None, command="resume")
+    assert outcome.abandoned == [killed["id"]]
+    first, resume = json.loads((tmp_path / "grid.json").read_text())["invocations"]
+    assert first["id"] == killed["id"] and first["abandoned"] is True
+    assert first["closed_by"] == resume["id"] and first["finished"] is not None
+    assert resume["finished"] is not None and "abandoned" not in resume
+    assert not any(formats.is_done(path) for path in (tmp_path / "runs").iterdir())
+
+
+# -- what execute leaves ----------------------------------------------------------------------
+def test_a_failed_run_that_wrote_a_done_marker_is_not_done(tmp_path):
+    run = plan.Run("liar", "husky", "x", "cce/HuskyEven-v0", "cce", 0, tmp_path / "liar",
+                   [[sys.executable, "-c", "import sys; open(sys.argv[1] + '/done', 'w'); "
+                     "raise SystemExit(3)", plan.FOLDER]])
+    result = experiment_grid.execute(run)
+    assert not result["ok"] and not formats.is_done(run.folder)
+    assert (run.folder / "error.txt").read_text().startswith("exit code 3")
+
+
+def test_a_results_folder_named_with_a_token_is_substituted_once(tmp_path):
+    runs_dir = tmp_path / "out{runs}x" / "runs"
+    run = plan.Run("r", "husky", "x", "cce/HuskyEven-v0", "cce", 0, runs_dir / "r",
+                   [[plan.PYTHON, "-c", "import sys; open(sys.argv[1] + '/made', 'w')"
+                     ".write(sys.argv[2])", plan.FOLDER, plan.RUNS_DIR]])
+    assert experiment_grid.execute(run)["ok"]
+    assert (runs_dir / "r" / "made").read_text() == str(runs_dir)
+
+
+def test_a_symlinked_run_folder_fails_the_run_and_is_left_alone(tmp_path):
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    (elsewhere / "keep").write_text("not the grid's")
+    (tmp_path / "runs").mkdir()
+    (tmp_path / "runs" / "r").symlink_to(elsewhere)
+    run = plan.Run("r", "husky", "x", "cce/HuskyEven-v0", "cce", 0, tmp_path / "runs" / "r",
+                   [[sys.executable, "-c", "print('never')"]])
+    result = experiment_grid.execute(run)  # never raises: the grid goes on
+    assert not result["ok"] and "is a symbolic link" in result["error"]
+    assert [p.name for p in elsewhere.iterdir()] == ["keep"]
+
+
+def test_run_json_names_the_cpu_the_run_ran_on(tmp_path):
+    trains = plan.Run("t", "husky", "reinforce", "cce/HuskyEven-v0", "cce", 0, tmp_path / "t",
+                      [[sys.executable, "-c", "pass"]])
+    planner = plan.Run("p", "husky", plan.PLANNER, "cce/HuskyEven-v0", plan.PLANNER, 0,
+                       tmp_path / "p", [[sys.executable, "-c", "pass"]])
+    for run in (trains, planner):
+        assert experiment_grid.execute(run)["ok"]
+    model = next(line.split(":", 1)[1].strip() for line in
+                 Path("/proc/cpuinfo").read_text().splitlines() if line.startswith("model name"))
+    assert formats.load_run_record(trains.folder)["cpu"] == {
+        "model": model, "torch_capability": torch.backends.cpu.get_cpu_capability()}
+    assert formats.load_run_record(planner.folder)["cpu"] == {"model": model,
+                                                              "torch_capability": None}
+
+
+# -- the Ray path drops nothing -----------------------------------------------------------------
+def returned(run: plan.Run, *pieces: tuple, ok: bool = True) -> dict:
+    arrivals = experiment_grid.ReturnedRun(run)
+    for piece in pieces:
+        assert arrivals.receive(piece) is None
+    return arrivals.receive(("result", {"name": run.name, "ok": ok, "seconds": 1.0,
+                                        "interrupted": False, "skipped": False,
+                                        "commands": [], "worker": {"host": "w"}}))
+
+
+def test_a_returned_file_outside_the_run_folder_fails_the_run_not_the_grid(tmp_path):
+    run = plan.Run("r", "husky", "x", "cce/HuskyEven-v0", "cce", 0, tmp_path / "runs" / "r", [])
+    result = returned(run, ("file", "log.txt", b"ran\n"), ("file", "../escape", b"x"))
+    assert not result["ok"] and "outside the run's folder: '../escape'" in result["error"]
+    assert not (tmp_path / "runs" / "escape").exists() and not formats.is_done(run.folder)
+    assert "outside the run's folder" in (run.folder / "error.txt").read_text()
+    assert sorted(p.name for p in (tmp_path / "runs").iterdir()) == ["r"]  # no .r.incoming
+
+
+def test_returned_pieces_make_whole_files_and_a_returned_done_is_not_taken(tmp_path):
+    run = plan.Run("r", "husky", "x", "cce/HuskyEven-v0", "cce", 0, tmp_path / "r", [])
+    failed = returned(run, ("file", "done", b""), ("file", "error.txt", b"exit code 1\n"),
+                      ok=False)
+    assert not failed["ok"] and not formats.is_done(run.folder)
+    result = returned(run, ("file", "sub/a.bin", b"12"), ("file", "sub/a.bin", b"34"),
+                      ("file", "empty", b""))
+    assert result["ok"] and formats.is_done(run.folder)
+    assert (run.folder / "sub" / "a.bin").read_bytes() == b"1234"
+    assert (run.folder / "empty").read_bytes() == b""
+    assert not (run.folder / "error.txt").exists()  # the failed attempt's files are gone
+
+
+@pytest.mark.slow
+def test_ray_returns_large_files_whole_and_never_marks_a_bad_run_done(tmp_path):
+    pytest.importorskip("ray")
+    payload = bytes(range(256)) * 40  # 10240 bytes: 11 pieces of 1000
+    writer = ("import sys; open(sys.argv[1] + '/policy.pt', 'wb').write(bytes(range(256)) * 40)"
+              "; open(sys.argv[1] + '/empty', 'w')")
+    runs_dir = tmp_path / "runs"
+    big = plan.Run("big", "husky", "x", "cce/HuskyEven-v0", "cce", 0, runs_dir / "big",
+                   [[plan.PYTHON, "-c", writer, plan.FOLDER]])
+    liar = plan.Run("liar", "husky", "x", "cce/HuskyEven-v0", "cce", 0, runs_dir / "liar",
+                    [[plan.PYTHON, "-c", "import sys; open(sys.argv[1] + '/done', 'w'); "
+                      "raise SystemExit(3)", plan.FOLDER]])
+    linked = plan.Run("linked", "husky", "x", "cce/HuskyEven-v0", "cce", 0, runs_dir / "linked",
+                      [[plan.PYTHON, "-c", "print('ran')"]])
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir(parents=True)
+    runs_dir.mkdir()
+    linked.folder.symlink_to(elsewhere)
+    results: list[dict] = []
+    experiment_grid.run_ray([big, liar, linked], None, 2, results.append, chunk_bytes=1000)
+    by_name = {result["name"]: result for result in results}
+    assert by_name["big"]["ok"] and formats.is_done(big.folder)
+    assert (big.folder / "policy.pt").read_bytes() == payload
+    assert (big.folder / "empty").read_bytes() == b""
+    assert formats.load_run_record(big.folder)["worker"]["host"]
+    assert not by_name["liar"]["ok"] and not formats.is_done(liar.folder)
+    assert (liar.folder / "error.txt").read_text().startswith("exit code 3")
+    # A folder the driver refuses fails its run; the loop, and the other runs, go on.
+    assert not by_name["linked"]["ok"] and "is a symbolic link" in by_name["linked"]["error"]
+    assert list(elsewhere.iterdir()) == []
+    assert sorted(p.name for p in runs_dir.iterdir()) == ["big", "liar", "linked"]

@@ -81,7 +81,7 @@ def test_the_report_needs_no_torch_and_only_figures_choose_a_backend():
     page draws figures, so it selects Agg, and still needs no torch."""
     code = (
         "import sys\n"
-        "import cce_experiments.formats, cce_experiments.grid, cce_experiments.records\n"
+        "import cce_experiments.formats, cce_experiments.plan, cce_experiments.records\n"
         "import cce_experiments.stats, cce_experiments.suite, cce_experiments.tables\n"
         "import cce_experiments.verdicts, cce_experiments.paper\n"
         "print(sorted({'torch', 'matplotlib'} & set(sys.modules)))\n"

@@ -1,10 +1,10 @@
-"""Issue 20, item 7: REINFORCE's PointMaze settings are chosen on UMaze by a fixed rule."""
+"""REINFORCE's PointMaze settings are chosen on UMaze by a fixed, pre-registered rule."""
 
 from __future__ import annotations
 
 import pytest
 
-from cce_experiments.grid import (
+from cce_experiments.plan import (
     POINTMAZE_CHOSEN,
     POINTMAZE_LEARNERS,
     POINTMAZE_METHODS,

@@ -21,7 +21,7 @@ from cce_envs.terrain import TEST_TERRAIN_SEEDS
 from cce_experiments import figures, stats, tables, verdicts
 from cce_experiments import page as results_page
 from cce_experiments.formats import SUMMARY_FORMAT
-from cce_experiments.grid import build_runs
+from cce_experiments.plan import build_runs
 from cce_experiments.records import RunRecord
 from tests.scripts import script
 

@@ -12,9 +12,9 @@ from pathlib import Path
 import pytest
 
 from cce_experiments import grid as experiment_grid
-from cce_experiments import paper
+from cce_experiments import paper, plan
 from cce_experiments.formats import update_grid_log
-from cce_experiments.grid import flag
+from cce_experiments.plan import cli_number
 from tests.scripts import script
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -58,9 +58,9 @@ def test_ray_backend_runs_the_grid_on_a_local_two_worker_cluster(tmp_path):
 
 
 def test_a_crashed_run_is_reported_and_does_not_stop_the_others(tmp_path):
-    ok = experiment_grid.Run("ok", "husky", "x", "cce/HuskyEven-v0", "cce", 0, tmp_path / "ok",
+    ok = plan.Run("ok", "husky", "x", "cce/HuskyEven-v0", "cce", 0, tmp_path / "ok",
                        [[sys.executable, "-c", "print('fine')"]])
-    crash = experiment_grid.Run("crash", "husky", "x", "cce/HuskyEven-v0", "cce", 0,
+    crash = plan.Run("crash", "husky", "x", "cce/HuskyEven-v0", "cce", 0,
                           tmp_path / "crash",
                           [[sys.executable, "-c", "raise SystemExit('boom')"],
                            [sys.executable, "-c", "open('never', 'w')"]])
@@ -77,14 +77,14 @@ def test_a_run_stopped_part_way_starts_again_from_an_empty_folder(tmp_path):
     folder = tmp_path / "stopped"
     folder.mkdir()
     (folder / "events.out.tfevents.stale").write_text("the stopped attempt's scalars")
-    run = experiment_grid.Run("stopped", "husky", "x", "cce/HuskyEven-v0", "cce", 0, folder,
+    run = plan.Run("stopped", "husky", "x", "cce/HuskyEven-v0", "cce", 0, folder,
                         [[sys.executable, "-c", "print('again')"]])
     assert experiment_grid.execute(run)["ok"]
     assert sorted(p.name for p in folder.iterdir()) == ["done", "log.txt", "run.json"]
 
 
 def test_profiles_hold_the_papers_grid():
-    quick = experiment_grid.build_runs("quick", Path("/tmp/unused"))
+    quick = plan.build_runs("quick", Path("/tmp/unused"))
     husky = [r for r in quick if r.group == "husky" and r.algo == "reinforce"]
     assert len(husky) == 2 * 4 * 5  # terrains x methods x seeds
     assert {r.method for r in husky} == {"fixed-200", "fixed-300", "fixed-300-maxent", "cce"}
@@ -94,11 +94,11 @@ def test_profiles_hold_the_papers_grid():
     assert train[train.index("--total-episodes") + 1] == "150"
     assert len([r for r in quick if r.group == "pointmaze"]) == 2 * 4 * 5
     assert len([r for r in quick if r.algo == "ego-graph"]) == 2 * 5
-    diagnostic = experiment_grid.build_runs("diagnostic", Path("/tmp/unused"))
+    diagnostic = plan.build_runs("diagnostic", Path("/tmp/unused"))
     assert {r.method for r in diagnostic} == {"fixed-300", "cce"}
     assert all(r.commands[0][r.commands[0].index("--learning-rate") + 1] == "1e-3"
                for r in diagnostic)
-    full = experiment_grid.build_runs("full", Path("/tmp/unused"))
+    full = plan.build_runs("full", Path("/tmp/unused"))
     assert {r.algo for r in full if r.group == "husky"} == {"reinforce", "ppo", "sac",
                                                             "ego-graph", "reinforce-defaults"}
 
@@ -116,7 +116,7 @@ def flag_value(command: list[str], flag: str) -> str:
 
 def test_grid_passes_the_papers_settings_explicitly():
     """The scripts' defaults are generic; the grid must not rely on them for the paper's."""
-    runs = experiment_grid.build_runs("full")
+    runs = plan.build_runs("full")
     for run in runs:
         if run.algo == "ego-graph":
             continue
@@ -125,15 +125,15 @@ def test_grid_passes_the_papers_settings_explicitly():
             assert not {"--activation", "--hidden-sizes", "--learning-rate",
                         "--entropy-floor"} & set(train)
             episodes = (paper.EPISODES if run.group == "husky"
-                        else experiment_grid.POINTMAZE_EPISODES[run.env_id])
+                        else plan.POINTMAZE_EPISODES[run.env_id])
             assert flag_value(train, "--total-episodes") == str(episodes)
-            if run.group == "husky" and experiment_grid.cce_alpha(run.method) is not None:
-                assert flag_value(train, "--alpha") == str(experiment_grid.cce_alpha(run.method))
+            if run.group == "husky" and plan.cce_alpha(run.method) is not None:
+                assert flag_value(train, "--alpha") == str(plan.cce_alpha(run.method))
         elif run.group == "husky":
             assert flag_value(train, "--activation") == "relu"
             widths = train[train.index("--hidden-sizes") + 1:][:5]
             assert widths == ["64", "128", "512", "128", "64"]
-            assert flag_value(train, "--learning-rate") == flag(paper.LEARNING_RATE[run.algo])
+            assert flag_value(train, "--learning-rate") == cli_number(paper.LEARNING_RATE[run.algo])
             if run.algo == "reinforce":
                 assert flag_value(train, "--estimator") == "reward-to-go"
             if run.method == "cce" and run.algo != "sac":
@@ -146,7 +146,7 @@ def test_dry_run_projects_the_cost_per_algorithm(tmp_path, capsys):
     assert reproduce.main(["--profile", "full", "--dry-run", "--workers", "4",
                            "--results-dir", str(tmp_path)]) == 0
     out = capsys.readouterr().out
-    # 300 of rounds 1-2, 270 of the third (230 on the Husky, 40 on PointMaze)
+    # 300 of the paper's grid, 270 pre-registered beside it (230 on the Husky, 40 on PointMaze)
     assert "profile full: 570 runs to do" in out
     sac = next(line for line in out.splitlines() if line.strip().startswith("sac"))
     # 40 SAC runs (2 terrains x 4 methods x 5 seeds) x 150 episodes x 400 steps at the
@@ -160,28 +160,28 @@ def test_dry_run_projects_the_cost_per_algorithm(tmp_path, capsys):
 def test_full_profile_is_the_replication_grid():
     """Arrival reward for every algorithm (10 seeds, SAC 5), REINFORCE under the paper's
     reward as the control (5 seeds), each with the paper's four trajectory methods."""
-    runs = [run for run in experiment_grid.build_runs("full") if run.group == "husky"
-            and run.algo != "ego-graph" and run.method in experiment_grid.HUSKY_METHODS
+    runs = [run for run in plan.build_runs("full") if run.group == "husky"
+            and run.algo != "ego-graph" and run.method in plan.HUSKY_METHODS
             and not (run.algo == "ppo" and run.seed >= 10) and run.algo != "reinforce-defaults"]
     cells: dict[tuple[str, str], set[int]] = {}
     for run in runs:
         cells.setdefault((run.algo, run.env_id), set()).add(run.seed)
-        assert run.method in experiment_grid.HUSKY_METHODS
+        assert run.method in plan.HUSKY_METHODS
     assert cells == {
         **{(algo, env): set(range(10)) for algo in ("reinforce", "ppo")
-           for env in experiment_grid.ARRIVAL_ENVS},
-        **{("sac", env): set(range(5)) for env in experiment_grid.ARRIVAL_ENVS},
-        **{("reinforce", env): set(range(5)) for env in experiment_grid.PAPER_REWARD_ENVS},
+           for env in plan.ARRIVAL_ENVS},
+        **{("sac", env): set(range(5)) for env in plan.ARRIVAL_ENVS},
+        **{("reinforce", env): set(range(5)) for env in plan.PAPER_REWARD_ENVS},
     }
     assert len(runs) == 4 * (2 * 10 * 2 + 5 * 2 + 5 * 2)
 
 
-def test_the_third_round_holds_the_pre_registered_cells():
+def test_the_full_profile_holds_the_pre_registered_cells():
     """docs/preregistration-round3.md: 230 Husky runs and 40 PointMaze runs, each cell's
     methods and seeds."""
     cells: dict[tuple[str, str, str], set[int]] = {}
-    for run in experiment_grid.build_runs("full"):
-        cells.setdefault((run.algo, experiment_grid.short_env(run.env_id), run.method),
+    for run in plan.build_runs("full"):
+        cells.setdefault((run.algo, plan.short_env(run.env_id), run.method),
                          set()).add(run.seed)
     even, uneven = "HuskyEvenArrival", "HuskyUnevenArrival"
     paper_four = ("fixed-200", "fixed-300", "fixed-300-maxent", "cce")
@@ -193,7 +193,8 @@ def test_the_third_round_holds_the_pre_registered_cells():
                  ("ppo", uneven, "fixed-400"): set(range(20))}
     expected |= {("ppo", uneven, method): set(range(10)) for method in alphas}
     expected |= {("ppo", uneven, method): set(range(20)) for method in paper_four}
-    husky = sum(len(seeds) for seeds in expected.values()) - 4 * 10  # PPO uneven 0-9: round 1
+    # PPO uneven seeds 0-9 of the paper's four methods are the paper's grid's
+    husky = sum(len(seeds) for seeds in expected.values()) - 4 * 10
     assert husky == 230
     expected |= {("reinforce-defaults", maze, method): set(range(5))
                  for maze in ("PointMazeMedium", "PointMazeLarge")
@@ -202,7 +203,7 @@ def test_the_third_round_holds_the_pre_registered_cells():
     new = {key for key in cells if key[0] == "reinforce-defaults" or key[2] in
            ("fixed-400", *alphas)}
     assert new <= set(expected)
-    fixed_t = next(run for run in experiment_grid.build_runs("full")
+    fixed_t = next(run for run in plan.build_runs("full")
                    if run.name == "ppo__HuskyUnevenArrival__fixed-400__s0")
     assert flag_value(fixed_t.commands[0], "--fixed-length") == str(paper.HUSKY_T) == "400"
 
@@ -212,8 +213,8 @@ def test_algos_and_only_select_cells_and_pending_runs_go_seed_major(tmp_path, ca
                            "Husky", "--list", "--results-dir", str(tmp_path)]) == 0
     names = capsys.readouterr().out.split()
     assert names and all(name.startswith(("ppo__Husky", "ego-graph__Husky")) for name in names)
-    # PPO: 80 runs of rounds 1-2; round 3: fixed 400 (10 + 20), uneven seeds 10-19 of the
-    # four methods (40), alphas (30). Ego-graph: 20.
+    # PPO: 80 runs of the paper's grid; pre-registered: fixed 400 (10 + 20), uneven seeds
+    # 10-19 of the four methods (40), alphas (30). Ego-graph: 20.
     assert len(names) == 80 + 30 + 40 + 30 + 20
     with pytest.raises(SystemExit):
         reproduce.main(["--profile", "full", "--algos", "dqn"])
@@ -221,7 +222,7 @@ def test_algos_and_only_select_cells_and_pending_runs_go_seed_major(tmp_path, ca
                            "--results-dir", str(tmp_path)]) == 0
     names = capsys.readouterr().out.split()
     assert len(names) == 2 * 4 * 2 and all(name.endswith(("__s1", "__s3")) for name in names)
-    runs = experiment_grid.build_runs("full", tmp_path)
+    runs = plan.build_runs("full", tmp_path)
     # A finished run: the committed files of the same cell.
     shutil.copytree(ROOT / "results" / "full" / "runs" / runs[0].name, runs[0].folder)
     pending = experiment_grid.pending_runs(runs)
