@@ -146,6 +146,7 @@ __all__ = [
     "UnreadableFileError",
     "atomic_write",
     "build_summary",
+    "check_action_bounds",
     "clear_error",
     "close_abandoned_invocations",
     "episode_success",
@@ -277,13 +278,10 @@ _Kind = tuple[str, Any]
 
 
 def _check_fields(path: Path, content: Mapping[str, Any], kinds: Mapping[str, _Kind],
-                  required: Sequence[str] = (), where: str = "") -> None:
+                  where: str = "") -> None:
     """An :class:`UnreadableFileError` naming ``path`` and the first field of ``content``
-    that is missing (``required``) or not of its kind (a field absent and not required is
-    not checked)."""
-    for key in required:
-        if key not in content:
-            raise UnreadableFileError(path, f"it lacks {where}{key!r}")
+    that is not of its kind (a field the file lacks is not checked here: what a reader needs
+    is checked by the reader)."""
     for key, (what, test) in kinds.items():
         if key in content and not test(content[key]):
             raise UnreadableFileError(path, f"{where}{key!r} must be {what}, got "
@@ -387,7 +385,7 @@ def save_policy(
         raise ValueError(f"squash must be one of {_SQUASHES}, got {squash!r}")
     low = np.asarray(action_low, dtype=np.float64).reshape(-1)
     high = np.asarray(action_high, dtype=np.float64).reshape(-1)
-    _check_action_bounds(low, high)
+    check_action_bounds(low, high)
     weights, biases = _linear_layers(actor, activation)
     if weights[-1].shape[0] != low.size:
         raise ValueError(f"the actor outputs {weights[-1].shape[0]} values but the action "
@@ -431,12 +429,20 @@ def save_policy(
 _FLOAT32_MAX = float(np.finfo(np.float32).max)
 
 
-def _check_action_bounds(low: np.ndarray, high: np.ndarray) -> None:
+def check_action_bounds(low: Any, high: Any) -> None:
     """A ``ValueError`` unless ``low`` and ``high`` are one-dimensional, of one length,
     ``low <= high``, and the actions between them computable in float32 (the policy's
     arithmetic): both bounds and the span ``high - low`` finite and within float32's range.
     An unbounded ``Box`` (e.g. +-1.7e308) is not an action range: its span overflows and
-    every action would be NaN."""
+    every action would be NaN. :func:`save_policy` and :func:`load_policy` check it; a
+    script can check its env's action space with it before training.
+
+    >>> check_action_bounds([-1.0, 0.0], [1.0, 2.0])
+    >>> check_action_bounds([-1.7e308], [1.7e308])
+    Traceback (most recent call last):
+    ValueError: the action bounds must lie within float32's range (+-3.403e+38) ...
+    """
+    low, high = np.asarray(low, dtype=np.float64), np.asarray(high, dtype=np.float64)
     if (low.ndim != 1 or low.shape != high.shape or not np.all(np.isfinite(low))
             or not np.all(np.isfinite(high)) or np.any(low > high)):
         raise ValueError(f"the action bounds must be finite, of one length, and low <= high, "
@@ -576,7 +582,7 @@ def _check_policy_payload(payload: Any) -> None:
         high = np.asarray(payload["action_high"], dtype=np.float64)
     except (TypeError, ValueError, OverflowError):
         raise ValueError("action_low and action_high must be lists of numbers") from None
-    _check_action_bounds(low, high)
+    check_action_bounds(low, high)
     weights, biases = payload["weights"], payload["biases"]
     inputs = math.prod(shape)
     if not weights or len(weights) != len(biases):
@@ -724,7 +730,7 @@ def load_summary(path: str | os.PathLike[str]) -> dict[str, Any]:
             or len({len(episodes[key]) for key in EPISODE_KEYS}) != 1):
         raise UnreadableFileError(path, f"per_episode must hold the lists {EPISODE_KEYS}, "
                                         "all of one length")
-    _check_fields(path, summary, _SUMMARY_FIELDS, required=("budget_saved",))
+    _check_fields(path, summary, _SUMMARY_FIELDS)
     _check_fields(path, summary.get("args", {}), _SUMMARY_ARGS, where="args ")
     for key, (what, test) in _EPISODE_FIELDS.items():
         for index, value in enumerate(episodes[key]):
@@ -748,10 +754,11 @@ _SUMMARY_ARGS: dict[str, _Kind] = {
     "max_episode_steps": _INTEGER_OR_NULL, "fixed_length": _INTEGER, "k0": _INTEGER,
     "alpha": _NUMBER, "seed": _INTEGER, "env_id": _TEXT, "run_name": _TEXT,
 }
+# A null (unknown) per-episode value reads as NaN; anything but a number or null is refused.
 _EPISODE_FIELDS: dict[str, _Kind] = {
-    "return": _NUMBER, "length": _NUMBER, "success": _FLAG_OR_NULL,
+    "return": _NUMBER_OR_NULL, "length": _NUMBER_OR_NULL, "success": _FLAG_OR_NULL,
     "trajectory_length": _NUMBER_OR_NULL, "policy_entropy": _NUMBER_OR_NULL,
-    "samples_used": _NUMBER,
+    "samples_used": _NUMBER_OR_NULL,
 }
 
 

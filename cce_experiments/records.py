@@ -166,7 +166,7 @@ def load_training(record: RunRecord, summary: dict) -> None:
         [math.nan if ok is None else float(ok) for ok in episodes["success"]], dtype=float)
     samples = episodes.get("samples_used") or np.cumsum(episodes["length"]).tolist()
     record.samples_used = np.asarray(samples, dtype=float)
-    record.budget_saved = float(summary["budget_saved"])
+    record.budget_saved = float(summary.get("budget_saved", math.nan))
     record.budget_saved_success = float(summary.get("budget_saved_success", math.nan))
     record.budget_saved_failure = float(summary.get("budget_saved_failure", math.nan))
     steps = summary.get("args", {}).get("max_episode_steps")

@@ -77,7 +77,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="also draw the recorded test paths (--record-paths trials, each "
                              "over its terrain) into this image (.png, .pdf, .svg, ...)")
     parser.add_argument("--output-dir", type=Path,
-                        help="where eval.json/eval.md go (default: --run-dir)")
+                        help="where eval.json/eval.md go (default: --run-dir; required with "
+                             "--planner)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
     # Every input is checked here, before the first trial: nothing fails after the work.
@@ -120,6 +121,8 @@ def main(argv: list[str] | None = None) -> int:
     else:
         if args.env_id is None:
             parser.error("--planner needs --env-id")
+        if args.output_dir is None:
+            parser.error("--planner needs --output-dir (it has no run folder to write into)")
         env_id, label = args.env_id, PLANNER_LABEL
         def make_policy(env):
             return EgoGraphPlanner(env.unwrapped)

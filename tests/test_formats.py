@@ -107,3 +107,43 @@ def test_every_run_file_reads_back_what_was_written(tmp_path: Path):
     formats.update_grid_log(log, "quick", {"id": "a", "ran": 1})
     assert formats.load_grid_log(log) == [{"id": "a", "ran": 1}]
     assert json.loads(log.read_text())["profile"] == "quick"
+
+
+def test_an_invocation_that_never_finished_is_closed_by_the_next_one(tmp_path: Path):
+    log = tmp_path / "grid.json"
+    assert formats.close_abandoned_invocations(log, "full", "b") == []  # no log yet
+    killed = {"id": "a", "started": "2026-01-02 03:04:05", "wall_seconds": 60.0,
+              "finished": None}
+    formats.update_grid_log(log, "full", killed)
+    formats.update_grid_log(log, "full", {"id": "done", "finished": "2026-01-01 00:00:00"})
+    formats.update_grid_log(log, "full", {"id": "b", "finished": None})  # the closing one
+    closed = formats.close_abandoned_invocations(log, "full", "b")
+    assert [entry["id"] for entry in closed] == ["a"]
+    a, done, b = formats.load_grid_log(log)
+    assert a == killed | {"finished": "2026-01-02 03:05:05", "abandoned": True,
+                          "closed_by": "b"}
+    assert "abandoned" not in done and b == {"id": "b", "finished": None}
+    # b had no start logged: closed as of the time it was found.
+    assert [entry["id"] for entry in formats.close_abandoned_invocations(log, "full", "c")] \
+        == ["b"]
+
+
+@pytest.mark.parametrize(("value", "integer", "number"), [
+    (3, True, True), (0.5, False, True), (True, False, False), ("1", False, False),
+    (None, False, False), (float("nan"), False, False), (float("inf"), False, False),
+    (10**400, False, False),
+])
+def test_what_counts_as_a_number_in_a_result_file(value, integer, number):
+    assert formats.is_finite_number(value) == number
+    path = Path("summary.json")
+    if integer:
+        formats._check_fields(path, {"seed": value}, {"seed": formats._INTEGER})
+    else:
+        with pytest.raises(formats.UnreadableFileError, match=r"'seed' must be an integer"):
+            formats._check_fields(path, {"seed": value}, {"seed": formats._INTEGER})
+
+
+def test_a_directory_where_a_result_file_belongs_is_unreadable_not_a_crash(tmp_path: Path):
+    (tmp_path / "summary.json").mkdir()
+    with pytest.raises(formats.UnreadableFileError, match=r"is a directory, not a JSON file"):
+        formats.load_summary(tmp_path)

@@ -66,7 +66,7 @@ def edit(folder: Path, name: str, change) -> None:
      "'budget_saved' must be a finite number, got 100000000000000000000000000000... "
      "(401 characters)"),
     ("summary.json", lambda s: s["per_episode"]["return"].__setitem__(3, 10**400),
-     "per_episode 'return'[3] must be a finite number"),
+     "per_episode 'return'[3] must be a finite number or null"),
     ("summary.json", lambda s: s.update(success_rate_last="0.5"),
      "'success_rate_last' must be a finite number or null, got '0.5'"),
     ("summary.json", lambda s: s["per_episode"]["success"].__setitem__(0, "yes"),
@@ -224,10 +224,12 @@ def tiny_policy(folder: Path) -> Path:
                                activation="tanh", squash="clip", args={"seed": 0})
 
 
-PLANNER = ["--planner", "ego-graph", "--env-id", "cce/HuskyUneven-v0", "--episodes", "1"]
+PLANNER = ["--planner", "ego-graph", "--env-id", "cce/HuskyUneven-v0", "--episodes", "1",
+           "--output-dir", "{tmp}/out"]
 
 
 @pytest.mark.parametrize(("arguments", "message"), [
+    (PLANNER[:-2], "--planner needs --output-dir (it has no run folder to write into)"),
     ([*PLANNER, "--seed", "-1"], "--seed must be >= 0, got -1"),
     ([*PLANNER, "--terrain-seed", "-5"], "terrain_seed -5 is not a held-out test terrain"),
     ([*PLANNER, "--record-paths", "-2"], "--record-paths must be >= 0, got -2"),

@@ -383,8 +383,8 @@ def test_a_done_training_run_without_its_summary_is_redone_and_never_counted(tmp
 def test_every_committed_run_agrees_with_its_plan():
     runs = plan.build_runs("full")
     assert len(runs) == 570
-    assert {run.name: plan.finished_run_problems(run) for run in runs
-            if plan.finished_run_problems(run)} == {}
+    problems = {run.name: plan.finished_run_problems(run) for run in runs}
+    assert {name: found for name, found in problems.items() if found} == {}
     records, failed, unreadable = records_module.load_runs(COMMITTED)
     assert (len(records), failed, unreadable) == (570, [], [])
 
@@ -562,3 +562,30 @@ def test_ray_returns_large_files_whole_and_never_marks_a_bad_run_done(tmp_path):
     assert not by_name["linked"]["ok"] and "is a symbolic link" in by_name["linked"]["error"]
     assert list(elsewhere.iterdir()) == []
     assert sorted(p.name for p in runs_dir.iterdir()) == ["big", "liar", "linked"]
+
+
+@pytest.mark.slow
+def test_stopping_a_ray_grid_cancels_its_tasks_and_their_processes(tmp_path):
+    pytest.importorskip("ray")
+    from tests.sleeping_grid import SLEEPER
+
+    run = plan.Run("sleeper", "husky", "x", "cce/HuskyEven-v0", "cce", 0,
+                   tmp_path / "runs" / "sleeper",
+                   [[plan.PYTHON, "-c", SLEEPER, str(tmp_path / "pids")]])
+    stop, results = threading.Event(), []
+    driver = threading.Thread(target=experiment_grid.run_ray,
+                              args=([run], None, 1, results.append, stop))
+    driver.start()
+    try:
+        wait_for(lambda: (tmp_path / "pids").exists()
+                 and (tmp_path / "pids").read_text().count(" ") == 1, seconds=300)
+        pids = [int(pid) for pid in (tmp_path / "pids").read_text().split()]
+        stop.set()
+        driver.join(timeout=120)
+        assert not driver.is_alive()
+    finally:
+        stop.set()
+    assert [(r["name"], r["ok"], r["interrupted"]) for r in results] == [("sleeper", False, True)]
+    wait_for(lambda: not any(alive(pid) for pid in pids), seconds=60)
+    assert not formats.is_done(run.folder)
+    assert not list((tmp_path / "runs").glob(".*.incoming"))
