@@ -132,6 +132,9 @@ def hold_results_folder(folder: Path, command: str) -> Iterator[ResultsFolderLoc
             raise FolderInUseError(
                 f"{folder} is in use by another grid ({_holder(lock_path)}); one grid at a "
                 "time writes a results folder: wait for it to end or stop it") from None
+        except OSError as error:  # e.g. a network file system without locks
+            raise GridError(f"cannot lock {lock_path} ({error.strerror}): the grid needs a "
+                            "file system with flock to keep a second grid out") from None
         started = time.strftime(TIMESTAMP_FORMAT)
         invocation = f"{socket.gethostname()}:{os.getpid()}:{time.time():.3f}"
         handle.seek(0)

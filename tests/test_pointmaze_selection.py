@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import shutil
+
 import pytest
 
 from cce_experiments.plan import (
@@ -70,3 +72,18 @@ def test_a_results_folder_without_the_selection_runs_is_refused_and_nothing_writ
         select.main(["--results", str(tmp_path), "--output", str(output)])
     assert exit_.value.code == 2
     assert "no runs at" in capsys.readouterr().err and not output.exists()
+
+
+def test_a_selection_run_whose_files_are_another_runs_is_left_out_with_a_warning(
+        tmp_path, capsys):
+    committed = RESULTS / "pointmaze-selection" / "runs"
+    runs = tmp_path / "pointmaze-selection" / "runs"
+    shutil.copytree(committed, runs)
+    copied_over = "reinforce-defaults__PointMazeUMaze__fixed-100__s3"
+    shutil.copy(committed / "reinforce__PointMazeUMaze__fixed-100__s3" / "summary.json",
+                runs / copied_over / "summary.json")
+    scores = select.candidate_scores(tmp_path)
+    assert 3 not in scores["reinforce-defaults"] and len(scores["reinforce"]) == 5
+    assert select.choose(scores) is None  # a candidate lacks a seed: nothing is chosen
+    err = capsys.readouterr().err
+    assert f"warning: left out {runs / copied_over}: summary.json: run_name is " in err
