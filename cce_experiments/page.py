@@ -4,7 +4,7 @@ the grid's progress), ``docs/results.json`` and ``docs/figures/``, from an exper
 committed run folders; and the README's results table, from ``results.json``.
 
 What is missing is listed per cell (seeds done of seeds planned, from
-:func:`cce_experiments.grid.build_runs`) with the commands that continue the grid. Text that
+:func:`cce_experiments.plan.build_runs`) with the commands that continue the grid. Text that
 comes from the file system (run folder names, unreadable files) is escaped (:func:`inert`),
 so that a folder's name cannot put markup or a link on the page.
 
@@ -27,7 +27,6 @@ from typing import Any
 
 from cce_experiments import formats
 from cce_experiments.figures import FIGURES, draw_figures
-from cce_experiments.grid import cce_alpha
 from cce_experiments.paper import (
     ALPHA,
     EPISODES,
@@ -37,6 +36,7 @@ from cce_experiments.paper import (
     PAPER_CLAIM,
     PAPER_REFERENCE,
 )
+from cce_experiments.plan import cce_alpha
 from cce_experiments.records import (
     ALGO_LABEL,
     FIXED_T,

@@ -47,7 +47,8 @@ from cce_experiments.formats import (
     write_error,
     write_summary,
 )
-from cce_experiments.grid import Run, run_local
+from cce_experiments.grid import run_local
+from cce_experiments.plan import Run
 from cce_experiments.stats import format_estimate, iqm_with_ci
 
 RESULTS = ROOT / "results" / "learning_suite"

@@ -29,8 +29,6 @@ from typing import Any
 import numpy as np
 
 from cce_experiments import formats
-from cce_experiments.grid import ROUND3_CELLS as PREREGISTERED_BLOCKS
-from cce_experiments.grid import cce_alpha
 from cce_experiments.paper import (
     ALPHA,
     HUSKY_FIXED_LENGTHS,
@@ -38,6 +36,8 @@ from cce_experiments.paper import (
     HUSKY_TERRAINS,
     PAPER_TABLE,
 )
+from cce_experiments.plan import PREREGISTERED_HUSKY_CELLS as PREREGISTERED_BLOCKS
+from cce_experiments.plan import cce_alpha
 from cce_experiments.records import (
     FIXED_T,
     HUSKY_BASELINES,

@@ -17,10 +17,13 @@ from pathlib import Path
 
 import numpy as np
 
-from cce_experiments.grid import ROUND3_CELLS as PREREGISTERED_HUSKY_CELLS
-from cce_experiments.grid import ROUND3_POINTMAZE_CELLS as PREREGISTERED_POINTMAZE_CELLS
-from cce_experiments.grid import cce_alpha, short_env
 from cce_experiments.paper import PAPER_TABLE
+from cce_experiments.plan import (
+    CHOSEN_POINTMAZE_CELLS,
+    PREREGISTERED_HUSKY_CELLS,
+    cce_alpha,
+    short_env,
+)
 from cce_experiments.records import (
     EVAL_METRICS,
     FIXED_T,
@@ -302,7 +305,7 @@ def preregistered_cells_table(plan: dict[CellKey, list[int]] | None, records: li
     planned per cell."""
     done = done_seeds(records)
     lines = table_head("learner", "env", "method", "seeds", "done / planned", "missing")
-    for cells in (*PREREGISTERED_HUSKY_CELLS, *PREREGISTERED_POINTMAZE_CELLS):
+    for cells in (*PREREGISTERED_HUSKY_CELLS, *CHOSEN_POINTMAZE_CELLS):
         terrain, reward = split_env(cells.env_id)
         for method in cells.methods:
             key = (cells.learner, terrain, method, reward)
