@@ -55,12 +55,13 @@ nav:
       - REINFORCE: scripts/reinforce.md
       - PPO: scripts/ppo.md
       - SAC: scripts/sac.md
+      - CCE in CleanRL's PPO: cleanrl-recipe.md
   - Stable-Baselines3: sb3.md
   - Reproducing the paper: reproducing.md
   - Results:
       - Results: results.md
-      # lead: add "- Every comparison: results-details.md" and
-      # "- Deviations from the paper: deviations.md" after merging the report branch
+      - Every comparison: results-details.md
+      - Deviations from the paper: deviations.md
       - Learning suite: learning_suite.md
       - Stable-Baselines3 learning suite: sb3_learning_suite.md
       - PointMaze selection: pointmaze_selection.md
