@@ -23,7 +23,7 @@ RUN_NAME ?= $(RUN_STAMP)
 RUN_DIR := runs/$(RUN_NAME)
 
 run: $(STAMP)
-	$(PY) algos/reinforce.py --save-model --run-name $(RUN_NAME)
+	$(PY) -m algos.reinforce --save-model --run-name $(RUN_NAME)
 	$(PY) examples/evaluate.py --run-dir $(RUN_DIR) --no-progress --figure $(RUN_DIR)/test_paths.png
 	@echo
 	@echo "The run: $(RUN_DIR)/ (summary.json, policy.pt, eval.json, test_paths.png, TensorBoard)"

@@ -12,10 +12,12 @@ The figure is the whole process: steps / seconds from launch to exit, interprete
 and imports included, both in wall-clock time and in the child's CPU time (user + sys, from
 ``getrusage``: on a machine shared with other jobs the CPU time is the steadier figure; with
 one thread they agree on an idle machine). Our script's own in-loop SPS is printed too.
-CleanRL runs unmodified from ``--cleanrl-dir`` (default ``../shared/peers/cleanrl``, relative
-to the repository root: the peers folder next to it; point it at your own clone of CleanRL at
-commit fe8d8a03) with ``cleanrl_utils/`` on ``PYTHONPATH``, under ``--cleanrl-python``
-(default ``.venv-cleanrl/bin/python``: CleanRL needs Gymnasium 0.29, see the peers README).
+Ours runs as ``python -m algos.sac``. CleanRL runs unmodified from the folder
+``--cleanrl-dir`` names (default: the environment variable ``CLEANRL_DIR``; the ``cleanrl/``
+folder of a clone of CleanRL at commit fe8d8a03), with that folder and its parent on
+``PYTHONPATH`` (for ``cleanrl_utils/``), under ``--cleanrl-python`` (default
+``.venv-cleanrl/bin/python``: CleanRL's scripts need Gymnasium 0.29, ``pip install
+gymnasium==0.29.1 "numpy<2" torch==2.13.0 tyro tensorboard`` in a venv of their own).
 
 ``--husky`` adds our script at the paper's settings on ``cce/HuskyEven-v0`` (64-128-512-128-64
 ReLU, batch 256, one gradient step per sample, CCE K_0 = 180, alpha = 3200), against the
@@ -24,13 +26,15 @@ a training step goes: physics (the env's ``step``), the wrappers, acting (the ac
 batch-1 forward), gradient steps (forward, backward, Adam, target update, minibatch gather),
 the entropy probe, and the rest (Python overhead of the loop, logging).
 
-Usage: ``python benchmarks/sac_speed.py [--repeats 3] [--steps 6000] [--husky] [--json out]``
+Usage: ``python benchmarks/sac_speed.py --cleanrl-dir ~/cleanrl/cleanrl [--repeats 3]
+[--steps 6000] [--husky] [--json out]`` (``--husky --skip-cleanrl``: ours alone)
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import statistics
 import sys
@@ -39,30 +43,41 @@ import time
 from pathlib import Path
 from typing import Any
 
+import algos.sac
 from cce_experiments import ROOT, paper
-from cce_experiments.speed import env_steps_per_second, load_script, thread_env, timed
+from cce_experiments.speed import (
+    CLEANRL_DIR_VARIABLE,
+    cleanrl_dir,
+    env_steps_per_second,
+    thread_env,
+    timed,
+)
+
+SCRIPT = "sac_continuous_action.py"
 
 
-def cleanrl_command(args: argparse.Namespace, workdir: str) -> tuple[list[str], dict[str, str]]:
-    script = Path(args.cleanrl_dir).resolve() / "sac_continuous_action.py"
-    command = [args.cleanrl_python, str(script), "--env-id", "Pendulum-v1", "--no-cuda",
+def cleanrl_command(args: argparse.Namespace, workdir: str,
+                    run_name: str) -> tuple[list[str], dict[str, str]]:
+    folder = cleanrl_dir(args.cleanrl_dir, SCRIPT)
+    command = [args.cleanrl_python, str(folder / SCRIPT), "--env-id", "Pendulum-v1", "--no-cuda",
                "--total-timesteps", str(args.steps), "--learning-starts", str(args.random_steps),
                "--seed", "1"]
-    return command, thread_env(str(Path(args.cleanrl_dir).resolve()))
+    return command, thread_env(os.pathsep.join([str(folder), str(folder.parent)]))
 
 
-def ours_command(args: argparse.Namespace, workdir: str) -> tuple[list[str], dict[str, str]]:
+def ours_command(args: argparse.Namespace, workdir: str,
+                 run_name: str) -> tuple[list[str], dict[str, str]]:
     episodes, rest = divmod(args.steps, 200)
     if rest:
         raise SystemExit("--steps must be a multiple of 200 (Pendulum's episode length)")
-    command = [sys.executable, str(ROOT / "algos" / "sac.py"), "--env-id", "Pendulum-v1",
+    command = [sys.executable, "-m", "algos.sac", "--env-id", "Pendulum-v1",
                "--total-episodes", str(episodes), "--max-episode-steps", "200",
                "--trajectory", "fixed", "--fixed-length", "1", "--hidden-sizes", "256", "256",
                "--batch-size", "256", "--learning-rate", "3e-4", "--q-lr", "1e-3",
                "--utd-ratio", "1", "--buffer-trajectories", "0", "--noise-color", "0",
                "--entropy-backup",
                "--learning-starts", str(args.random_steps), "--threads", "1",
-               "--output-dir", workdir, "--run-name", "ours", "--seed", "1",
+               "--output-dir", workdir, "--run-name", run_name, "--seed", "1",
                *args.ours_flags]
     return command, thread_env(str(ROOT))
 
@@ -72,17 +87,13 @@ PAPER_FLAGS = {"env_id": "cce/HuskyEven-v0", "hidden_sizes": paper.NETWORK,
                "entropy_backup": True}  # algos/sac.py's paper flag set, batch size aside
 
 
-def load_sac() -> Any:
-    """Import ``algos/sac.py`` as a module."""
-    return load_script(ROOT / "algos" / "sac.py", "algos_sac")
-
-
 def husky_env_rate(steps: int) -> float:
     """The Husky's own steps per CPU second under random actions (benchmarks/env_speed.py)."""
     return env_steps_per_second("cce/HuskyEven-v0", steps)  # paper imports cce_envs: registered
 
 
-def husky_training(episodes: int, workdir: str, batch_size: int) -> dict[str, float]:
+def husky_training(episodes: int, workdir: str, batch_size: int,
+                   run_name: str) -> dict[str, float]:
     """Our SAC at the paper's settings, in-process: samples per CPU second and where the
     loop's time goes (the script's own ``charts/seconds_*`` timers, physics timed here)."""
     import contextlib
@@ -94,7 +105,6 @@ def husky_training(episodes: int, workdir: str, batch_size: int) -> dict[str, fl
     from cce_envs.husky import HuskyNavigationEnv
 
     torch.set_num_threads(1)
-    module = load_sac()
     physics = [0.0]
     original = HuskyNavigationEnv.step
 
@@ -105,18 +115,17 @@ def husky_training(episodes: int, workdir: str, batch_size: int) -> dict[str, fl
         finally:
             physics[0] += time.perf_counter() - start
 
-    args = module.Args(**PAPER_FLAGS, total_episodes=episodes, progress=False,
-                       batch_size=batch_size,
-                       output_dir=workdir, run_name="husky")
+    args = algos.sac.Args(**PAPER_FLAGS, total_episodes=episodes, progress=False,
+                          batch_size=batch_size, output_dir=workdir, run_name=run_name)
     HuskyNavigationEnv.step = timed_step
     try:
         start = time.process_time()
         with contextlib.redirect_stdout(io.StringIO()):
-            summary = module.main(args)
+            summary = algos.sac.main(args)
         cpu = time.process_time() - start
     finally:
         HuskyNavigationEnv.step = original
-    events = EventAccumulator(str(Path(workdir) / "husky"))
+    events = EventAccumulator(str(Path(workdir) / run_name))
     events.Reload()
     part = {name: events.Scalars(f"charts/seconds_{name}")[-1].value
             for name in ("acting", "env", "updates")}
@@ -131,12 +140,11 @@ def husky_training(episodes: int, workdir: str, batch_size: int) -> dict[str, fl
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], epilog=(
-        "--cleanrl-dir defaults to ../shared/peers/cleanrl relative to the repository root."))
-    parser.add_argument("--cleanrl-dir", default=str(ROOT / ".." / "shared" / "peers" / "cleanrl"),
-                        help="folder holding CleanRL's sac_continuous_action.py and "
-                             "cleanrl_utils/ (default: ../shared/peers/cleanrl relative to the "
-                             "repository root)")
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--cleanrl-dir", default=None,
+                        help=f"folder holding CleanRL's {SCRIPT} (the cleanrl/ folder of a "
+                             f"clone at commit fe8d8a03; cleanrl_utils/ in it or beside it); "
+                             f"default: ${CLEANRL_DIR_VARIABLE}")
     parser.add_argument("--cleanrl-python", default=str(ROOT / ".venv-cleanrl" / "bin" / "python"),
                         help="the interpreter of CleanRL's venv (Gymnasium 0.29)")
     parser.add_argument("--steps", type=int, default=6000, help="env steps per run")
@@ -145,7 +153,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3, help="interleaved pairs of runs")
     parser.add_argument("--timeout", type=float, default=1200, help="seconds per run")
     parser.add_argument("--ours-flags", nargs=argparse.REMAINDER, default=[],
-                        help="extra flags for algos/sac.py (last on the command line)")
+                        help="extra flags for algos.sac (last on the command line)")
     parser.add_argument("--husky", action="store_true",
                         help="also measure ours at the paper's settings on cce/HuskyEven-v0")
     parser.add_argument("--husky-episodes", type=int, default=2,
@@ -165,10 +173,11 @@ def main() -> None:
             result["pendulum"] = compare_with_cleanrl(args, workdir)
         if args.husky:
             env_rates, training = [], []
-            for _ in range(args.husky_repeats):  # env alone and training, interleaved
+            for repeat in range(args.husky_repeats):  # env alone and training, interleaved
                 env_rates.append(husky_env_rate(2000))
                 for batch_size in args.husky_batch_sizes:
-                    training.append(husky_training(args.husky_episodes, workdir, batch_size))
+                    training.append(husky_training(args.husky_episodes, workdir, batch_size,
+                                                   f"husky-{batch_size}-{repeat}"))
             rate = statistics.median(env_rates)
             result["husky"] = {"env_steps_per_cpu_s": round(rate, 1), "training": training}
             for batch_size in args.husky_batch_sizes:
@@ -187,9 +196,11 @@ def main() -> None:
 
 
 def compare_with_cleanrl(args: argparse.Namespace, workdir: str) -> dict[str, object]:
+    cleanrl_dir(args.cleanrl_dir, SCRIPT)  # refuse a missing checkout before any run
     if not Path(args.cleanrl_python).exists():
-        raise SystemExit(f"no CleanRL interpreter at {args.cleanrl_python}: create it as the "
-                         "peers README says, or pass --cleanrl-python")
+        raise SystemExit(f"no CleanRL interpreter at {args.cleanrl_python}: create a venv with "
+                         "Gymnasium 0.29 for it (see this script's docstring), or pass "
+                         "--cleanrl-python")
     wall: dict[str, list[float]] = {"cleanrl": [], "ours": []}
     cpu: dict[str, list[float]] = {"cleanrl": [], "ours": []}
     loop_sps: list[float] = []
@@ -197,12 +208,13 @@ def compare_with_cleanrl(args: argparse.Namespace, workdir: str) -> dict[str, ob
         order = ("cleanrl", "ours") if repeat % 2 == 0 else ("ours", "cleanrl")
         for name in order:
             build = cleanrl_command if name == "cleanrl" else ours_command
-            command, env = build(args, workdir)
+            command, env = build(args, workdir, f"ours-{repeat}")
             seconds, cpu_seconds = timed(command, env, workdir, args.timeout)
             wall[name].append(args.steps / seconds)
             cpu[name].append(args.steps / cpu_seconds)
             if name == "ours":
-                summary = json.loads((Path(workdir) / "ours" / "summary.json").read_text())
+                summary = json.loads((Path(workdir) / f"ours-{repeat}" / "summary.json")
+                                     .read_text())
                 loop_sps.append(summary["sps"])
             print(f"repeat {repeat}: {name:8s} {args.steps / seconds:7.1f} steps/s wall, "
                   f"{args.steps / cpu_seconds:7.1f} per CPU second ({seconds:.1f} s, "

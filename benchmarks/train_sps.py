@@ -11,8 +11,9 @@ Every algorithm runs in fixed-trajectory mode, in-process, on one env and one to
   with PPO's 64-64 tanh network and one update per 200-step episode.
 
 SPS is the scripts' own figure: samples over the wall-clock time of the training loop (as
-CleanRL's ``charts/SPS``; interpreter start-up and imports excluded). DESIGN.md measured
-CleanRL's ppo_continuous_action on Pendulum-v1 here at about 1150 SPS.
+CleanRL's ``charts/SPS``; interpreter start-up and imports excluded). The scripts are
+imported (``algos.ppo``) and their ``main(Args(...))`` called; ``benchmarks/ppo_speed.py`` and
+``benchmarks/sac_speed.py`` compare with CleanRL's own scripts.
 
 Usage: ``python benchmarks/train_sps.py [--algos ppo sac] [--envs pendulum] [--json out.json]``
 """
@@ -29,8 +30,13 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any
 
-from cce_experiments import ROOT, paper
-from cce_experiments.speed import load_script
+import algos.ppo
+import algos.reinforce
+import algos.sac
+from cce_experiments import paper
+
+SCRIPTS: dict[str, ModuleType] = {"reinforce": algos.reinforce, "ppo": algos.ppo,
+                                  "sac": algos.sac}
 
 PENDULUM_PPO = {  # CleanRL ppo_continuous_action.py defaults, one env
     "hidden_sizes": (64, 64), "activation": "tanh", "learning_rate": 3e-4, "anneal_lr": True,
@@ -64,14 +70,10 @@ CASES: dict[str, dict[str, dict[str, Any]]] = {
 }
 
 
-def load_algo(name: str) -> ModuleType:
-    return load_script(ROOT / "algos" / f"{name}.py", f"algos_{name}")
-
-
-def measure(name: str, settings: dict[str, Any], output_dir: str) -> dict[str, Any]:
-    module = load_algo(name)
+def measure(name: str, env: str, settings: dict[str, Any], output_dir: str) -> dict[str, Any]:
+    module = SCRIPTS[name]
     args = module.Args(**{"trajectory": "fixed", "fixed_length": 300, "progress": False,
-                          "output_dir": output_dir, "run_name": f"{name}", **settings})
+                          "output_dir": output_dir, "run_name": f"{name}-{env}", **settings})
     with contextlib.redirect_stdout(io.StringIO()):
         summary = module.main(args)
     return {"algo": name, "env_id": summary["env_id"], "samples": summary["samples_used"],
@@ -90,7 +92,7 @@ def main(argv: list[str] | None = None) -> list[dict[str, Any]]:
     with tempfile.TemporaryDirectory() as output_dir:
         for env in options.envs:
             for name in options.algos:
-                result = measure(name, CASES[env][name], output_dir)
+                result = measure(name, env, CASES[env][name], output_dir)
                 results.append(result)
                 print(f"{name:<10} {result['env_id']:<18} {result['samples']:>8} "
                       f"{result['seconds']:>8.2f} {result['sps']:>7}", flush=True)

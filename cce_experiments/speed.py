@@ -1,5 +1,5 @@
-"""What the speed benchmarks (``benchmarks/``) share: timed child processes, a training script
-loaded as a module, and an env's own step rate.
+"""What the speed benchmarks (``benchmarks/``) share: timed child processes, the CleanRL
+checkout they compare with, and an env's own step rate.
 
 Example:
     >>> env = thread_env("/tmp")
@@ -9,22 +9,23 @@ Example:
 
 from __future__ import annotations
 
-import importlib.util
 import os
 import resource
 import subprocess
-import sys
 import time
 from pathlib import Path
-from types import ModuleType
 
 import gymnasium as gym
 
-__all__ = ["env_steps_per_second", "load_script", "thread_env", "timed"]
+__all__ = ["CLEANRL_DIR_VARIABLE", "cleanrl_dir", "env_steps_per_second", "thread_env", "timed"]
+
+#: The environment variable that names a CleanRL checkout when ``--cleanrl-dir`` is not given.
+CLEANRL_DIR_VARIABLE = "CLEANRL_DIR"
 
 
 def thread_env(pythonpath: str) -> dict[str, str]:
-    """The environment of a one-thread child process (torch's and MKL's thread pools)."""
+    """The environment of a one-thread child process (torch's and MKL's thread pools), with
+    ``pythonpath`` (one folder, or several joined by ``os.pathsep``) as its PYTHONPATH."""
     return {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
             "PYTHONPATH": pythonpath}
 
@@ -44,15 +45,28 @@ def timed(command: list[str], env: dict[str, str], cwd: str,
     return elapsed, cpu
 
 
-def load_script(path: Path, name: str) -> ModuleType:
-    """Import a single-file script (e.g. ``algos/sac.py``) as the module ``name``, to call its
-    ``Args`` and ``main`` in-process."""
-    spec = importlib.util.spec_from_file_location(name, path)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
+def cleanrl_dir(given: str | None, script: str) -> Path:
+    """The CleanRL checkout holding ``script`` (e.g. ``ppo_continuous_action.py``):
+    ``--cleanrl-dir`` when ``given``, else the environment variable ``CLEANRL_DIR``; a
+    ``SystemExit`` naming both when neither is set or the folder lacks the script.
+
+    Example:
+        >>> cleanrl_dir("/nowhere", "ppo_continuous_action.py")
+        Traceback (most recent call last):
+        ...
+        SystemExit: no ppo_continuous_action.py in the CleanRL checkout /nowhere (--cleanrl-dir)
+    """
+    source = "--cleanrl-dir"
+    if given is None:
+        given, source = os.environ.get(CLEANRL_DIR_VARIABLE), f"${CLEANRL_DIR_VARIABLE}"
+    if not given:
+        raise SystemExit(f"no CleanRL checkout: pass --cleanrl-dir or set the environment "
+                         f"variable {CLEANRL_DIR_VARIABLE} to the folder holding CleanRL's "
+                         f"{script} (the cleanrl/ folder of a clone at commit fe8d8a03)")
+    folder = Path(given).resolve()
+    if not (folder / script).is_file():
+        raise SystemExit(f"no {script} in the CleanRL checkout {given} ({source})")
+    return folder
 
 
 def env_steps_per_second(env_id: str, steps: int) -> float:

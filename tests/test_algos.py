@@ -1,15 +1,16 @@
 """The training scripts in ``algos/``: boundaries honoured, outputs written, learning, errors.
 
 Most runs call each script's ``main(Args(...))`` in-process (no interpreter start-up); a few
-real subprocess calls cover the command line: ``--help``, exit status 0, and bad values.
-The env is the sparse-reward goal-reaching line of ``tests/sparse_goal_env.py``.
+real subprocess calls cover the command line (``python -m algos.<name>`` and ``python
+algos/<name>.py``): ``--help``, exit status 0, and bad values. The env is the sparse-reward
+goal-reaching line of ``tests/sparse_goal_env.py``.
 """
 
 from __future__ import annotations
 
 import ast
 import dataclasses
-import importlib.util
+import importlib
 import itertools
 import json
 import math
@@ -25,6 +26,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
+from cce_experiments import training
 from cce_experiments.formats import (
     EPISODE_KEYS,
     POLICY_FORMAT,
@@ -52,13 +54,14 @@ MODES: dict[str, dict[str, Any]] = {
 
 @cache
 def algo(name: str) -> ModuleType:
-    """Import ``algos/<name>.py`` as a module (the scripts are not a package)."""
-    spec = importlib.util.spec_from_file_location(f"algos_{name}", ROOT / "algos" / f"{name}.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses resolve annotations through sys.modules
-    spec.loader.exec_module(module)
-    return module
+    """The training script ``algos.<name>``."""
+    return importlib.import_module(f"algos.{name}")
+
+
+def initial_policy_entropy(name: str) -> Any:
+    """The script's H_0 of its initial policy, ``(args, N) -> float``."""
+    return algo("sac").initial_policy_entropy if name == "sac" \
+        else training.clipped_initial_entropy
 
 
 def run(name: str, tmp_path: Path, run_name: str = "run", **overrides: Any) -> dict[str, Any]:
@@ -123,7 +126,7 @@ def test_cce_length_follows_reported_entropy(name: str, tmp_path: Path) -> None:
         episodes = {key: values[1:] for key, values in episodes.items()}
     else:  # the initial policy's entropy, measured by the wrapper at the first reset
         assert episodes["policy_entropy"][0] == h0
-        assert floor == algo(name).cce_entropy_floor(algo(name).Args(), 1)
+        assert floor == training.cce_entropy_floor(algo(name).Args(), 1)
     entropies = episodes["policy_entropy"]
     # Seeds 0-4, AVX-512 and AVX2 kernels: it changed at every episode (6 of 6; SAC 5 of 5).
     assert len(set(entropies)) > 1, "the entropy should change with these learning rates"
@@ -247,24 +250,32 @@ BAD_VALUES = {
 @pytest.mark.parametrize("name", ALGOS)
 def test_bad_values_raise_before_training(name: str, case: str, tmp_path: Path) -> None:
     overrides, message = BAD_VALUES[case]
-    with pytest.raises(algo(name).ArgsError, match=message):
+    with pytest.raises(training.ArgsError, match=message):
         run(name, tmp_path, **overrides)
     assert not (tmp_path / "run").exists()
 
 
+def command(name: str, form: str) -> list[str]:
+    """The command line of a training script: ``python -m algos.<name>`` (``module``) or
+    ``python algos/<name>.py`` (``path``, as CleanRL's scripts run)."""
+    return [sys.executable, *(["-m", f"algos.{name}"] if form == "module"
+                              else [str(ROOT / "algos" / f"{name}.py")])]
+
+
 @pytest.mark.parametrize(
-    ("name", "flags", "message"),
+    ("name", "form", "flags", "message"),
     [
-        ("reinforce", ["--env-id", "NoSuchEnv-v0"], "unknown --env-id 'NoSuchEnv-v0'"),
-        ("ppo", ["--k0", "400", "--alpha", "300"], "--k0 (400) must be <= --alpha (300.0)"),
-        ("sac", ["--learning-rate", "-0.1"], "--learning-rate must be > 0, got -0.1"),
+        ("reinforce", "module", ["--env-id", "NoSuchEnv-v0"], "unknown --env-id 'NoSuchEnv-v0'"),
+        ("ppo", "path", ["--k0", "400", "--alpha", "300"],
+         "--k0 (400) must be <= --alpha (300.0)"),
+        ("sac", "module", ["--learning-rate", "-0.1"], "--learning-rate must be > 0, got -0.1"),
     ],
 )
-def test_cli_bad_values_exit_non_zero(name: str, flags: list[str], message: str,
+def test_cli_bad_values_exit_non_zero(name: str, form: str, flags: list[str], message: str,
                                       tmp_path: Path) -> None:
     result = subprocess.run(
-        [sys.executable, str(ROOT / "algos" / f"{name}.py"), *flags, "--output-dir",
-         str(tmp_path)], capture_output=True, text=True, env=subprocess_env(), timeout=120,
+        [*command(name, form), *flags, "--output-dir", str(tmp_path)], capture_output=True,
+        text=True, env=subprocess_env(), timeout=120, cwd=tmp_path,
     )
     assert result.returncode == 2
     assert f"{name}.py: error: {message}" in result.stderr
@@ -272,13 +283,14 @@ def test_cli_bad_values_exit_non_zero(name: str, flags: list[str], message: str,
     assert not any(tmp_path.iterdir())
 
 
+@pytest.mark.parametrize("form", ["module", "path"])
 @pytest.mark.parametrize("name", ALGOS)
-def test_cli_runs_and_prints_summary(name: str, tmp_path: Path) -> None:
+def test_cli_runs_and_prints_summary(name: str, form: str, tmp_path: Path) -> None:
     flags = ["--env-id", ENV_ID, "--max-episode-steps", "25", "--total-episodes", "3",
              "--k0", "5", "--alpha", "50", "--hidden-sizes", "16", "16", "--output-dir",
              str(tmp_path), "--run-name", "cli", "--save-model"]
-    result = subprocess.run([sys.executable, str(ROOT / "algos" / f"{name}.py"), *flags],
-                            capture_output=True, text=True, env=subprocess_env(), timeout=120)
+    result = subprocess.run([*command(name, form), *flags], capture_output=True, text=True,
+                            env=subprocess_env(), timeout=120, cwd=ROOT)
     assert result.returncode == 0, result.stderr
     last_line = result.stdout.strip().splitlines()[-1]
     assert last_line.startswith(f"summary: algo={name} ") and "budget_saved=" in last_line
@@ -286,31 +298,35 @@ def test_cli_runs_and_prints_summary(name: str, tmp_path: Path) -> None:
                                                           (tmp_path / "cli").iterdir()}
 
 
-def field_docstrings(path: Path) -> dict[str, str]:
-    """The docstring under each field of ``Args`` in a script, read with ``ast``."""
+def field_docstrings(path: Path, class_name: str) -> dict[str, str]:
+    """The docstring under each field of the class ``class_name`` in ``path`` (``ast``)."""
     tree = ast.parse(path.read_text())
     (args_class,) = [node for node in tree.body
-                     if isinstance(node, ast.ClassDef) and node.name == "Args"]
-    docs: dict[str, str] = {}
-    for field, doc in itertools.pairwise(args_class.body):
-        if (isinstance(field, ast.AnnAssign) and isinstance(field.target, ast.Name)
-                and isinstance(doc, ast.Expr) and isinstance(doc.value, ast.Constant)):
-            docs[field.target.id] = " ".join(str(doc.value.value).split())
-    return docs
+                     if isinstance(node, ast.ClassDef) and node.name == class_name]
+    return {field.target.id: str(doc.value.value)
+            for field, doc in itertools.pairwise(args_class.body)
+            if isinstance(field, ast.AnnAssign) and isinstance(field.target, ast.Name)
+            and isinstance(doc, ast.Expr) and isinstance(doc.value, ast.Constant)}
 
 
 @pytest.mark.parametrize("name", ALGOS)
 def test_help_documents_every_flag(name: str) -> None:
-    script = ROOT / "algos" / f"{name}.py"
-    result = subprocess.run([sys.executable, str(script), "--help"], capture_output=True,
+    """Every flag is in ``--help`` with its docstring: the script's own (``Args``) and the
+    ones every script has (``cce_experiments.training.RunArgs``); one or two lines each."""
+    result = subprocess.run([*command(name, "module"), "--help"], capture_output=True,
                             text=True, timeout=120, env={**subprocess_env(), "COLUMNS": "200"})
     assert result.returncode == 0, result.stderr
     text = " ".join(result.stdout.replace("│", " ").split())
-    docs = field_docstrings(script)
+    shared = ROOT / "cce_experiments" / "training.py"
+    raw = field_docstrings(shared, "RunArgs") | field_docstrings(
+        ROOT / "algos" / f"{name}.py", "Args")
+    docs = {flag: " ".join(doc.split()) for flag, doc in raw.items()}
     for field in dataclasses.fields(algo(name).Args):
         assert f"--{field.name.replace('_', '-')}" in text
         assert field.name in docs, f"Args.{field.name} has no docstring"
         assert " ".join(docs[field.name].split()[:4]) in text, field.name
+    assert all(doc.count("\n") <= 1 for doc in raw.values()), \
+        [flag for flag, doc in raw.items() if doc.count("\n") > 1]
     for flag in ("--env-id", "--seed", "--trajectory", "--k0", "--alpha", "--fixed-length",
                  "--ent-coef", "--total-episodes", "--max-episode-steps", "--learning-rate",
                  "--hidden-sizes", "--save-model", "--torch-deterministic"):
@@ -349,7 +365,7 @@ def test_learns_sparse_goal_reaching_with_defaults(name: str, seed: int, tmp_pat
     Not asserted: that the deterministic policy *enters* the goal region. Where its mean
     crosses 0 is a float accident: PPO seed 1 on AVX-512 learns to stop at 0.13 from one goal,
     just outside the radius of 0.1 (its stochastic policy jitters in), so it succeeds in 48 of
-    100 episodes there and in 100 of 100 with AVX2 kernels (issue 22)."""
+    100 episodes there and in 100 of 100 with AVX2 kernels."""
     module = algo(name)
     summary = module.main(module.Args(
         env_id=ENV_ID, max_episode_steps=25, k0=5, alpha=100.0, progress=False,

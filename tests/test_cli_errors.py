@@ -3,8 +3,8 @@
 A value that passes validation but breaks the run later costs the whole budget (NaN passes
 every ``<`` test: ``--max-kl nan`` trained to the end, then ``write_summary`` refused the NaN
 and the run folder held only a TensorBoard file) or a traceback. Each case below asserts
-that ``main`` raises the script's ``ArgsError`` (which ``__main__`` prints as ``<script>:
-error: ...`` with exit status 2) naming the flag, and that nothing was written: no run
+that ``main`` raises ``cce_experiments.training.ArgsError`` (which the command line prints as
+``<script>: error: ...`` with exit status 2) naming the flag, and that nothing was written: no run
 folder, no TensorBoard file. Most cases run in-process; a few real subprocess calls prove
 the exit status, the one ``error:`` line and the absence of a traceback.
 """
@@ -14,13 +14,21 @@ from __future__ import annotations
 import dataclasses
 import re
 import subprocess
-import sys
 from pathlib import Path
 from typing import Any
 
 import pytest
 
-from tests.test_algos import ALGOS, ROOT, TINY, TINY_EXTRA, algo, subprocess_env
+from cce_experiments import training
+from tests.test_algos import (
+    ALGOS,
+    TINY,
+    TINY_EXTRA,
+    algo,
+    command,
+    initial_policy_entropy,
+    subprocess_env,
+)
 
 HUSKY = "cce/HuskyEvenArrival-v0"
 
@@ -37,7 +45,7 @@ def refused(name: str, tmp_path: Path, **overrides: Any) -> str:
     kwargs = {**TINY, **TINY_EXTRA[name], "output_dir": str(output_dir(tmp_path)),
               "run_name": "run", **overrides}
     before = sorted(tmp_path.rglob("*"))
-    with pytest.raises(module.ArgsError) as caught:
+    with pytest.raises(training.ArgsError) as caught:
         module.main(module.Args(**kwargs))
     message = str(caught.value)
     assert "\n" not in message
@@ -65,14 +73,14 @@ def test_every_float_flag_must_be_finite(name: str, flag: str, value: float,
     assert re.search(rf"{dashed(flag)} must be finite and .*, got {value}", message), message
 
 
-def test_the_issues_nan_flags_are_among_them() -> None:
+def test_the_flags_once_found_training_on_nan_are_among_them() -> None:
     assert {"max_kl", "max_grad_norm", "alpha", "entropy_floor", "ent_coef"} <= set(
         float_flags("reinforce"))
     assert {"max_grad_norm", "alpha", "entropy_floor", "ent_coef"} <= set(float_flags("ppo"))
     assert {"sac_alpha", "alpha", "entropy_floor", "ent_coef"} <= set(float_flags("sac"))
 
 
-# -- named cases of the issue ----------------------------------------------------------------
+# -- named cases: each was once accepted, or a traceback ---------------------------------------
 CASES: dict[str, tuple[dict[str, Any], str]] = {
     "alpha nan": ({"alpha": float("nan")}, r"--alpha must be finite and >= --k0, got nan"),
     "alpha inf": ({"alpha": float("inf")}, r"--alpha must be finite and >= --k0, got inf"),
@@ -162,7 +170,7 @@ def test_run_name_that_is_a_file_or_a_link_out(name: str, tmp_path: Path) -> Non
     for run_name, expected in (("link", "must stay inside --output-dir"),
                                ("file", "must name a directory")):
         kwargs = {**TINY, **TINY_EXTRA[name], "output_dir": str(output), "run_name": run_name}
-        with pytest.raises(module.ArgsError, match=f"--run-name {expected}"):
+        with pytest.raises(training.ArgsError, match=f"--run-name {expected}"):
             module.main(module.Args(**kwargs))
     assert not any(elsewhere.iterdir())
     assert sorted(p.name for p in output.iterdir()) == ["file", "link"]
@@ -175,7 +183,7 @@ def test_an_entropy_floor_just_below_h0_trains(name: str, tmp_path: Path) -> Non
     module = algo(name)
     args = module.Args(**{**TINY, **TINY_EXTRA[name], "output_dir": str(tmp_path),
                           "run_name": "run"})
-    h_0 = module.initial_policy_entropy(args, 1)
+    h_0 = initial_policy_entropy(name)(args, 1)
     summary = module.main(dataclasses.replace(args, entropy_floor=h_0 - 0.02))
     assert summary["entropy_floor"] == pytest.approx(h_0 - 0.02)
     assert summary["initial_entropy"] > h_0 - 0.02
@@ -207,7 +215,7 @@ def test_cli_prints_one_error_line(name: str, flags: list[str], message: str,
                                    tmp_path: Path) -> None:
     output = output_dir(tmp_path)
     result = subprocess.run(
-        [sys.executable, str(ROOT / "algos" / f"{name}.py"), "--env-id", TINY["env_id"],
+        [*command(name, "module"), "--env-id", TINY["env_id"],
          "--max-episode-steps", "25", "--output-dir", str(output), *flags],
         capture_output=True, text=True, env=subprocess_env(), timeout=120, cwd=tmp_path,
     )

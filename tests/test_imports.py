@@ -1,9 +1,13 @@
-"""What each package may import (docs/ARCHITECTURE.md): `cce_wrappers` gymnasium and numpy
-only, and no arrow pointing up the layers, checked on the source of every library module."""
+"""What each package and each folder of scripts may import (docs/architecture.md): `cce_wrappers`
+gymnasium and numpy only, no arrow pointing up the layers, and the scripts on top: `algos/`
+imports `cce_wrappers` and `cce_experiments` (`formats` and `training`, nothing else of it),
+`benchmarks/` imports `algos` explicitly, `examples/` never imports `algos` (the grid runs the
+training scripts as processes). Checked on the source of every module and script."""
 
 from __future__ import annotations
 
 import ast
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -33,6 +37,29 @@ def imported_names(path: Path) -> set[str]:
             names.add(node.module.split(".")[0])
         elif isinstance(node, ast.ImportFrom):  # relative: the module's own package
             names.add(".")
+    return names
+
+
+# Folder of scripts -> (the project's packages its files may import, third-party allowed at
+# all: None for any).
+SCRIPTS: dict[str, tuple[set[str], set[str] | None]] = {
+    "algos": ({"cce_experiments", "cce_wrappers"}, {"gymnasium", "numpy", "torch"}),
+    "benchmarks": ({"algos", "cce_wrappers", "cce_envs", "cce_experiments"}, None),
+    "examples": ({"cce_wrappers", "cce_envs", "cce_experiments", "cce_sb3"}, None),
+}
+# What the training scripts take from cce_experiments: the run format and what they share.
+ALGOS_FROM_EXPERIMENTS = {"cce_experiments.formats", "cce_experiments.training"}
+
+
+def imported_modules(path: Path) -> set[str]:
+    """The dotted names ``path`` imports; ``from a import b`` gives ``a.b`` (``b`` may be a
+    submodule) as well as ``a``."""
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+        if isinstance(node, ast.Import):
+            names |= {alias.name for alias in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            names |= {node.module, *(f"{node.module}.{alias.name}" for alias in node.names)}
     return names
 
 
@@ -89,3 +116,57 @@ def test_the_report_needs_no_torch_and_only_figures_choose_a_backend():
         "print('torch' in sys.modules, matplotlib.get_backend().lower())\n"
     )
     assert run_python(code).splitlines() == ["[]", "False agg"]
+
+
+def script_files() -> list[tuple[str, Path]]:
+    return [(folder, path) for folder in SCRIPTS for path in sorted((ROOT / folder).glob("*.py"))]
+
+
+@pytest.mark.parametrize(("folder", "path"), script_files(),
+                         ids=lambda value: getattr(value, "name", value))
+def test_scripts_import_only_the_layers_below(folder: str, path: Path) -> None:
+    allowed, third_party = SCRIPTS[folder]
+    names = imported_names(path) - {"__future__"}
+    assert "." not in names, f"{path.relative_to(ROOT)} imports relatively"
+    project = names & PROJECT
+    assert project <= allowed, f"{path.relative_to(ROOT)} imports {sorted(project - allowed)}"
+    if third_party is not None:
+        outside = {name for name in names - project - third_party
+                   if name not in sys.stdlib_module_names}
+        assert not outside, f"{path.relative_to(ROOT)} imports {sorted(outside)}"
+    if folder == "algos":
+        experiments = {".".join(name.split(".")[:2]) for name in imported_modules(path)
+                       if name.startswith("cce_experiments.")}
+        assert experiments <= ALGOS_FROM_EXPERIMENTS, \
+            f"{path.relative_to(ROOT)} imports {sorted(experiments - ALGOS_FROM_EXPERIMENTS)}"
+
+
+def test_only_the_training_scripts_import_what_they_share() -> None:
+    """``cce_experiments.training`` (torch, tyro, TensorBoard) is the scripts' own: no library
+    module, example or benchmark imports it."""
+    importers = [path.relative_to(ROOT) for _, path in library_modules() + script_files()
+                 if "cce_experiments.training" in imported_modules(path)
+                 and path.parent.name != "algos" and path.stem != "training"]
+    assert importers == []
+    assert all("cce_experiments.training" in imported_modules(path)
+               for path in (ROOT / "algos").glob("[!_]*.py"))
+
+
+def test_the_script_check_sees_a_script_importing_another(tmp_path: Path) -> None:
+    module = tmp_path / "m.py"
+    module.write_text("import algos.ppo\nfrom cce_experiments import grid, formats\n")
+    assert imported_names(module) == {"algos", "cce_experiments"}
+    assert {"algos.ppo", "cce_experiments.grid", "cce_experiments.formats"} <= \
+        imported_modules(module)
+
+
+def test_the_training_scripts_run_as_modules_and_by_path() -> None:
+    """``python -m algos.ppo`` from the repository root, and ``python algos/ppo.py`` (no
+    PYTHONPATH: the installed packages and the script's own folder) both start."""
+    for command in ([sys.executable, "-m", "algos.ppo", "--help"],
+                    [sys.executable, str(ROOT / "algos" / "sac.py"), "--help"]):
+        result = subprocess.run(command, capture_output=True, text=True, cwd=ROOT,
+                                timeout=300, env={key: value for key, value in os.environ.items()
+                                                  if key != "PYTHONPATH"})
+        assert result.returncode == 0, result.stderr
+        assert "--k0" in result.stdout

@@ -1,6 +1,6 @@
-"""What REINFORCE and PPO do with sparse rewards: the defects of issue 8, one test each.
+"""What REINFORCE and PPO do with sparse rewards, one test per behaviour.
 
-Each test fails on the scripts as they were before the fix it names:
+Each test fails on a script that lacks the behaviour it names:
 
 - no update on no signal: a run that never sees a reward different from the first keeps its
   initial policy exactly (its entropy never moves), unless ``--no-skip-no-signal``;
@@ -27,6 +27,7 @@ from gymnasium import spaces
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from cce_experiments.training import LOG_STD_MAX, LOG_STD_MIN
 from cce_wrappers import clipped_gaussian_entropy, diagonal_gaussian_entropy
 from tests.test_algos import TINY, algo, run
 
@@ -122,8 +123,8 @@ def test_initial_entropy_is_the_largest_the_policy_can_have(name: str) -> None:
             parameter.mul_(1000.0)
     mean, log_std = agent(torch.randn(256, 2))
     assert torch.all(torch.isfinite(mean))
-    assert float(log_std.detach().min()) >= module.LOG_STD_MIN
-    assert float(log_std.detach().max()) <= module.LOG_STD_MAX
+    assert float(log_std.detach().min()) >= LOG_STD_MIN
+    assert float(log_std.detach().max()) <= LOG_STD_MAX
     assert np.all(agent.entropy_at(np.random.default_rng(1).normal(size=(256, 2))) <= peak)
 
 
@@ -206,7 +207,7 @@ def test_reported_entropy_sees_the_clipping(name: str) -> None:
     h0 = float(agent.entropy_at(np.zeros((1, 1)))[0])
     with torch.no_grad():  # mean 3, log-std -0.5: 99.9 % of the actions sit at the bound
         agent.actor_mean.bias.fill_(3.0)
-        fraction = (-0.5 - module.LOG_STD_MIN) / (module.LOG_STD_MAX - module.LOG_STD_MIN)
+        fraction = (-0.5 - LOG_STD_MIN) / (LOG_STD_MAX - LOG_STD_MIN)
         agent.actor_logstd_raw.fill_(math.log(fraction / (1 - fraction)))
     saturated = float(agent.entropy_at(np.zeros((1, 1)))[0])
     # Nearly deterministic: far below H_0, and far below the Gaussian entropy of its log-std.
@@ -344,10 +345,10 @@ def test_reinforce_update_is_shrunk_to_the_kl_limit(scale: float, max_kl: float,
         step = [scale * torch.randn_like(p) for p in parameters]
         for p, delta in zip(parameters, step, strict=True):
             p.add_(delta)
-        kl_of_step = agent.kl_from(obs, old_mean, old_log_std).item()
+        kl_of_step = module.mean_kl(agent, obs, old_mean, old_log_std).item()
     kl, beta = module.limit_kl(agent, parameters, old, obs, old_mean, old_log_std, max_kl)
     with torch.no_grad():
-        assert kl == pytest.approx(agent.kl_from(obs, old_mean, old_log_std).item())
+        assert kl == pytest.approx(module.mean_kl(agent, obs, old_mean, old_log_std).item())
     if kl_of_step <= max_kl:  # a small step is kept as it was
         assert beta == 1.0 and kl == pytest.approx(kl_of_step)
     else:  # a large one is shrunk along its own direction, to within the limit
@@ -364,12 +365,10 @@ def test_reinforce_advantages_stay_in_reward_units_by_default() -> None:
     assert args.norm_adv == "none" and args.max_kl == 0.01
     torch.manual_seed(0)
     agent = module.Agent(2, 2, args)
-    state = {"reward_baseline": 0.0, "advantages": module.RunningVariance(), "signal": False,
-             "first_reward": 0.0}
+    learner = module.Learner(agent, torch.optim.Adam(agent.parameters()), None, None)
     obs, next_obs = torch.randn(5, 2), torch.randn(1, 2)
     rewards = np.array([0.0, 0.0, 0.0, 0.0, 1.0])
-    weights, stats, returns = module.sample_weights(agent, obs, next_obs, rewards, True, args,
-                                                    state)
+    weights, stats, returns = module.sample_weights(learner, obs, next_obs, rewards, True, args)
     with torch.no_grad():
         values = agent.critic(obs).squeeze(-1).numpy()
     assert stats["signal"] == 1.0

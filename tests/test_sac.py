@@ -1,5 +1,6 @@
-"""SAC-specific behaviour of ``algos/sac.py``: the entropy floor with the tanh Jacobian
-(issue 8, defect 6), no update on no signal, the exploration noise, the twin-critic ensemble.
+"""SAC-specific behaviour of ``algos/sac.py``: the entropy floor with the tanh Jacobian, no
+update on no signal, the exploration noise, the twin critics, and ``--alpha`` (CCE's) kept
+apart from the temperature (``--sac-alpha``).
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import torch
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
 import cce_envs  # noqa: F401 - registers cce/PointGoal-v0
+from cce_experiments import training
 from cce_wrappers import ConfidenceControlledExploration, tanh_gaussian_entropy
 from tests.test_algos import algo
 
@@ -26,8 +28,7 @@ TINY: dict[str, Any] = {
 
 
 def sac() -> ModuleType:
-    """``algos/sac.py`` as a module: the one loader of tests/test_algos.py (one module object
-    under its ``sys.modules`` name)."""
+    """The module ``algos.sac``."""
     return algo("sac")
 
 
@@ -53,11 +54,11 @@ def saturated_actor(args: Any, obs_dim: int, act_dim: int, mean: float) -> Any:
     return actor
 
 
-# -- defect 6: the tanh Jacobian and the entropy floor ----------------------------------------
+# -- the tanh Jacobian and the entropy floor --------------------------------------------------
 def test_saturated_policy_is_reported_at_the_floor_and_k_stays_at_most_alpha() -> None:
     module = sac()
     args = module.Args(**TINY)
-    floor = module.cce_entropy_floor(args, 2)
+    floor = training.cce_entropy_floor(args, 2)
     observations = np.zeros((32, 2), dtype=np.float32)
     actor = saturated_actor(args, 2, 2, mean=6.0)
     with torch.no_grad():
@@ -197,3 +198,17 @@ def test_what_counts_as_signal(tmp_path: Path) -> None:
     run(tmp_path, env_id="tests.scheduled_env:ScheduledEpisode-v0", max_episode_steps=20,
         env_kwargs='{"episode_lengths": [7, 12]}', total_episodes=4)
     assert set(scalars(tmp_path, "losses/gradient_steps")) == {0.0}
+
+
+# -- CCE's alpha is not the temperature -------------------------------------------------------
+@pytest.mark.parametrize("value", [0.2, 0.0, 0.999])
+def test_a_temperature_passed_as_alpha_is_refused(value: float, tmp_path: Path) -> None:
+    """CleanRL's ``--alpha 0.2`` is SAC's temperature; here --alpha is CCE's sensitivity
+    (a trajectory length), so a value below 1 is refused with one line naming the flag
+    that sets the temperature, before any work."""
+    with pytest.raises(training.ArgsError) as caught:
+        run(tmp_path, alpha=value)
+    assert str(caught.value) == (f"--alpha is CCE's sensitivity; the temperature is "
+                                 f"--sac-alpha (got --alpha {value})")
+    assert not any(tmp_path.iterdir())
+    run(tmp_path, alpha=1.0, k0=1, total_episodes=1)  # 1 is a length: accepted
