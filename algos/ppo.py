@@ -116,8 +116,9 @@ def make_env(args: Args) -> ConfidenceControlledExploration | FixedTrajectoryLen
         env = training.normalize_observations(env)
     # CCE: the outermost wrapper chooses the trajectory lengths and flags the boundaries.
     if args.trajectory == "cce":
+        k0, alpha = training.cce_schedule(args)  # by default from T: T // 10 and 2 T
         env = ConfidenceControlledExploration(
-            env, k0=args.k0, alpha=args.alpha, max_episode_steps=args.max_episode_steps,
+            env, k0=k0, alpha=alpha, max_episode_steps=args.max_episode_steps,
             entropy_floor=training.cce_entropy_floor(args, env.action_space.shape[0]))
     else:
         env = FixedTrajectoryLength(env, k=args.fixed_length,

@@ -105,7 +105,7 @@ class Args(training.RunArgs):
 def check_args(args: Args) -> None:
     """Every flag, the run folder and the env, before any work (``training.ArgChecks``)."""
     checks = training.ArgChecks(args)
-    if args.alpha < 1:  # CleanRL's --alpha is the temperature
+    if args.alpha is not None and args.alpha < 1:  # CleanRL's --alpha is the temperature
         checks.error("alpha", f"--alpha is CCE's sensitivity; the temperature is --sac-alpha "
                               f"(got --alpha {args.alpha})")
     if args.q_lr is not None:
@@ -133,8 +133,9 @@ def make_env(args: Args) -> ConfidenceControlledExploration | FixedTrajectoryLen
     env = training.make_base_env(args)
     # CCE: the outermost wrapper chooses the trajectory lengths and flags the boundaries.
     if args.trajectory == "cce":
+        k0, alpha = training.cce_schedule(args)  # by default from T: T // 10 and 2 T
         env = ConfidenceControlledExploration(
-            env, k0=args.k0, alpha=args.alpha, max_episode_steps=args.max_episode_steps,
+            env, k0=k0, alpha=alpha, max_episode_steps=args.max_episode_steps,
             entropy_floor=training.cce_entropy_floor(args, env.action_space.shape[0]))
     else:
         env = FixedTrajectoryLength(env, k=args.fixed_length,

@@ -84,7 +84,8 @@ def ours_command(args: argparse.Namespace, workdir: str,
 
 PAPER_FLAGS = {"env_id": "cce/HuskyEven-v0", "hidden_sizes": paper.NETWORK,
                "q_lr": 3e-4, "buffer_trajectories": 10, "noise_color": 0.0,
-               "entropy_backup": True}  # algos/sac.py's paper flag set, batch size aside
+               "entropy_backup": True, "k0": paper.HUSKY_K0["HuskyEven"],
+               "alpha": float(paper.ALPHA)}  # algos/sac.py's paper flag set, batch size aside
 
 
 def husky_env_rate(steps: int) -> float:

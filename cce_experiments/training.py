@@ -8,7 +8,8 @@ module holds what would otherwise be written three times:
 - :class:`ArgChecks`, the validation before any work: every flag (NaN and inf included),
   the run folder (:func:`run_dir_errors`) and the env, built once (:func:`check_env`); a bad
   value is one :class:`ArgsError` line, printed by :func:`command_line` with exit status 2;
-- :func:`prepare_run` (run name and T), :func:`seed_everything`, :func:`action_scale`;
+- :func:`prepare_run` (run name, T, and k0 and alpha by default from T:
+  :func:`cce_schedule`), :func:`seed_everything`, :func:`action_scale`;
 - the clipped Gaussian policy of REINFORCE and PPO (:class:`ClippedGaussianPolicy`), its
   layers (:func:`mlp`, :func:`layer_init`) and :class:`RunningVariance`;
 - :class:`RunLog`: the TensorBoard writer, the progress bar, the per-episode lists of
@@ -48,7 +49,7 @@ from cce_experiments.formats import (
     summary_line,
     write_summary,
 )
-from cce_wrappers import clipped_gaussian_entropy
+from cce_wrappers import clipped_gaussian_entropy, schedule_for_horizon
 
 __all__ = [
     "LOG_STD_MAX",
@@ -62,6 +63,7 @@ __all__ = [
     "RunningVariance",
     "action_scale",
     "cce_entropy_floor",
+    "cce_schedule",
     "check_env",
     "clipped_initial_entropy",
     "command_line",
@@ -125,10 +127,14 @@ class RunArgs:
     # Trajectory lengths: CCE or a fixed-length baseline
     trajectory: Literal["cce", "fixed"] = "cce"
     """cce: K_c from the policy entropy (paper eq. 5); fixed: K = --fixed-length"""
-    k0: int = 180
-    """K_0, CCE's initial trajectory length (the paper uses 180 on even, 200 on uneven)"""
-    alpha: float = 3200.0
-    """CCE's sensitivity alpha >= k0: the trajectory length at the entropy floor"""
+    k0: int | None = None
+    """K_0, CCE's initial trajectory length; default T // 10 (the project's rule,
+    docs/choosing-k0-alpha.md)"""
+    alpha: float | None = None
+    """CCE's sensitivity alpha >= k0, the trajectory length at the entropy floor; default
+    2 T (the project's rule, docs/choosing-k0-alpha.md)"""
+    allow_constant_k: bool = False
+    """run CCE even where it cannot vary K (k0 >= T, or alpha rounding to k0)"""
     entropy_floor: float | None = None
     """the entropy eq. 5 measures from; default: the entropy at the log-std floor,
     N * (LOG_STD_MIN + log(2 pi e) / 2); 0 is the paper's eq. 5"""
@@ -147,8 +153,10 @@ class ArgChecks:
         self.errors: list[str] = []
         self.failed: set[str] = set()  # flags that already have an error
         self.check("learning_rate", args.learning_rate > 0, "> 0")
-        self.check("k0", args.k0 >= 1, ">= 1")
-        self.check("alpha", True, ">= --k0")
+        if args.k0 is not None:
+            self.check("k0", args.k0 >= 1, ">= 1")
+        if args.alpha is not None:
+            self.check("alpha", True, ">= --k0")
         self.each(("fixed_length", "total_episodes", "threads", "summary_window"),
                   lambda value: value >= 1, ">= 1")
         self.check("init_log_std", LOG_STD_MIN < args.init_log_std < LOG_STD_MAX,
@@ -182,16 +190,15 @@ class ArgChecks:
         self.failed.add(flag)
 
     def finish(self, initial_entropy: Callable[[Any, int], float]) -> None:
-        """Check k0 against alpha, the run folder, the env and the entropy floor against
-        ``initial_entropy(args, N)`` (H_0 of the script's initial policy), then raise
-        every error found as one :class:`ArgsError`."""
+        """Check the run folder, the env, k0 and alpha against each other and T, and the
+        entropy floor against ``initial_entropy(args, N)`` (H_0 of the script's initial
+        policy), then raise every error found as one :class:`ArgsError`."""
         args = self.args
-        if not {"k0", "alpha"} & self.failed and args.k0 > args.alpha:
-            self.error("k0", f"--k0 ({args.k0}) must be <= --alpha ({args.alpha}): eq. 5 "
-                             "needs alpha >= K_0")
         self.errors += run_dir_errors(args)
-        env_errors, action_dim = check_env(args)
+        env_errors, action_dim, horizon = check_env(args)
         self.errors += env_errors
+        if horizon is not None and not {"k0", "alpha"} & self.failed:
+            self.check_schedule(horizon)
         if action_dim is not None and args.entropy_floor is not None and not self.errors:
             # CCE: eq. 5 divides by H_0 - floor, and H_0 is the initial policy's entropy,
             # known before training (the wrapper would refuse it at the first episode start).
@@ -202,6 +209,45 @@ class ArgChecks:
                        "eq. 5 divides by H_0 - floor)")
         if self.errors:
             raise ArgsError("; ".join(self.errors))
+
+
+    def check_schedule(self, horizon: int) -> None:
+        """k0 <= alpha (eq. 5), and, for CCE, settings that can vary K at all: with k0 >= T
+        every K_c (which lies in [k0, round(alpha)]) is a whole episode, and with
+        round(alpha) = k0 it is k0 whatever the entropy; either is a fixed K, refused unless
+        --allow-constant-k."""
+        args = self.args
+        k0, alpha = cce_schedule(args, horizon)
+        k0_text = f"{k0}" if args.k0 is not None else f"{k0}, the default T // 10"
+        alpha_text = f"{alpha}" if args.alpha is not None else f"{alpha}, the default 2 T"
+        if k0 > alpha:
+            self.error("k0", f"--k0 ({k0_text}) must be <= --alpha ({alpha_text}): eq. 5 "
+                             "needs alpha >= K_0")
+        elif args.trajectory == "cce" and not args.allow_constant_k:
+            if k0 >= horizon:
+                self.error("k0", f"--k0 ({k0_text}) must be below T = {horizon}, the episode's "
+                                 "step limit: every trajectory would be a whole episode, so CCE "
+                                 "would make one update per episode (a fixed K = T); pass a "
+                                 "smaller --k0, or --allow-constant-k to run it anyway")
+            elif round(alpha) == k0:
+                self.error("alpha", f"--alpha ({alpha_text}) must round to more than --k0 "
+                                    f"({k0_text}): K_c would be {k0} whatever the entropy (a "
+                                    f"fixed K, which --trajectory fixed --fixed-length {k0} "
+                                    "runs); pass a larger --alpha, or --allow-constant-k to "
+                                    "run it anyway")
+
+
+def cce_schedule(args: RunArgs, horizon: int | None = None) -> tuple[int, float]:
+    """CCE's ``(k0, alpha)``: --k0 and --alpha, each by default from the env's own T by the
+    project's rule, :func:`cce_wrappers.schedule_for_horizon` (``T // 10`` and ``2 T``).
+    ``horizon`` is T (default: --max-episode-steps, else the env's registered limit)."""
+    if args.k0 is not None and args.alpha is not None:
+        return args.k0, args.alpha
+    if horizon is None:
+        horizon = args.max_episode_steps or gym.spec(env_name(args.env_id)).max_episode_steps
+    k0, alpha = schedule_for_horizon(horizon)
+    return (k0 if args.k0 is None else args.k0,
+            float(alpha) if args.alpha is None else args.alpha)
 
 
 def env_name(env_id: str) -> str:
@@ -246,14 +292,14 @@ def run_dir_errors(args: RunArgs) -> list[str]:
     return errors
 
 
-def check_env(args: RunArgs) -> tuple[list[str], int | None]:
+def check_env(args: RunArgs) -> tuple[list[str], int | None, int | None]:
     """Build the env once, as ``make_env`` does, and close it: a bad --env-id, --env-kwargs
     (an unknown key, a wrong type or value) or --max-episode-steps is then an error line
-    before any work. Returns the errors and the action dimension (None if no env)."""
+    before any work. Returns the errors, the action dimension N and T (None if no env)."""
     try:
         spec = gym.spec(env_name(args.env_id))
     except (gym.error.Error, ImportError) as error:
-        return [f"unknown --env-id {args.env_id!r}: {error}"], None
+        return [f"unknown --env-id {args.env_id!r}: {error}"], None, None
     errors = []
     if args.max_episode_steps is None and spec.max_episode_steps is None:
         errors.append(f"--env-id {args.env_id!r} registers no step limit: pass "
@@ -266,24 +312,25 @@ def check_env(args: RunArgs) -> tuple[list[str], int | None]:
             raise ValueError("not an object")
     except ValueError as error:
         return [*errors, f"--env-kwargs must be a JSON object, got {args.env_kwargs!r} "
-                         f"({error})"], None
+                         f"({error})"], None, None
     if "max_episode_steps" in kwargs:  # gym.make's own argument, and T of the budget
         errors.append(f"--env-kwargs must not set max_episode_steps, got {args.env_kwargs!r}: "
                       "pass --max-episode-steps")
     if errors:
-        return errors, None
+        return errors, None, None
     try:
         env = make_base_env(args)
     except (TypeError, ValueError, KeyError, AssertionError, gym.error.Error) as error:
         reason = " ".join(f"{type(error).__name__}: {error}".split())  # one line
         return [f"--env-kwargs {args.env_kwargs!r} must be keyword arguments that "
-                f"--env-id {args.env_id!r} accepts: gym.make raised {reason}"], None
+                f"--env-id {args.env_id!r} accepts: gym.make raised {reason}"], None, None
     space = env.action_space
     env.close()
+    horizon = args.max_episode_steps or spec.max_episode_steps
     if not (isinstance(space, gym.spaces.Box) and space.is_bounded()):
         return [f"--env-id {args.env_id!r} must have a bounded Box action space, got "
-                f"{space}"], None
-    return [], int(np.prod(space.shape))
+                f"{space}"], None, horizon
+    return [], int(np.prod(space.shape)), horizon
 
 
 # -- setting up a run ---------------------------------------------------------------------
@@ -314,12 +361,14 @@ def seed_spaces(env: EnvType, seed: int) -> EnvType:
 
 
 def prepare_run(args: RunArgs) -> tuple[Any, Path]:
-    """The args with the run name and T filled in, and the run folder."""
+    """The args with the run name, T, k0 and alpha filled in, and the run folder."""
     run_name = args.run_name or (f"{args.env_id.replace('/', '_').replace(':', '_')}__"
                                  f"{args.exp_name}__{args.trajectory}__{args.seed}__"
                                  f"{int(time.time())}")
     horizon = args.max_episode_steps or gym.spec(env_name(args.env_id)).max_episode_steps
-    args = dataclasses.replace(args, run_name=run_name, max_episode_steps=horizon)
+    k0, alpha = cce_schedule(args, horizon)
+    args = dataclasses.replace(args, run_name=run_name, max_episode_steps=horizon, k0=k0,
+                               alpha=alpha)
     return args, Path(args.output_dir) / run_name
 
 

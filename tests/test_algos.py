@@ -207,6 +207,9 @@ def test_summary_format(tmp_path: Path) -> None:
     assert set(summary["per_episode"]) == set(EPISODE_KEYS)
     assert all(len(values) == 5 for values in summary["per_episode"].values())
     assert summary["budget"] == 5 * 25
+    # Every episode of a summary ran to its end, so the saving is over finished episodes only:
+    # no unfinished episode's remaining steps count as saved.
+    assert summary["samples_used"] == sum(summary["per_episode"]["length"])
     assert summary["budget_saved"] == pytest.approx(1 - summary["samples_used"] / 125)
     samples = summary["per_episode"]["samples_used"]
     assert samples == list(np.cumsum(summary["per_episode"]["length"]))

@@ -225,3 +225,80 @@ def test_cli_prints_one_error_line(name: str, flags: list[str], message: str,
     assert len(error_lines) == 1 and error_lines[0].startswith(f"{name}.py: error: {message}"), \
         result.stderr
     assert not any(tmp_path.iterdir())  # no run folder, no TensorBoard file, anywhere
+
+
+# -- k0 and alpha: by default the project's rule from T; CCE that cannot vary K is refused ----
+@pytest.mark.parametrize("name", ALGOS)
+def test_k0_and_alpha_default_to_the_rule_from_the_envs_own_t(name: str, tmp_path: Path) -> None:
+    """T = 25 (the env's registered limit): k0 = T // 10 = 2 and alpha = 2 T = 50, recorded in
+    the summary's args; the first episode's K is k0."""
+    module = algo(name)
+    summary = module.main(module.Args(**{**TINY, **TINY_EXTRA[name], "k0": None, "alpha": None,
+                                         "max_episode_steps": None, "total_episodes": 2,
+                                         "output_dir": str(tmp_path), "run_name": "run"}))
+    assert (summary["args"]["k0"], summary["args"]["alpha"]) == (2, 50.0)
+    assert summary["per_episode"]["trajectory_length"][0] == 2
+    assert training.cce_schedule(module.Args(env_id=TINY["env_id"], max_episode_steps=400)) \
+        == (40, 800.0)
+    assert training.cce_schedule(module.Args(env_id=TINY["env_id"], k0=7)) == (7, 50.0)
+
+
+CONSTANT_K = {
+    "k0 = T": ({"k0": 25}, r"--k0 \(25\) must be below T = 25, the episode's step limit: every "
+                           r"trajectory would be a whole episode, so CCE would make one update "
+                           r"per episode \(a fixed K = T\); pass a smaller --k0, or "
+                           r"--allow-constant-k to run it anyway"),
+    "k0 > T, alpha by default": ({"k0": 40, "alpha": None},
+                                 r"--k0 \(40\) must be below T = 25"),
+    "alpha = k0": ({"k0": 5, "alpha": 5.0},
+                   r"--alpha \(5.0\) must round to more than --k0 \(5\): K_c would be 5 "
+                   r"whatever the entropy \(a fixed K, which --trajectory fixed "
+                   r"--fixed-length 5 runs\); pass a larger --alpha, or --allow-constant-k"),
+    "alpha rounds to k0": ({"k0": 5, "alpha": 5.4}, r"--alpha \(5.4\) must round to more "),
+    "alpha by default below k0": ({"k0": 20, "alpha": None, "max_episode_steps": 8},
+                                  r"--k0 \(20\) must be <= --alpha \(16.0, the default 2 T\)"),
+    "k0 by default above alpha": ({"k0": None, "alpha": 1.5},
+                                  r"--k0 \(2, the default T // 10\) must be <= --alpha \(1.5\)"),
+}
+
+
+@pytest.mark.parametrize("case", list(CONSTANT_K))
+@pytest.mark.parametrize("name", ALGOS)
+def test_cce_that_cannot_vary_k_is_refused(name: str, case: str, tmp_path: Path) -> None:
+    overrides, pattern = CONSTANT_K[case]
+    if name == "sac" and case == "k0 by default above alpha":
+        pattern = r"--alpha is CCE's sensitivity"  # below 1 nothing else is said
+        overrides = {**overrides, "alpha": 0.5}
+    message = refused(name, tmp_path, **overrides)
+    assert re.search(pattern, message), message
+
+
+@pytest.mark.parametrize("name", ALGOS)
+def test_constant_k_runs_when_asked_for_and_fixed_k_needs_no_flag(name: str,
+                                                                  tmp_path: Path) -> None:
+    """--allow-constant-k: k0 = T is one update per episode, as the refusal said; a fixed
+    K of T (--trajectory fixed) is a baseline, never refused."""
+    module = algo(name)
+    summary = module.main(module.Args(**{**TINY, **TINY_EXTRA[name], "k0": 25,
+                                         "allow_constant_k": True, "total_episodes": 3,
+                                         "output_dir": str(tmp_path), "run_name": "run"}))
+    assert min(summary["per_episode"]["trajectory_length"]) >= 25
+    assert summary["updates"] == summary["episodes"] == 3
+    module.check_args(module.Args(**{**TINY, **TINY_EXTRA[name], "k0": 25, "alpha": 25.0,
+                                     "trajectory": "fixed", "fixed_length": 25,
+                                     "output_dir": str(tmp_path)}))
+    module.check_args(module.Args(**{**TINY, **TINY_EXTRA[name], "k0": 5, "alpha": 5.6,
+                                     "output_dir": str(tmp_path)}))  # K in {5, 6}
+
+
+def test_the_cli_refuses_k0_at_t_in_one_line(tmp_path: Path) -> None:
+    result = subprocess.run(
+        [*command("reinforce", "module"), "--env-id", TINY["env_id"], "--k0", "25",
+         "--output-dir", str(tmp_path)],
+        capture_output=True, text=True, env=subprocess_env(), timeout=120, cwd=tmp_path)
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    (line,) = [line for line in result.stderr.splitlines() if line.strip()]
+    assert line.startswith("reinforce.py: error: --k0 (25) must be below T = 25") \
+        and line.endswith("--allow-constant-k to run it anyway")
+    assert not any(tmp_path.iterdir())
+
