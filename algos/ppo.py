@@ -35,7 +35,6 @@ import torch
 import torch.nn as nn
 
 from cce_experiments import training
-from cce_experiments.formats import observation_normalization
 from cce_wrappers import (
     POLICY_ENTROPY,
     TRAJECTORY_BOUNDARY,
@@ -317,10 +316,8 @@ def main(args: Args) -> dict[str, Any]:
             log.scalar("losses/entropy", h_c, env.samples_used)
 
     return log.finish(env, algo="ppo", updates=updates, initial_entropy=initial_entropy,
-                      entropy_floor=training.cce_entropy_floor(args, act_dim), policy={
-                          "actor": agent.deterministic(), "squash": "clip",
-                          "obs_normalization": observation_normalization(env),
-                          "agent_state_dict": agent.state_dict()})
+                      entropy_floor=training.cce_entropy_floor(args, act_dim),
+                      policy=agent.checkpoint(env))
 
 
 if __name__ == "__main__":

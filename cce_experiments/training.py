@@ -8,8 +8,11 @@ module holds what would otherwise be written three times:
 - :class:`ArgChecks`, the validation before any work: every flag (NaN and inf included),
   the run folder (:func:`run_dir_errors`) and the env, built once (:func:`check_env`); a bad
   value is one :class:`ArgsError` line, printed by :func:`command_line` with exit status 2;
-- :func:`prepare_run` (run name, T, and k0 and alpha by default from T:
-  :func:`cce_schedule`), :func:`seed_everything`, :func:`action_scale`;
+- :func:`make_base_env`, the env in :class:`FiniteEnvOutputs` (a NaN or infinite reward or
+  observation is one :class:`EnvOutputError` line, exit status 1, before the learner sees it);
+- :func:`prepare_run` (run name, T, and k0 and alpha by default from T: :func:`cce_schedule`;
+  one run per folder: an earlier run's files are removed with ``--overwrite``, refused
+  without), :func:`seed_everything`, :func:`action_scale`;
 - the clipped Gaussian policy of REINFORCE and PPO (:class:`ClippedGaussianPolicy`), its
   layers (:func:`mlp`, :func:`layer_init`) and :class:`RunningVariance`;
 - :class:`RunLog`: the TensorBoard writer, the progress bar, the per-episode lists of
@@ -24,6 +27,7 @@ import dataclasses
 import importlib
 import itertools
 import json
+import math
 import os
 import random
 import sys
@@ -45,6 +49,7 @@ from cce_experiments.formats import (
     EPISODE_KEYS,
     build_summary,
     episode_success,
+    observation_normalization,
     save_policy,
     summary_line,
     write_summary,
@@ -57,6 +62,8 @@ __all__ = [
     "ArgChecks",
     "ArgsError",
     "ClippedGaussianPolicy",
+    "EnvOutputError",
+    "FiniteEnvOutputs",
     "RewardSignal",
     "RunArgs",
     "RunLog",
@@ -67,15 +74,18 @@ __all__ = [
     "check_env",
     "clipped_initial_entropy",
     "command_line",
+    "earlier_run_files",
     "env_name",
     "layer_init",
     "make_base_env",
     "mlp",
     "normalize_observations",
     "prepare_run",
+    "reuse_error",
     "run_dir_errors",
     "seed_everything",
     "seed_spaces",
+    "space_errors",
 ]
 
 EnvType = TypeVar("EnvType", bound=gym.Env)
@@ -87,6 +97,11 @@ LOG_SQRT_2PI = float(0.5 * np.log(2 * np.pi))
 
 class ArgsError(ValueError):
     """A bad command-line value: reported as ``<script>: error: ...`` with exit status 2."""
+
+
+class EnvOutputError(ValueError):
+    """The env returned a NaN or infinite reward or observation: reported as ``<script>:
+    error: ...`` with exit status 1, before the learner takes it in."""
 
 
 @dataclass
@@ -108,6 +123,8 @@ class RunArgs:
     <env>__<exp_name>__<trajectory>__<seed>__<unix time>"""
     output_dir: str = "runs"
     """parent folder of the run folders (TensorBoard, summary.json, policy.pt)"""
+    overwrite: bool = False
+    """reuse the folder of an earlier run of that --run-name: its files are removed first"""
     save_model: bool = False
     """write the deterministic policy to <run folder>/policy.pt and the args to args.json"""
     summary_window: int = 10
@@ -210,7 +227,6 @@ class ArgChecks:
         if self.errors:
             raise ArgsError("; ".join(self.errors))
 
-
     def check_schedule(self, horizon: int) -> None:
         """k0 <= alpha (eq. 5), and, for CCE, settings that can vary K at all: with k0 >= T
         every K_c (which lies in [k0, round(alpha)]) is a whole episode, and with
@@ -263,7 +279,8 @@ def env_name(env_id: str) -> str:
 
 def run_dir_errors(args: RunArgs) -> list[str]:
     """The run folder <--output-dir>/<run name> must stay inside --output-dir (a run name
-    with '/' or '..' would write elsewhere) and be creatable there."""
+    with '/' or '..' would write elsewhere), be creatable or writable there, and hold no
+    earlier run unless --overwrite (one run per folder)."""
     errors = []
     separators = [sep for sep in (os.sep, os.altsep, "\0") if sep]
     if any(sep in args.exp_name for sep in separators):  # part of the default run name
@@ -289,7 +306,37 @@ def run_dir_errors(args: RunArgs) -> list[str]:
         elif os.path.exists(run_dir) and not os.path.isdir(run_dir):
             errors.append(f"--run-name must name a directory, got {name!r} ({run_dir!r} is "
                           "a file)")
+        elif os.path.isdir(run_dir) and not os.access(run_dir, os.W_OK | os.X_OK):
+            errors.append(f"--run-name must name a writable folder, got {name!r} ({run_dir!r} "
+                          "is not writable)")
+        elif not args.overwrite and earlier_run_files(Path(run_dir)):
+            errors.append(reuse_error(name, Path(run_dir)))
     return errors
+
+
+#: The files of a run in its folder: the training script's (with the TensorBoard event files,
+#: ``events.out.tfevents.*``) and the evaluation's, which belongs to the policy it evaluated.
+RUN_FILES = ("summary.json", "policy.pt", "args.json", "eval.json")
+
+
+def earlier_run_files(run_dir: Path) -> list[Path]:
+    """The files of an earlier run in ``run_dir`` (none if it does not exist). Other files,
+    such as the grid's ``log.txt``, are not a run's."""
+    if not run_dir.is_dir():
+        return []
+    return sorted(path for path in run_dir.iterdir() if path.is_file() and (
+        path.name in RUN_FILES or path.name.startswith("events.out.tfevents.")))
+
+
+def reuse_error(name: str, run_dir: Path) -> str:
+    """The one-line refusal of a --run-name whose folder holds an earlier run."""
+    files = earlier_run_files(run_dir)
+    events = sum(path.name.startswith("events.out.tfevents.") for path in files)
+    listed = [path.name for path in files if path.name in RUN_FILES]
+    listed += [f"{events} TensorBoard event file{'s' * (events > 1)}"] if events else []
+    return (f"--run-name {name!r} names an earlier run ({str(run_dir)!r} holds "
+            f"{', '.join(listed)}): pass --overwrite to replace it (its files are removed "
+            "first), or choose another --run-name")
 
 
 def check_env(args: RunArgs) -> tuple[list[str], int | None, int | None]:
@@ -324,13 +371,38 @@ def check_env(args: RunArgs) -> tuple[list[str], int | None, int | None]:
         reason = " ".join(f"{type(error).__name__}: {error}".split())  # one line
         return [f"--env-kwargs {args.env_kwargs!r} must be keyword arguments that "
                 f"--env-id {args.env_id!r} accepts: gym.make raised {reason}"], None, None
-    space = env.action_space
+    space, observation_space = env.action_space, env.observation_space
     env.close()
     horizon = args.max_episode_steps or spec.max_episode_steps
-    if not (isinstance(space, gym.spaces.Box) and space.is_bounded()):
-        return [f"--env-id {args.env_id!r} must have a bounded Box action space, got "
-                f"{space}"], None, horizon
-    return [], int(np.prod(space.shape)), horizon
+    errors = space_errors(args.env_id, space, observation_space)
+    return errors, None if errors else int(space.shape[0]), horizon
+
+
+def space_errors(env_id: str, action_space: gym.Space, observation_space: gym.Space
+                 ) -> list[str]:
+    """What the scripts need of an env's spaces: a 1-D bounded Box of actions whose bounds
+    and half-width are finite in float32 (:func:`action_scale`), and a 1-D Box of
+    observations (the networks are MLPs)."""
+    errors = []
+    if not (isinstance(action_space, gym.spaces.Box) and action_space.is_bounded()
+            and len(action_space.shape) == 1):
+        errors.append(f"--env-id {env_id!r} must have a bounded Box action space of shape "
+                      f"(N,), got {action_space}")
+    else:
+        with np.errstate(over="ignore", invalid="ignore"):
+            low, half = action_scale(action_space)
+            top = low + 2 * half
+        if not (np.isfinite(low).all() and np.isfinite(half).all() and np.isfinite(top).all()):
+            errors.append(f"--env-id {env_id!r} must have action bounds whose width is finite "
+                          f"in float32 (the scripts send low + (y + 1) * (high - low) / 2 for "
+                          f"y in [-1, 1]), got low={action_space.low.tolist()} "
+                          f"high={action_space.high.tolist()}")
+    if not (isinstance(observation_space, gym.spaces.Box)
+            and len(observation_space.shape) == 1):
+        errors.append(f"--env-id {env_id!r} must have a Box observation space of shape (N,) "
+                      f"(wrap it in gymnasium.wrappers.FlattenObservation), got "
+                      f"{observation_space}")
+    return errors
 
 
 # -- setting up a run ---------------------------------------------------------------------
@@ -340,7 +412,56 @@ def make_base_env(args: RunArgs) -> gym.Env:
     script's ``make_env`` wraps further."""
     env = gym.make(env_name(args.env_id), max_episode_steps=args.max_episode_steps,
                    **json.loads(args.env_kwargs))
-    return gym.wrappers.RecordEpisodeStatistics(env)
+    return gym.wrappers.RecordEpisodeStatistics(FiniteEnvOutputs(env))
+
+
+class FiniteEnvOutputs(gym.Wrapper, gym.utils.RecordConstructorArgs):
+    """Raises :class:`EnvOutputError` the moment the env returns a NaN or infinite reward or
+    observation, naming the value, the step and the episode (counted from 1); otherwise it
+    passes everything on unchanged. Without it such a value reaches the learner and turns
+    its parameters into NaN, and the error surfaces steps later, far from its cause.
+
+    Example:
+        >>> from gymnasium.wrappers import TransformReward
+        >>> env = FiniteEnvOutputs(TransformReward(gym.make("Pendulum-v1"),
+        ...                                        lambda reward: float("nan")))
+        >>> _ = env.reset(seed=0)
+        >>> env.step(env.action_space.sample())
+        Traceback (most recent call last):
+        ...
+        cce_experiments.training.EnvOutputError: the env returned a non-finite reward, nan,
+        at step 1 of episode 1: the learner would train on it (its parameters would become NaN)
+    """
+
+    def __init__(self, env: gym.Env) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self)
+        gym.Wrapper.__init__(self, env)
+        self.episodes, self.steps = 0, 0  # this episode's steps
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        obs, info = self.env.reset(**kwargs)
+        self.episodes, self.steps = self.episodes + 1, 0
+        if not np.isfinite(obs).all():
+            self._refuse("observation", obs, "at the reset of")
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, Any, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self.steps += 1
+        if not math.isfinite(reward):
+            self._refuse("reward", reward, f"at step {self.steps} of")
+        if not np.isfinite(obs).all():
+            self._refuse("observation", obs, f"at step {self.steps} of")
+        return obs, reward, terminated, truncated, info
+
+    def _refuse(self, what: str, value: Any, when: str) -> None:
+        if what == "observation":
+            flat = np.asarray(value, dtype=np.float64).reshape(-1)
+            index = int(np.flatnonzero(~np.isfinite(flat))[0])
+            value = f"{flat[index]} at index {index} of {flat.size}"
+        raise EnvOutputError(f"the env returned a non-finite {what}, {value}, {when} episode "
+                             f"{self.episodes}: the learner would train on it (its parameters "
+                             "would become NaN)")
 
 
 def normalize_observations(env: gym.Env, clip: float = 10.0) -> gym.Env:
@@ -369,7 +490,13 @@ def prepare_run(args: RunArgs) -> tuple[Any, Path]:
     k0, alpha = cce_schedule(args, horizon)
     args = dataclasses.replace(args, run_name=run_name, max_episode_steps=horizon, k0=k0,
                                alpha=alpha)
-    return args, Path(args.output_dir) / run_name
+    run_dir = Path(args.output_dir) / run_name
+    earlier = earlier_run_files(run_dir)
+    if earlier and not args.overwrite:  # a default name taken in the same second
+        raise ArgsError(reuse_error(run_name, run_dir))
+    for path in earlier:  # --overwrite: one run per folder, never two runs' files mixed
+        path.unlink()
+    return args, run_dir
 
 
 def seed_everything(args: RunArgs) -> None:
@@ -472,6 +599,13 @@ class ClippedGaussianPolicy(nn.Module):
     def deterministic(self) -> nn.Sequential:
         """The mean path as one ``nn.Sequential`` (clipped by the checkpoint)."""
         return nn.Sequential(*self.trunk, self.actor_mean)
+
+    def checkpoint(self, env: gym.Env) -> dict[str, Any]:
+        """What :meth:`RunLog.finish` saves of this policy: the mean path, clipped, the
+        observation normalisation of ``env`` (if any) and every network's state."""
+        return {"actor": self.deterministic(), "squash": "clip",
+                "obs_normalization": observation_normalization(env),
+                "agent_state_dict": self.state_dict()}
 
 
 class RunningVariance:
@@ -589,10 +723,11 @@ class RunLog:
 
 def command_line(main: Callable[[Any], Any], args_type: type, script: str) -> None:
     """Parse the command line into ``args_type`` (tyro) and run ``main``; an
-    :class:`ArgsError` is printed as ``<script>: error: ...`` with exit status 2."""
+    :class:`ArgsError` is printed as ``<script>: error: ...`` with exit status 2, an
+    :class:`EnvOutputError` likewise with exit status 1."""
     args = tyro.cli(args_type)
     try:
         main(args)
-    except ArgsError as error:
+    except (ArgsError, EnvOutputError) as error:
         print(f"{os.path.basename(script)}: error: {error}", file=sys.stderr)
-        sys.exit(2)
+        sys.exit(2 if isinstance(error, ArgsError) else 1)

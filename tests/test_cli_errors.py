@@ -12,6 +12,8 @@ the exit status, the one ``error:`` line and the absence of a traceback.
 from __future__ import annotations
 
 import dataclasses
+import json
+import os
 import re
 import subprocess
 from pathlib import Path
@@ -302,3 +304,123 @@ def test_the_cli_refuses_k0_at_t_in_one_line(tmp_path: Path) -> None:
         and line.endswith("--allow-constant-k to run it anyway")
     assert not any(tmp_path.iterdir())
 
+
+# -- one run per folder: --run-name reuse needs --overwrite ----------------------------------
+@pytest.mark.parametrize("name", ALGOS)
+def test_a_run_name_in_use_is_refused_and_overwrite_replaces_the_run(name: str,
+                                                                     tmp_path: Path) -> None:
+    """The second run of one --run-name used to overwrite policy.pt and summary.json and add a
+    second TensorBoard file to the folder. Now it is refused before any work, and with
+    --overwrite the earlier run's files are removed first: the folder holds one run."""
+    module = algo(name)
+    args = module.Args(**{**TINY, **TINY_EXTRA[name], "total_episodes": 2, "save_model": True,
+                          "output_dir": str(tmp_path), "run_name": "same"})
+    module.main(args)
+    run_dir = tmp_path / "same"
+    (run_dir / "eval.json").write_text("{}")  # the evaluation of the earlier policy
+    (run_dir / "log.txt").write_text("kept")  # not a run's file (the grid's log)
+    before = {path.name: path.stat().st_mtime_ns for path in run_dir.iterdir()}
+    with pytest.raises(training.ArgsError) as caught:
+        module.main(args)
+    assert re.fullmatch(r"--run-name 'same' names an earlier run \('.*same' holds args.json, "
+                        r"eval.json, policy.pt, summary.json, 1 TensorBoard event file\): pass "
+                        r"--overwrite to replace it \(its files are removed first\), or choose "
+                        r"another --run-name", str(caught.value)), str(caught.value)
+    assert {path.name: path.stat().st_mtime_ns for path in run_dir.iterdir()} == before
+    module.main(dataclasses.replace(args, overwrite=True, seed=2))
+    assert len(list(run_dir.glob("events.out.tfevents.*"))) == 1
+    assert not (run_dir / "eval.json").exists() and (run_dir / "log.txt").read_text() == "kept"
+    assert json.loads((run_dir / "summary.json").read_text())["seed"] == 2
+
+
+@pytest.mark.parametrize("name", ALGOS)
+def test_a_grid_folder_holding_only_its_log_is_not_an_earlier_run(name: str,
+                                                                  tmp_path: Path) -> None:
+    """The grid creates the run folder and its log.txt before the training script starts."""
+    (tmp_path / "run").mkdir()
+    (tmp_path / "run" / "log.txt").write_text("$ python -m algos...\n")
+    module = algo(name)
+    module.check_args(module.Args(**{**TINY, **TINY_EXTRA[name], "output_dir": str(tmp_path),
+                                     "run_name": "run"}))
+
+
+def test_a_read_only_run_folder_is_refused(tmp_path: Path) -> None:
+    run_dir = output_dir(tmp_path) / "run"
+    run_dir.mkdir(parents=True)
+    run_dir.chmod(0o500)
+    try:
+        if os.access(run_dir, os.W_OK):  # root ignores the mode bits
+            pytest.skip("this user can write to a read-only folder")
+        assert "--run-name must name a writable folder, got 'run'" in refused("ppo", tmp_path)
+    finally:
+        run_dir.chmod(0o700)
+
+
+# -- the env's spaces and outputs --------------------------------------------------------------
+FAULTY = "tests.faulty_env:FaultyEnv-v0"
+BAD_SPACES = {
+    "action bounds whose width overflows": (
+        {"action_bound": 1.7e308},
+        rf"--env-id '{FAULTY}' must have action bounds whose width is finite in float32 \(the "
+        r"scripts send low \+ \(y \+ 1\) \* \(high - low\) / 2 for y in \[-1, 1\]\), got "
+        r"low=\[-1.7e\+308\] high=\[1.7e\+308\]"),
+    "bounds beyond float32": ({"action_bound": 1e39}, r"must have action bounds whose width"),
+    "a 2-D action space": ({"action_shape": [2, 2]},
+                           rf"--env-id '{FAULTY}' must have a bounded Box action space of "
+                           r"shape \(N,\), got Box\(-1.0, 1.0, \(2, 2\), float64\)"),
+    "a 2-D observation space": ({"observation_shape": [2, 2]},
+                                rf"--env-id '{FAULTY}' must have a Box observation space of "
+                                r"shape \(N,\) \(wrap it in gymnasium.wrappers."
+                                r"FlattenObservation\), got Box\(-10.0, 10.0, \(2, 2\)"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_SPACES))
+@pytest.mark.parametrize("name", ALGOS)
+def test_spaces_the_scripts_cannot_act_in_are_refused(name: str, case: str,
+                                                      tmp_path: Path) -> None:
+    """Each gave NaN actions or a traceback (a numpy broadcast, a torch matmul) before."""
+    kwargs, pattern = BAD_SPACES[case]
+    message = refused(name, tmp_path, env_id=FAULTY, env_kwargs=json.dumps(kwargs))
+    assert re.search(pattern, message), message
+
+
+FAULTS = {
+    "a NaN reward": ({"fault": "reward", "fault_episode": 2, "fault_step": 4},
+                     "the env returned a non-finite reward, nan, at step 4 of episode 2"),
+    "an inf observation": ({"fault": "observation", "fault_value": "inf"},
+                           "the env returned a non-finite observation, inf at index 0 of 1, "
+                           "at step 3 of episode 1"),
+    "a -inf reset observation": ({"fault": "reset", "fault_value": "-inf", "fault_episode": 3},
+                                 "the env returned a non-finite observation, -inf at index 0 "
+                                 "of 1, at the reset of episode 3"),
+}
+
+
+@pytest.mark.parametrize("case", list(FAULTS))
+@pytest.mark.parametrize("name", ALGOS)
+def test_a_non_finite_env_output_stops_the_run_at_once(name: str, case: str,
+                                                       tmp_path: Path) -> None:
+    """Before, the NaN reached the networks and the run ended in a traceback from wherever
+    it surfaced first (the entropy probe, a NaN action, the summary writer)."""
+    kwargs, expected = FAULTS[case]
+    module = algo(name)
+    args = module.Args(**{**TINY, **TINY_EXTRA[name], "env_id": FAULTY,
+                          "env_kwargs": json.dumps(kwargs), "output_dir": str(tmp_path),
+                          "run_name": "run", "save_model": True})
+    with pytest.raises(training.EnvOutputError) as caught:
+        module.main(args)
+    assert str(caught.value) == (f"{expected}: the learner would train on it (its parameters "
+                                 "would become NaN)")
+    assert not (tmp_path / "run" / "summary.json").exists()
+
+
+def test_the_cli_reports_a_non_finite_reward_in_one_line(tmp_path: Path) -> None:
+    result = subprocess.run(
+        [*command("sac", "module"), "--env-id", FAULTY, "--env-kwargs", '{"fault": "reward"}',
+         "--output-dir", str(tmp_path), "--no-progress"],
+        capture_output=True, text=True, env=subprocess_env(), timeout=300, cwd=tmp_path)
+    assert result.returncode == 1 and "Traceback" not in result.stderr, result.stderr
+    assert result.stderr.strip().splitlines()[-1] == (
+        "sac.py: error: the env returned a non-finite reward, nan, at step 3 of episode 1: the "
+        "learner would train on it (its parameters would become NaN)")

@@ -72,7 +72,14 @@ def library_modules() -> list[tuple[str, Path]]:
                          ids=lambda value: getattr(value, "name", value))
 def test_no_library_module_imports_upwards(package: str, path: Path) -> None:
     _, allowed, third_party = LAYERS[package]
-    names = imported_names(path) - {"__future__", "."}
+    assert_imports_within(path, imported_names(path) - {"__future__", "."}, allowed,
+                          third_party)
+
+
+def assert_imports_within(path: Path, names: set[str], allowed: set[str],
+                          third_party: set[str] | None) -> None:
+    """``names`` (what ``path`` imports) holds of the project's packages only ``allowed`` and,
+    unless ``third_party`` is None, of the rest only those and the standard library."""
     project = names & PROJECT
     assert project <= allowed, f"{path.relative_to(ROOT)} imports {sorted(project - allowed)}"
     if third_party is not None:
@@ -128,12 +135,7 @@ def test_scripts_import_only_the_layers_below(folder: str, path: Path) -> None:
     allowed, third_party = SCRIPTS[folder]
     names = imported_names(path) - {"__future__"}
     assert "." not in names, f"{path.relative_to(ROOT)} imports relatively"
-    project = names & PROJECT
-    assert project <= allowed, f"{path.relative_to(ROOT)} imports {sorted(project - allowed)}"
-    if third_party is not None:
-        outside = {name for name in names - project - third_party
-                   if name not in sys.stdlib_module_names}
-        assert not outside, f"{path.relative_to(ROOT)} imports {sorted(outside)}"
+    assert_imports_within(path, names, allowed, third_party)
     if folder == "algos":
         experiments = {".".join(name.split(".")[:2]) for name in imported_modules(path)
                        if name.startswith("cce_experiments.")}

@@ -211,4 +211,5 @@ def test_a_temperature_passed_as_alpha_is_refused(value: float, tmp_path: Path) 
     assert str(caught.value) == (f"--alpha is CCE's sensitivity; the temperature is "
                                  f"--sac-alpha (got --alpha {value})")
     assert not any(tmp_path.iterdir())
-    run(tmp_path, alpha=1.0, k0=1, total_episodes=1)  # 1 is a length: accepted
+    # 1 is a length: not taken for a temperature (K = 1 throughout, so it is a constant K)
+    run(tmp_path, alpha=1.0, k0=1, allow_constant_k=True, total_episodes=1)
