@@ -389,3 +389,12 @@ def test_learns_sparse_goal_reaching_with_defaults(name: str, seed: int, tmp_pat
         successes += bool(info["is_success"])
         near += bool(abs(float(obs[0])) < 2 * radius)
     assert near >= 90, f"{near} of 100 episodes ended near the goal ({successes} reached it)"
+
+
+@pytest.mark.parametrize("name", ALGOS)
+def test_the_module_docstring_is_short_and_links_to_its_page(name: str) -> None:
+    """The rationale lives on the script's docs page; the docstring says what the script is,
+    where it differs from the textbook algorithm, and where the rest is."""
+    docstring = algo(name).__doc__
+    assert len(docstring.strip().splitlines()) <= 25
+    assert f"docs/scripts/{name}.md" in docstring
