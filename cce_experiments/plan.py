@@ -345,7 +345,7 @@ def build_runs(profile_name: str, results: Path = RESULTS) -> list[Run]:
             schedule = _schedule_flags(trajectory_settings("husky", block.env_id, method))
             for seed in block.seeds:
                 name = f"{block.learner}__{short_env(block.env_id)}__{method}__s{seed}"
-                train = [python, f"{ROOT_DIR}/algos/{script}.py", "--env-id", block.env_id,
+                train = [python, "-m", f"algos.{script}", "--env-id", block.env_id,
                          "--seed", str(seed), "--total-episodes", str(profile.husky_episodes),
                          *learner_flags[:2], "--save-model", "--output-dir", RUNS_DIR,
                          "--run-name", name, "--no-progress", *learner_flags[2:], *flags,
@@ -373,7 +373,7 @@ def build_runs(profile_name: str, results: Path = RESULTS) -> list[Run]:
         episodes = (profile.pointmaze_episodes or {})[block.env_id]
         for method, seed in itertools.product(block.methods, block.seeds):
             name = f"{block.learner}__{short_env(block.env_id)}__{method}__s{seed}"
-            train = [python, f"{ROOT_DIR}/algos/reinforce.py", "--env-id", block.env_id,
+            train = [python, "-m", "algos.reinforce", "--env-id", block.env_id,
                      "--seed", str(seed), "--total-episodes", str(episodes),
                      "--output-dir", RUNS_DIR, "--run-name", name, "--no-progress",
                      *POINTMAZE_LEARNERS[block.learner], *POINTMAZE_METHODS[method],

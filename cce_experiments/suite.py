@@ -177,7 +177,7 @@ def run_name(algo: str, env: SuiteEnv, method: str, seed: int) -> str:
 def our_run(algo: str, env: SuiteEnv, method: str, seed: int, selection: Selection,
             runs_dir: Path) -> Run:
     name = run_name(algo, env, method, seed)
-    command = [sys.executable, str(ROOT / "algos" / f"{algo}.py"), "--env-id", env.env_id,
+    command = [sys.executable, "-m", f"algos.{algo}", "--env-id", env.env_id,
                "--total-episodes", str(env.episodes(selection.episodes)),
                "--max-episode-steps", str(env.max_episode_steps),
                "--k0", str(env.k0), "--alpha", str(env.alpha), "--seed", str(seed),

@@ -294,7 +294,7 @@ def test_ray_runs_on_another_node_and_its_files_arrive_in_the_drivers_results(tm
         assert record["worker"]["node_id"] == worker.node_id
         assert not Path(record["worker"]["folder"]).is_relative_to(tmp_path)
         assert not Path(record["worker"]["folder"]).exists()  # the scratch folder is gone
-        assert record["commands"][0][1].endswith("algos/reinforce.py")
+        assert record["commands"][0][1:3] == ["-m", "algos.reinforce"]
         assert not record["commands"][0][1].startswith(str(ROOT))  # Ray's copy of the code
 
 

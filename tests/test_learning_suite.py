@@ -33,7 +33,8 @@ def test_runs_pass_only_the_documented_flags(tmp_path):
     # 4 envs x 3 algos x 2 methods, and the side by side on the three envs CleanRL runs on.
     assert len(runs) == 24 + 6
     command = runs["reinforce__PointGoal__cce__s0"].commands[0]
-    assert command[2:] == ["--env-id", "cce/PointGoal-v0", "--total-episodes", "300",
+    assert command[1:3] == ["-m", "algos.reinforce"]  # the script as a module
+    assert command[3:] == ["--env-id", "cce/PointGoal-v0", "--total-episodes", "300",
                            "--max-episode-steps", "200", "--k0", "20", "--alpha", "400",
                            "--seed", "0", "--threads", "1", "--no-progress",
                            "--output-dir", str(tmp_path), "--run-name",
