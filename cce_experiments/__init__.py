@@ -12,18 +12,23 @@ module                    holds
 ========================= ===================================================================
 :mod:`.formats`           every file a run leaves: ``summary.json``, ``policy.pt`` +
                           ``args.json``, ``eval.json``, ``run.json``, ``done``, ``error.txt``,
-                          ``grid.json`` (one writer and one reader each)
+                          ``grid.json`` (one writer and one reader each; each reader
+                          checks every field it returns)
 :mod:`.paper`             the paper's settings (k0, alpha, T, E, learning rates, network,
                           PointMaze, the headline table), each written once
-:mod:`.grid`              the grid: runs, profiles, local and Ray execution, the grid log
+:mod:`.plan`              the grid's plan: learners, methods, cells, profiles, the runs
+                          they make, and what a finished run's files must say
+:mod:`.grid`              running the plan: local processes or Ray, one grid per results
+                          folder (its lock), the grid log
 :mod:`.suite`             the learning suite (sparse goal envs, CleanRL side by side)
 :mod:`.records`           what the report knows of a finished run, grouped into cells
-:mod:`.stats`             IQM, bootstrap intervals, smoothing
+:mod:`.stats`             IQM, bootstrap intervals, comparisons, Holm's correction
 :mod:`.verdicts`          the paper's claims and the verdict on each
-:mod:`.tables`            the markdown tables of the results page
+:mod:`.summary`           the results' first screen: CCE against each baseline, the Holm
+                          families, the conclusions, the README's results table
+:mod:`.tables`            the markdown tables of the results pages
 :mod:`.figures`           the results figures (matplotlib, Agg)
-:mod:`.deviations`        the prose: where this replication deviates from the paper
-:mod:`.page`              ``docs/results.md``, ``results.json`` and the README brief
+:mod:`.page`              ``docs/results.md``, ``results-details.md``, ``results.json``
 :mod:`.scripted`          scripted Husky policies (what the paper's reward pays)
 :mod:`.speed`             what the speed benchmarks share (timed child processes)
 ========================= ===================================================================

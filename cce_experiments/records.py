@@ -28,19 +28,22 @@ from pathlib import Path
 import numpy as np
 
 from cce_experiments import formats
-from cce_experiments.grid import (
+from cce_experiments.paper import HUSKY_T, POINTMAZE_LEARNING_RATE
+from cce_experiments.plan import (
+    ALPHA_SWEEP,
     HUSKY_METHODS,
     POINTMAZE_METHODS,
     PROFILES,
-    ROUND3_ALPHAS,
+    Run,
     build_runs,
+    read_finished_run,
+    run_of_record,
 )
-from cce_experiments.paper import HUSKY_T, POINTMAZE_LEARNING_RATE
 from cce_experiments.stats import (
     LAST_EPISODES,
     Estimate,
     first_valid,
-    iqm_with_ci,
+    iqms_with_ci,
     last_mean,
     last_valid,
 )
@@ -50,10 +53,9 @@ CellKey = tuple[str, str, str, str | None]  # algo, terrain, method, reward (Non
 
 ALGO_ORDER = ["reinforce", "reinforce-defaults", "reinforce-no-trust-region", "ppo", "sac",
               "ego-graph"]
-# Several REINFORCEs ran: the grid's (the paper's lr 1e-4 and network; on PointMaze its lr
-# 0.01, see algo_label), in the third round algos/reinforce.py at its own defaults, and on
-# UMaze only the PointMaze candidate without a trust region; every table, figure and verdict
-# line names which.
+# Several REINFORCEs ran: the grid's first (the paper's lr 1e-4 and network; on PointMaze its
+# lr 0.01, see algo_label), algos/reinforce.py at its own defaults, and on UMaze only the
+# PointMaze candidate without a trust region; every table, figure and verdict line names which.
 ALGO_LABEL = {"reinforce": "REINFORCE (paper lr 1e-4)",
               "reinforce-defaults": "REINFORCE (script defaults)",
               "reinforce-no-trust-region": "REINFORCE (paper lr 0.01, no trust region)",
@@ -63,16 +65,16 @@ REWARD_LABEL = {"arrival": "arrival reward", "paper": "paper's reward", None: ""
 
 METHOD_ORDER = ["ego-graph", "fixed-300-maxent", "fixed-200", "fixed-300", "fixed-400",
                 "fixed-100", "fixed-280", "fixed-280-maxent",
-                *(f"cce-alpha{alpha}" for alpha in ROUND3_ALPHAS), "cce"]
+                *(f"cce-alpha{alpha}" for alpha in ALPHA_SWEEP), "cce"]
 
 METHOD_LABEL = {"ego-graph": "Ego-graph (planner)", "fixed-300-maxent": "fixed 300 + max entropy",
                 "fixed-200": "fixed 200", "fixed-300": "fixed 300",
                 f"fixed-{HUSKY_T}": f"fixed {HUSKY_T} (K = T)", "fixed-100": "fixed 100",
                 "fixed-280": "fixed 280", "fixed-280-maxent": "fixed 280 + max entropy",
                 "cce": "CCE"}
-METHOD_LABEL |= {f"cce-alpha{alpha}": f"CCE alpha {alpha}" for alpha in ROUND3_ALPHAS}
+METHOD_LABEL |= {f"cce-alpha{alpha}": f"CCE alpha {alpha}" for alpha in ALPHA_SWEEP}
 # The baselines each claim of the paper is tested against: the grid's methods but CCE; and
-# K = T, CCE's limit at the paper's alpha (the third round), where a learner has its cells.
+# K = T, CCE's limit at the paper's alpha, where a learner has its cells.
 HUSKY_BASELINES = tuple(method for method in HUSKY_METHODS if method != "cce")
 FIXED_T = f"fixed-{HUSKY_T}"
 POINTMAZE_BASELINES = tuple(method for method in POINTMAZE_METHODS if method != "cce")
@@ -94,7 +96,8 @@ def cell_name(key: CellKey) -> str:
     return " / ".join(part for part in key if part)
 
 
-def label(method: str) -> str:
+def method_label(method: str) -> str:
+    """What the pages call a method: ``fixed-300-maxent`` -> ``fixed 300 + max entropy``."""
     return METHOD_LABEL.get(method, method)
 
 
@@ -106,7 +109,8 @@ def algo_label(algo: str, terrain: str = "") -> str:
     return ALGO_LABEL.get(algo, algo)
 
 
-def rank(items: Iterable[str], order: list[str]) -> list[str]:
+def in_order(items: Iterable[str], order: list[str]) -> list[str]:
+    """``items`` sorted by their place in ``order``, the others after them, by name."""
     return sorted(items, key=lambda x: (order.index(x) if x in order else len(order), x))
 
 
@@ -152,7 +156,8 @@ class RunRecord:
 
 
 def load_training(record: RunRecord, summary: dict) -> None:
-    """Per-episode curves of ``summary.json`` (format: :mod:`cce_experiments.formats`)."""
+    """Per-episode curves of ``summary.json`` (format: :mod:`cce_experiments.formats`, whose
+    reader has checked every value read here)."""
     episodes = summary["per_episode"]
     record.returns = np.asarray(episodes["return"], dtype=float)
     record.trajectory_lengths = np.asarray(episodes["trajectory_length"], dtype=float)
@@ -162,7 +167,7 @@ def load_training(record: RunRecord, summary: dict) -> None:
         [math.nan if ok is None else float(ok) for ok in episodes["success"]], dtype=float)
     samples = episodes.get("samples_used") or np.cumsum(episodes["length"]).tolist()
     record.samples_used = np.asarray(samples, dtype=float)
-    record.budget_saved = float(summary["budget_saved"])
+    record.budget_saved = float(summary.get("budget_saved", math.nan))
     record.budget_saved_success = float(summary.get("budget_saved_success", math.nan))
     record.budget_saved_failure = float(summary.get("budget_saved_failure", math.nan))
     steps = summary.get("args", {}).get("max_episode_steps")
@@ -173,34 +178,64 @@ def load_training(record: RunRecord, summary: dict) -> None:
     record.budget = math.nan if budget is None else float(budget)
 
 
-def load_runs(runs_dir: Path) -> tuple[list[RunRecord], list[str], list[str]]:
+def planned_runs(runs_dir: Path) -> dict[str, Run] | None:
+    """The plan's runs by name for ``<results>/<profile>/runs`` when ``profile`` is one of
+    the grid's (None otherwise)."""
+    profile = runs_dir.parent.name
+    if profile not in PROFILES:
+        return None
+    return {run.name: run for run in build_runs(profile, runs_dir.parent.parent)}
+
+
+def load_runs(runs_dir: Path, plan: dict[str, Run] | None = None
+              ) -> tuple[list[RunRecord], list[str], list[str]]:
     """The finished runs under ``runs_dir`` (a ``done`` marker), the names of the failed
-    ones (an ``error.txt`` and no ``done``), and the files that do not read back, each as
-    ``"<path>: <why>"`` (their runs are left out; the grid redoes them). Runs still going are
-    none of these."""
+    ones (an ``error.txt`` and no ``done``), and the finished ones left out, each as
+    ``"<path>: <why>"``. Runs still going are none of these; hidden folders are not runs.
+
+    A finished run is left out (never counted) when a file it must hold is missing or does
+    not read back (a field of the wrong kind: ``budget_saved: null``, ``seed: "zero"``, a
+    number beyond a float's range), or when its files name another run than its folder's:
+    :func:`cce_experiments.plan.read_finished_run` checks them against ``plan`` (by default
+    :func:`planned_runs`; a folder the plan does not name is left out too) or, for a profile
+    the grid does not know, against the folder's own ``run.json``.
+    """
+    plan = planned_runs(runs_dir) if plan is None else plan
     records, failed, unreadable = [], [], []
-    for folder in sorted(p for p in runs_dir.iterdir() if p.is_dir()):
+    for folder in sorted(p for p in runs_dir.iterdir()
+                         if p.is_dir() and not p.name.startswith(".")):
         if not formats.is_done(folder):
             if formats.has_error(folder):
                 failed.append(folder.name)
             continue
-        try:
-            run = formats.load_run_record(folder)
-            terrain, reward = split_env(run["env_id"])
-            record = RunRecord(name=run["name"], group=run["group"], algo=run["algo"],
-                               terrain=terrain, reward=reward, method=run["method"],
-                               seed=int(run["seed"]))
-            if formats.has_summary(folder):
-                load_training(record, formats.load_summary(folder))
-            if formats.has_evaluation(folder):
-                record.evaluation = formats.load_evaluation(folder)
-        except (formats.UnreadableFileError, FileNotFoundError) as error:
-            unreadable.append(str(error))
+        if plan is not None:
+            run = plan.get(folder.name)
+            if run is None:
+                unreadable.append(f"{folder}: not a run of the {runs_dir.parent.name!r} "
+                                  "profile's plan (no planned run has this name): a copy or a "
+                                  "renamed run? Rename or remove it")
+                continue
+        else:
+            try:
+                run = run_of_record(formats.load_run_record(folder), folder)
+            except (formats.UnreadableFileError, FileNotFoundError) as error:
+                unreadable.append(str(error))
+                continue
+        finished = read_finished_run(run, folder)
+        if finished.problems:
+            unreadable.append("; ".join(f"{folder}/{problem}" for problem in finished.problems))
             continue
+        terrain, reward = split_env(run.env_id)
+        record = RunRecord(name=run.name, group=run.group, algo=run.algo, terrain=terrain,
+                           reward=reward, method=run.method, seed=run.seed)
+        if finished.summary is not None:
+            load_training(record, finished.summary)
+        if finished.evaluation is not None:
+            record.evaluation = finished.evaluation
         records.append(record)
     return records, failed, unreadable
 
-# -- sample efficiency (the third round) ----------------------------------------------------
+# -- sample efficiency ------------------------------------------------------------------------
 SUCCESS_WINDOW = 10  # episodes of the trailing training success rate
 SUCCESS_LEVEL = 0.8  # "learned": the trailing success rate first reaches 80 %
 
@@ -282,9 +317,16 @@ TRAIN_METRICS: list[tuple[str, str, Callable[[RunRecord], float], int]] = [
     ("samples_to_80", f"samples to {100 * SUCCESS_LEVEL:.0f} %",
      lambda r: samples_to_level(r)[0], 0),
 ]
-# Metrics whose value can be censored at the budget: the function that says so per run.
+# Metrics whose value can be censored at the budget: the function that says so per run. A
+# censored run never got there; its value, the budget, is the least it could have needed.
 CENSORED = {"samples_first_success": lambda r: samples_first_success(r)[1],
             "samples_to_80": lambda r: samples_to_level(r)[1]}
+# Which way is better, for every metric that methods are compared on: a comparison's
+# probability of improvement reads P(CCE better) in this direction.
+HIGHER_IS_BETTER = {"success_rate": True, "path_length": False, "elevation_cost": False,
+                    "flip_rate": False, "final_return": True, "final_training_success": True,
+                    "budget_saved": True, "budget_saved_success": True,
+                    "samples_first_success": False, "samples_to_80": False}
 
 
 def runs_per_cell(records: Iterable[RunRecord]) -> dict[CellKey, list[RunRecord]]:
@@ -315,17 +357,23 @@ def cell_values(records: list[RunRecord]) -> dict[CellKey, dict[str, list[float]
     return values
 
 
-def censored_counts(records: list[RunRecord]) -> dict[CellKey, dict[str, int]]:
-    """Per cell, how many runs each censored metric counts at the budget."""
-    return {key: {metric: sum(bool(censored(r)) for r in runs if r.returns.size)
+def cell_censoring(records: list[RunRecord]) -> dict[CellKey, dict[str, list[bool]]]:
+    """Per cell and censorable metric, for each run in :func:`cell_values`' order, whether it
+    never got there (its value is then the budget)."""
+    return {key: {metric: [bool(censored(r)) for r in runs if r.returns.size]
                   for metric, censored in CENSORED.items()}
             for key, runs in runs_per_cell(records).items()}
 
 
+def censored_counts(records: list[RunRecord]) -> dict[CellKey, dict[str, int]]:
+    """Per cell, how many runs each censored metric counts at the budget."""
+    return {key: {metric: sum(flags) for metric, flags in row.items()}
+            for key, row in cell_censoring(records).items()}
+
+
 def cell_estimates(records: list[RunRecord]) -> dict[CellKey, dict[str, Estimate]]:
     """Per cell, every metric of :func:`cell_values` as ``(IQM, low, high, seeds)``."""
-    return {key: {metric: iqm_with_ci(values) for metric, values in row.items()}
-            for key, row in cell_values(records).items()}
+    return {key: iqms_with_ci(row) for key, row in cell_values(records).items()}
 
 
 def done_seeds(records: list[RunRecord]) -> dict[CellKey, list[int]]:

@@ -6,7 +6,9 @@ trajectory's length: the same number of gradient steps per sample as SB3's ``tra
 batched at the flags. The replay buffer is SB3's, unchanged (``buffer_size``): CCE acts on
 SAC through when the updates happen (how stale the acting policy is) and the samples a
 confident policy leaves unused. At a fixed length K the parameters are bit-identical to
-plain SB3 with ``train_freq=K, gradient_steps=-1`` (tests/test_sb3.py).
+plain SB3 with ``train_freq=K, gradient_steps=-1`` (tests/test_sb3.py): for any K when the
+trajectories span episodes (``boundary_at_episode_end=False``; SB3's ``train_freq`` also
+counts steps across episode ends), for K dividing the episodes' length in the default mode.
 """
 
 from __future__ import annotations
@@ -16,7 +18,6 @@ from typing import Any
 
 import numpy as np
 import torch as th
-from gymnasium import spaces
 from stable_baselines3 import SAC, TD3
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.callbacks import BaseCallback
@@ -28,6 +29,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from cce_sb3._common import (
     CCEMixin,
     boundary_flag,
+    flat_box_bounds,
 )
 from cce_wrappers.entropy import clipped_gaussian_entropy, tanh_gaussian_entropy
 from cce_wrappers.keys import TRAJECTORY_LENGTH
@@ -48,6 +50,13 @@ class CCEOffPolicyMixin(CCEMixin):
     initial policy's entropy is reported as ``H_0``. Bootstrapping is SB3's: the replay
     buffer stores each transition with ``done = terminated`` only (``handle_timeout_termination``)
     and the critic target bootstraps from the next state; a cut is not an episode end at all.
+
+    **One env only** (``n_envs > 1`` is refused): SB3's off-policy learners take one step in
+    every sub-env per update cycle and train on the replay buffer, not on the rollout, so
+    whether K should count vector steps or transitions between updates is a design choice
+    this adapter does not make. Trajectories that span episodes
+    (``boundary_at_episode_end=False``) work with the one env. For parallel envs use
+    :class:`~cce_sb3.CCEPPO` or :class:`~cce_sb3.CCEA2C`.
 
     Attributes set for inspection: ``cce_updates``, ``last_entropy``,
     ``next_trajectory_length``, ``last_rollout_size``; the logger gets ``cce/*`` keys.
@@ -157,10 +166,6 @@ def _off_policy_kwargs(learner: str, kwargs: dict[str, Any]) -> tuple[dict[str, 
     return {**kwargs, "train_freq": (1, "step"), "gradient_steps": -1}, per_step
 
 
-def _box_bounds(space: spaces.Space) -> tuple[np.ndarray, np.ndarray]:
-    return np.asarray(space.low, dtype=np.float64), np.asarray(space.high, dtype=np.float64)
-
-
 class CCESAC(CCEOffPolicyMixin, SAC):
     """SB3's SAC with its gradient steps held back to CCE's trajectory boundaries.
 
@@ -190,7 +195,8 @@ class CCESAC(CCEOffPolicyMixin, SAC):
     """
 
     def policy_entropy(self, observations: np.ndarray) -> np.ndarray:
-        """tanh-Gaussian entropy of SAC's actions, in env units, per state."""
+        """tanh-Gaussian entropy of SAC's actions, in env units, per state (summed over the
+        flattened dimensions of a box of any shape)."""
         with th.no_grad():
             mean, log_std, extra = self.actor.get_action_dist_params(
                 obs_as_tensor(observations, self.device))
@@ -198,7 +204,7 @@ class CCESAC(CCEOffPolicyMixin, SAC):
             normal = self.actor.action_dist.proba_distribution(mean, log_std, **extra).distribution
         mean = normal.loc.cpu().numpy()
         log_std = np.broadcast_to(normal.scale.log().cpu().numpy(), mean.shape)
-        low, high = _box_bounds(self.action_space)
+        low, high = flat_box_bounds(self.action_space)
         return tanh_gaussian_entropy(mean, log_std, action_scale=(high - low) / 2)
 
 
@@ -234,7 +240,8 @@ class CCETD3(CCEOffPolicyMixin, TD3):
         **kwargs: Any,
     ) -> None:
         noise = kwargs.get("action_noise")
-        if not isinstance(noise, NormalActionNoise):
+        # load() builds the model bare (_init_setup_model=False) and puts the saved noise in.
+        if kwargs.get("_init_setup_model", True) and not isinstance(noise, NormalActionNoise):
             raise ValueError(
                 f"{type(self).__name__} needs action_noise=NormalActionNoise(mean, sigma), "
                 f"got {noise!r}: TD3's actor is deterministic, so the entropy CCE reads is "
@@ -244,14 +251,17 @@ class CCETD3(CCEOffPolicyMixin, TD3):
                          **kwargs)
 
     def policy_entropy(self, observations: np.ndarray) -> np.ndarray:
-        """Clipped-Gaussian entropy of TD3's noisy actions, in env units, per state."""
+        """Clipped-Gaussian entropy of TD3's noisy actions, in env units, per state (summed
+        over the flattened dimensions of a box of any shape)."""
         with th.no_grad():
             actor_actions = self.actor(obs_as_tensor(observations, self.device)).cpu().numpy()
-        noise = self.action_noise
-        low, high = _box_bounds(self.action_space)
+        shape = self.action_space.shape
+        mu, sigma = (np.broadcast_to(value, shape).ravel()
+                     for value in (self.action_noise._mu, self.action_noise._sigma))
+        low, high = flat_box_bounds(self.action_space)
         scale = (high - low) / 2
         # SB3 adds the noise in the [-1, 1] box and clips there; in env units that is a
         # Gaussian of mean unscale(actor + mu) and std sigma * scale, clipped to [low, high].
-        mean = low + (actor_actions + noise._mu + 1.0) * scale
-        log_std = np.broadcast_to(np.log(noise._sigma * scale), mean.shape)
+        mean = low + (actor_actions.reshape(len(actor_actions), -1) + mu + 1.0) * scale
+        log_std = np.broadcast_to(np.log(sigma * scale), mean.shape)
         return clipped_gaussian_entropy(mean, log_std, low=low, high=high)

@@ -4,6 +4,9 @@ simulation of the paper's Algorithm 1."""
 from __future__ import annotations
 
 import pickle
+import subprocess
+import sys
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -63,6 +66,7 @@ episode_plan = st.lists(
 )
 
 
+@pytest.mark.filterwarnings("ignore::cce_wrappers.AbandonedTrajectoryWarning")  # resets early
 @settings(max_examples=150, deadline=None)
 @given(
     k0=st.integers(1, 20),
@@ -196,7 +200,7 @@ def test_zero_entropy_gives_alpha():
 
 
 def test_entropy_outside_floor_to_initial_is_clipped_to_k0_and_alpha():
-    # Issue 21: eq. 5 unclipped gave -1330 here (then k_min, 1), and K = 50,000,100 for
+    # Eq. 5 unclipped gave -1330 here (then k_min, 1), and K = 50,000,100 for
     # H_c = -1e6 with k0 50, alpha 100; SAC's unbounded log-std took K_c below k0. The ratio
     # is clipped to [0, 1] now, so K_c stays in [k0, alpha].
     schedule = EntropyToLength(180, 3200, initial_entropy=1.0)
@@ -283,7 +287,7 @@ def test_pull_protocol_measures_at_every_episode_start():
 )
 def test_the_length_in_force_follows_the_entropy_after_the_last_update(
         k0, alpha_gap, update_length_at, pull, plan):
-    """Issue 21: an entropy that arrives after a trajectory's start but before its first
+    """An entropy that arrives after a trajectory's start but before its first
     step sets that trajectory's K (push: the report; pull: the probe, evaluated again at the
     first step); one that arrives after the first step never changes it."""
     alpha = k0 + alpha_gap
@@ -321,6 +325,7 @@ def test_the_length_in_force_follows_the_entropy_after_the_last_update(
             env.reset()
 
 
+@pytest.mark.filterwarnings("ignore::cce_wrappers.AbandonedTrajectoryWarning")  # resets early
 def test_reset_info_carries_the_length_known_at_reset_and_steps_the_one_in_force():
     env = ConfidenceControlledExploration(gym.make("ScheduledEpisode-v0"), k0=10, alpha=110)
     policy = {"entropy": 2.0}
@@ -339,6 +344,7 @@ def test_reset_info_carries_the_length_known_at_reset_and_steps_the_one_in_force
     assert env.reset()[1]["trajectory_length"] == 85
 
 
+@pytest.mark.filterwarnings("ignore::cce_wrappers.AbandonedTrajectoryWarning")  # resets early
 def test_reservoir_probe_sees_the_observations_passed_on():
     env = ConfidenceControlledExploration(gym.make("ScheduledEpisode-v0"), k0=5, alpha=50)
     seen = []
@@ -364,6 +370,7 @@ def test_grid_probe_spans_the_observation_box():
     np.testing.assert_allclose(grid.max(axis=0), base.observation_space.high)
 
 
+@pytest.mark.filterwarnings("ignore::cce_wrappers.AbandonedTrajectoryWarning")  # resets early
 def test_fixed_length_ignores_entropy_for_the_length_but_records_it():
     env = FixedTrajectoryLength(gym.make("ScheduledEpisode-v0"), k=3)
     env.reset(seed=0)
@@ -442,3 +449,214 @@ def test_spec_records_constructor_arguments():
     assert env.spec.additional_wrappers[-1].kwargs["k_max"] == 25
     assert FixedTrajectoryLength(gym.make("CartPole-v1"), k=4).spec.additional_wrappers[
         -1].kwargs["k"] == 4
+
+
+# -- trajectories that span episodes (boundary_at_episode_end=False) ---------------------
+def spanning_boundaries(total_steps: int, length_at) -> list[int]:
+    """The steps (1-based, counted over the whole run) that end a trajectory when
+    trajectories span episodes: each starts after the previous one's last step and runs
+    ``length_at(start)`` steps, ``start`` being the steps taken before its first one."""
+    boundaries, start = [], 0
+    while start + length_at(start) <= total_steps:
+        start += length_at(start)
+        boundaries.append(start)
+    return boundaries
+
+
+def lengths_after_reports(reports: list[tuple[int, float]], k0: int, alpha: float):
+    """The reports grouped by the step count before which they are made, and the K of a
+    trajectory that starts after ``start`` steps: eq. 5 of the last report made by then (the
+    first report is H_0), k0 before any."""
+    reports_at: dict[int, list[float]] = {}
+    for step, entropy in sorted(reports, key=lambda r: r[0]):
+        reports_at.setdefault(step, []).append(entropy)
+    initial = reports_at[min(reports_at)][0] if reports_at else None
+
+    def length_at(start: int) -> int:
+        made = [h for step in sorted(reports_at) if step <= start for h in reports_at[step]]
+        return paper_length(made[-1], initial, k0, alpha) if made else k0
+
+    return reports_at, length_at
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    k0=st.integers(1, 12),
+    alpha_gap=st.integers(0, 60),
+    horizon=st.integers(1, 30),
+    plan=st.lists(st.tuples(st.integers(1, 40), st.integers(1, 40)), min_size=1, max_size=8),
+    reports=st.lists(st.tuples(st.integers(0, 150), st.floats(0.05, 3.0)), max_size=12),
+)
+def test_spanning_boundaries_come_every_k_steps_across_episodes(k0, alpha_gap, horizon, plan,
+                                                                 reports):
+    """With boundary_at_episode_end=False a boundary comes exactly every K steps counted over
+    the whole run, through episode ends and (unseeded) resets; each trajectory's K comes from
+    the last entropy reported before its first step."""
+    alpha = k0 + alpha_gap
+    env = ConfidenceControlledExploration(
+        TimeLimit(ScheduledEpisodeEnv([p[0] for p in plan]), max_episode_steps=horizon),
+        k0=k0, alpha=alpha, boundary_at_episode_end=False)
+    reports_at, length_at = lengths_after_reports(reports, k0, alpha)
+    flagged, lengths_in_force, total, episode_lengths = [], [], 0, []
+    env.reset(seed=0)
+    for episode, (terminate_at, reset_at) in enumerate(plan):
+        if episode:
+            env.reset()
+        natural_end = min(terminate_at, horizon)
+        steps = min(natural_end, reset_at)
+        for t in range(1, steps + 1):
+            for entropy in reports_at.get(total, []):
+                env.report_entropy(entropy)
+            _, _, terminated, truncated, info = env.step(env.action_space.sample())
+            total += 1
+            assert (terminated or truncated) == (t == natural_end)
+            assert type(info[TRAJECTORY_BOUNDARY]) is bool
+            lengths_in_force.append(info["trajectory_length"])
+            if info[TRAJECTORY_BOUNDARY]:
+                flagged.append(total)
+        episode_lengths.append(steps)
+    expected = spanning_boundaries(total, length_at)
+    assert flagged == expected
+    starts = [0, *expected]
+    for step, length in enumerate(lengths_in_force, start=1):  # the K of the step's trajectory
+        start = max(s for s in starts if s < step)
+        assert length == length_at(start)
+    assert env.samples_used == total and env.episodes_started == len(plan)
+    assert env.trajectories_completed == len(expected)
+
+
+@pytest.mark.parametrize("k", [1, 3, 7])
+def test_fixed_spanning_rollouts_are_n_steps_rollouts(k):
+    """FixedTrajectoryLength(k, boundary_at_episode_end=False) flags every k-th step of the
+    run, as a CleanRL or SB3 rollout of n_steps = k does; Algorithm 1 also flags episode ends."""
+    lengths = [4, 9, 2, 5]
+    spanning = FixedTrajectoryLength(gym.make("ScheduledEpisode-v0").unwrapped, k=k,
+                                     boundary_at_episode_end=False)
+    spanning.unwrapped.episode_lengths = lengths
+    algorithm_1 = FixedTrajectoryLength(ScheduledEpisodeEnv(lengths), k=k)
+    flags = {spanning: [], algorithm_1: []}
+    for env, seen in flags.items():
+        env.reset(seed=0)
+        for _ in range(sum(lengths)):
+            _, _, terminated, _, info = env.step(env.action_space.sample())
+            seen.append(info[TRAJECTORY_BOUNDARY])
+            if terminated:
+                env.reset()
+    run = np.arange(1, sum(lengths) + 1)
+    assert [int(t) for t in run[flags[spanning]]] == list(range(k, sum(lengths) + 1, k))
+    episode_ends = set(np.cumsum(lengths).tolist())
+    assert {int(t) for t in run[flags[algorithm_1]]} >= episode_ends
+
+
+def test_spanning_reset_with_a_seed_starts_a_new_trajectory():
+    env = FixedTrajectoryLength(gym.make("ScheduledEpisode-v0"), k=4,
+                                boundary_at_episode_end=False)
+    env.reset(seed=0)
+    env.step(env.action_space.sample())
+    env.reset()  # unseeded (autoreset): the trajectory goes on
+    assert [env.step(env.action_space.sample())[4][TRAJECTORY_BOUNDARY]
+            for _ in range(3)] == [False, False, True]
+    env.step(env.action_space.sample())
+    env.reset(seed=1)  # seeded: the run restarts, and the count with it
+    assert [env.step(env.action_space.sample())[4][TRAJECTORY_BOUNDARY]
+            for _ in range(4)] == [False, False, False, True]
+
+
+def test_spanning_k_follows_a_report_made_after_the_boundary_and_before_the_first_step():
+    """SAME_STEP autoreset: a boundary that is also an episode end is followed by the reset,
+    then the update; the report after it sets the K of the trajectory that starts next."""
+    env = ConfidenceControlledExploration(gym.make("ScheduledEpisode-v0", max_episode_steps=3),
+                                          k0=3, alpha=103, boundary_at_episode_end=False)
+    env.report_entropy(1.0)
+    env.reset(seed=0)
+    assert [env.step(env.action_space.sample())[4][TRAJECTORY_BOUNDARY]
+            for _ in range(3)] == [False, False, True]
+    assert env.reset()[1]["trajectory_length"] == 3  # the K known at reset
+    assert env.report_entropy(0.5) == 53 == env.next_trajectory_length
+    info = env.step(env.action_space.sample())[4]
+    assert info["trajectory_length"] == 53 and info["policy_entropy"] == 0.5
+    assert env.report_entropy(0.0) == 103  # after the first step: the next trajectory's K
+    lengths = []
+    for _ in range(52):
+        *_, truncated, info = env.step(env.action_space.sample())
+        lengths.append(info["trajectory_length"])
+        if truncated:
+            env.reset()
+    assert lengths == [53] * 52 and info[TRAJECTORY_BOUNDARY]
+    assert env.step(env.action_space.sample())[4]["trajectory_length"] == 103
+
+
+def test_spanning_budget_is_still_counted_per_episode():
+    env = FixedTrajectoryLength(TimeLimit(ScheduledEpisodeEnv([10, 20, None]), 50), k=7,
+                                max_episode_steps=50, boundary_at_episode_end=False)
+    for _ in range(3):
+        env.reset()
+        while not any(env.step(env.action_space.sample())[2:4]):
+            pass
+    assert (env.samples_used, env.episodes_started) == (80, 3)
+    assert env.budget_saved == pytest.approx(1 - 80 / 150)
+    assert env.trajectories_completed == 80 // 7
+
+
+def test_spanning_without_a_limit_inside_steps_past_t_still_raise():
+    env = FixedTrajectoryLength(ScheduledEpisodeEnv(), k=3, max_episode_steps=8,
+                                boundary_at_episode_end=False)
+    env.reset(seed=0)
+    flags = [env.step(env.action_space.sample())[4][TRAJECTORY_BOUNDARY] for _ in range(8)]
+    assert flags == [False, False, True, False, False, True, False, False]  # T: no boundary
+    with pytest.raises(RuntimeError, match=r"step 9 of an episode, past the step limit T=8"):
+        env.step(env.action_space.sample())
+    env.reset()  # the trajectory (steps 7, 8) goes on into the new episode
+    assert env.step(env.action_space.sample())[4][TRAJECTORY_BOUNDARY] is True
+
+
+def test_spanning_mode_chooses_k_per_trajectory_and_refuses_per_episode():
+    env = ConfidenceControlledExploration(gym.make("CartPole-v1"), k0=3, alpha=30,
+                                          boundary_at_episode_end=False)
+    assert env.update_length_at == "trajectory"
+    with pytest.raises(ValueError, match=r"update_length_at='episode' needs "
+                                         r"boundary_at_episode_end=True"):
+        ConfidenceControlledExploration(gym.make("CartPole-v1"), k0=3, alpha=30,
+                                        update_length_at="episode",
+                                        boundary_at_episode_end=False)
+    with pytest.raises(TypeError, match=r"boundary_at_episode_end must be True"):
+        FixedTrajectoryLength(gym.make("CartPole-v1"), k=3, boundary_at_episode_end="no")
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+@pytest.mark.parametrize("env_id", ["Pendulum-v1", "CartPole-v1", "ScheduledEpisode-v0"])
+@pytest.mark.parametrize("entropy", ["none", "pushed", "probed"])
+def test_check_env_passes_when_trajectories_span_episodes(env_id, entropy):
+    for env in (ConfidenceControlledExploration(gym.make(env_id).unwrapped, k0=2, alpha=20,
+                                                boundary_at_episode_end=False),
+                FixedTrajectoryLength(gym.make(env_id).unwrapped, k=2,
+                                      boundary_at_episode_end=False)):
+        if entropy == "pushed":
+            env.report_entropy(1.0)
+        elif entropy == "probed":
+            env.set_entropy_probe(lambda obs: np.ones(len(obs)))
+        check_env(env, skip_render_check=True)
+
+
+def test_spec_records_the_mode_and_rebuilds_it():
+    env = FixedTrajectoryLength(gym.make("ScheduledEpisode-v0"), k=4,
+                                boundary_at_episode_end=False)
+    assert env.spec.additional_wrappers[-1].kwargs["boundary_at_episode_end"] is False
+    rebuilt = gym.make(env.spec)
+    assert isinstance(rebuilt, FixedTrajectoryLength)
+    assert rebuilt.boundary_at_episode_end is False
+    cce = ConfidenceControlledExploration(gym.make("ScheduledEpisode-v0"), k0=2, alpha=9)
+    assert cce.spec.additional_wrappers[-1].kwargs["update_length_at"] == "episode"
+
+
+def test_the_boundary_timings_example_shows_spanning_trajectories():
+    """examples/boundary_timings.py --spanning: boundaries every K_c steps of the run, so an
+    episode's first boundary can come before its K_c-th step."""
+    result = subprocess.run(
+        [sys.executable, "examples/boundary_timings.py", "--episodes", "2", "--spanning"],
+        capture_output=True, text=True, cwd=Path(__file__).resolve().parents[1], timeout=300)
+    assert result.returncode == 0, result.stderr
+    rows = [line.split(None, 4) for line in result.stdout.splitlines()[2:4]]
+    first_boundaries = [int(row[4].strip("[]").split(",")[0]) for row in rows]
+    assert first_boundaries[0] == 100  # k0
+    assert first_boundaries[1] < int(rows[1][2])  # mid-trajectory at the episode's start
