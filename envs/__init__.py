@@ -26,10 +26,13 @@ id                              environment                                    t
                                 (the learning suite)
 ``cce/GridWorld5x5-v0``         :class:`~cce_envs.gridworld.GridWorldEnv`      200
                                 (the paper's actor-critic gridworld)
+``cce/DoorKey5x5Flat-v0``       MiniGrid's ``MiniGrid-DoorKey-5x5-v0`` in its  250
+                                ``FlatObsWrapper``, as the SB3 zoo trains it
+                                (:func:`~cce_envs.external.minigrid_flat`)
 =============================== ============================================== ===========
 
-The time limits are the paper's T (the learning suite's envs are not the paper's). The Husky
-ids count their arrival bonus to the time limit they are made with:
+The time limits are the paper's T (the learning suite's envs and DoorKey are not the paper's).
+The Husky ids count their arrival bonus to the time limit they are made with:
 ``gym.make("cce/HuskyEvenArrival-v0", max_episode_steps=50)`` counts to 50 (their specs list
 :class:`~cce_envs.husky.TimeLimitHorizon`, which ``gym.make`` applies outside the
 ``TimeLimit``).
@@ -71,6 +74,7 @@ _ENVS = {
     "cce/LineGoal-v0": ("cce_envs.sparse_goals:LineGoalEnv", {}, 100),
     "cce/PointMazeUMaze-v0": ("cce_envs.sparse_goals:PointUMazeEnv", {}, 300),
     "cce/GridWorld5x5-v0": ("cce_envs.gridworld:GridWorldEnv", {"size": 5}, 200),
+    "cce/DoorKey5x5Flat-v0": ("cce_envs.external:minigrid_flat", {}, 250),
 }
 ENV_IDS = tuple(_ENVS)
 """The ids registered by this package."""

@@ -17,7 +17,7 @@ from packaging.requirements import Requirement
 
 ROOT = Path(__file__).resolve().parent.parent
 CORE = {"gymnasium", "numpy"}
-EXTRAS = {"envs", "algos", "experiments", "ray", "sb3", "docs", "dev", "all"}
+EXTRAS = {"envs", "algos", "experiments", "ray", "sb3", "beyond", "docs", "dev", "all"}
 
 
 def requirements(metadata: str) -> list[Requirement]:
