@@ -44,12 +44,15 @@ from typing import IO, Any
 from cce_experiments import ROOT, formats
 from cce_experiments.formats import TIMESTAMP_FORMAT, update_grid_log
 from cce_experiments.plan import (
+    BEYOND_ENVS,
+    BEYOND_GROUP,
     FOLDER,
     PYTHON,
     ROOT_DIR,
     RUNS_DIR,
     Run,
     finished_run_problems,
+    short_env,
     training_script,
 )
 
@@ -60,6 +63,26 @@ from cce_experiments.plan import (
 # runs, two at a time (their summary.json).
 SAMPLES_PER_SECOND = {("reinforce", "husky"): 550.0, ("ppo", "husky"): 450.0,
                       ("sac", "husky"): 39.4, ("reinforce", "pointmaze"): 1450.0}
+# The round beyond the paper, per (learner, env of plan.BEYOND_ENVS): what
+# `python benchmarks/beyond_speed.py --seconds 15` printed on 2026-12-17 on this 2-core
+# machine (load about 2 from other jobs, nice 10), one thread. Proxies (the benchmark's
+# docstring), until the features branch's flags exist here: our ppo, ppo-cleanrl-settings and
+# sac (the same script at the same fixed K, Algorithm 1 mode, the env flattened by a
+# registration); ppo-8-envs on DoorKey (our discrete PPO) takes SB3's DoorKey rate.
+BEYOND_SAMPLES_PER_SECOND = {
+    ("sb3-ppo", "DoorKey5x5"): 471.0, ("ppo-8-envs", "DoorKey5x5"): 471.0,
+    ("sb3-ppo", "MountainCarContinuous"): 184.0, ("ppo", "MountainCarContinuous"): 1076.0,
+    ("sb3-sac", "MountainCarContinuous"): 89.0, ("sac", "MountainCarContinuous"): 127.0,
+    ("ppo", "PointMazeUMaze"): 717.0, ("sac", "PointMazeUMaze"): 90.0,
+    ("ppo-cleanrl-settings", "CartpoleSwingupSparse"): 748.0,
+    ("actor-critic", "GridWorld5x5"): 2593.0,
+}
+# Evaluation steps per second, from the same benchmark (examples/sb3_train.py's deterministic
+# evaluation: DoorKey 681, MountainCarContinuous 1976 and 2326); the envs it does not run on
+# take the MountainCarContinuous figure's lower one.
+BEYOND_EVAL_STEPS_PER_SECOND = {"DoorKey5x5": 681.0, "MountainCarContinuous": 1976.0,
+                                "PointMazeUMaze": 1976.0, "CartpoleSwingupSparse": 1976.0}
+HUSKY_EVALUATION_SECONDS = 20.0  # 100 test trials of a trained policy
 # How long a run's process group has after SIGTERM before it is killed.
 TERMINATE_GRACE_SECONDS = 10.0
 # A Ray worker sends a run's files back in pieces of at most this size, so that neither
@@ -582,11 +605,16 @@ def stray_folders(runs_dir: Path, planned: list[Run]) -> list[Path]:
 
 
 def run_samples(run: Run) -> int:
-    """The training samples a run can take at most: its ``--total-episodes`` x T."""
+    """The training samples a run can take at most: its ``--total-timesteps``, or its
+    ``--total-episodes`` x T (``--max-episode-steps``, else the env's registered limit)."""
     if training_script(run) is None:
         return 0
     train = run.commands[0]
+    if "--total-timesteps" in train:
+        return int(train[train.index("--total-timesteps") + 1])
     episodes = int(train[train.index("--total-episodes") + 1])
+    if "--max-episode-steps" in train:
+        return episodes * int(train[train.index("--max-episode-steps") + 1])
     return episodes * int(gym_spec_steps(run.env_id))
 
 
@@ -599,7 +627,11 @@ def gym_spec_steps(env_id: str) -> int:
 
 
 def print_projection(profile: str, pending: list[Run], workers: int) -> None:
-    """Projected training cost of the pending runs, per algorithm, from measured rates."""
+    """Projected training cost of the pending runs, per algorithm, from measured rates (per
+    env and learner, evaluation included, when the profile has runs beyond the paper)."""
+    if any(run.group == BEYOND_GROUP for run in pending):
+        print_env_projection(profile, pending, workers)
+        return
     print(f"profile {profile}: {len(pending)} runs to do (an upper bound: runs that reach "
           "goals use fewer samples; evaluation adds ~20 s a run)")
     total_hours = 0.0
@@ -614,6 +646,66 @@ def print_projection(profile: str, pending: list[Run], workers: int) -> None:
               f"~{hours:7.1f} core-hours" + (f" ({rate:g} samples/s)" if rate else ""))
     print(f"  total ~{total_hours:.1f} core-hours: ~{total_hours / workers:.1f} h on {workers} "
           f"workers, ~{total_hours / 16:.1f} h on 16 (e.g. a Ray cluster, --backend ray)")
+
+
+def projected_hours(run: Run) -> tuple[float | None, float]:
+    """Core-hours of a run's training (None: no measured rate) and of its evaluation, at
+    most: its samples at the measured rate, and every test episode lasting T."""
+    if run.group != BEYOND_GROUP:
+        rate = SAMPLES_PER_SECOND.get((training_script(run), run.group))
+        training = run_samples(run) / rate / 3600 if rate else None
+        evaluates = run.group == "husky" and training_script(run) is not None
+        return training, HUSKY_EVALUATION_SECONDS / 3600 if evaluates else 0.0
+    env = next(env for env in BEYOND_ENVS.values() if env.env_id == run.env_id)
+    rate = BEYOND_SAMPLES_PER_SECOND.get((run.algo, env.short))
+    training = run_samples(run) / rate / 3600 if rate else None
+    evaluation = (env.eval_episodes * env.horizon / BEYOND_EVAL_STEPS_PER_SECOND[env.short]
+                  / 3600 if env.eval_episodes else 0.0)
+    return training, evaluation
+
+
+def run_env_label(run: Run) -> str:
+    """The env a projection row is about: the round's short names, the Husky's as in run
+    names."""
+    if run.group == BEYOND_GROUP:
+        return next(env.short for env in BEYOND_ENVS.values() if env.env_id == run.env_id)
+    return short_env(run.env_id)
+
+
+def print_env_projection(profile: str, pending: list[Run], workers: int) -> None:
+    """The projection per env and learner: runs, samples, the rate, training and evaluation
+    core-hours; a subtotal per env and the total."""
+    print(f"profile {profile}: {len(pending)} runs to do (upper bounds: a run whose episodes "
+          "end early at a goal uses fewer samples when its budget is in episodes, and a test "
+          "episode lasts at most T)")
+    print(f"  {'env':23s} {'learner':21s} {'runs':>4s} {'samples':>12s} {'samples/s':>9s} "
+          f"{'training':>9s} {'evaluation':>10s}")
+    total = 0.0
+    labels = [run_env_label(run) for run in pending]
+    order = [env.short for env in BEYOND_ENVS.values()]  # the round's envs, then the Husky's
+    for env in sorted(set(labels), key=lambda label: (label not in order, order.index(label)
+                                                      if label in order else labels.index(label))):
+        in_env = [run for run in pending if run_env_label(run) == env]
+        env_hours = 0.0
+        for learner in dict.fromkeys(run.algo for run in in_env):
+            runs = [run for run in in_env if run.algo == learner]
+            hours = [projected_hours(run) for run in runs]
+            training = sum(h for h, _ in hours if h is not None)
+            evaluation = sum(e for _, e in hours)
+            unknown = sum(h is None for h, _ in hours)
+            rate = (BEYOND_SAMPLES_PER_SECOND.get((learner, env)) if runs[0].group ==
+                    BEYOND_GROUP else SAMPLES_PER_SECOND.get((training_script(runs[0]),
+                                                              runs[0].group)))
+            env_hours += training + evaluation
+            print(f"  {env:23s} {learner:21s} {len(runs):4d} "
+                  f"{sum(run_samples(run) for run in runs):>12,d} "
+                  f"{'n/a' if rate is None else f'{rate:g}':>9s} {training:8.2f}h "
+                  f"{evaluation:9.2f}h" + (f" ({unknown} runs without a rate)" if unknown
+                                            else ""))
+        total += env_hours
+        print(f"  {env + ' in all':45s} {len(in_env):4d} {'':32s} ~{env_hours:.1f} core-hours")
+    print(f"  total ~{total:.1f} core-hours: ~{total / workers:.1f} h on {workers} workers, "
+          f"~{total / 16:.1f} h on 16 (e.g. a Ray cluster, --backend ray)")
 
 
 @dataclass

@@ -27,6 +27,9 @@ __all__ = [
     "ACTIVATION",
     "ALPHA",
     "EPISODES",
+    "GRIDWORLD_ALPHA",
+    "GRIDWORLD_EPISODES",
+    "GRIDWORLD_K0",
     "HUSKY_FIXED_LENGTHS",
     "HUSKY_K0",
     "HUSKY_T",
@@ -74,6 +77,14 @@ POINTMAZE_LEARNING_RATE = 0.01
 POINTMAZE_NETWORK = (256, 256)
 POINTMAZE_FIXED_LENGTHS = (100, 280)
 POINTMAZE_SEEDS = 5  # "5 trials"
+
+# -- the actor-critic gridworld ----------------------------------------------------------------
+# The appendix names "CCE with Actor-Critic (AC) in 2D gridworld" and gives no settings; these
+# are the authors' public code's, as its description gives them (T = 200: the registered
+# limit of cce/GridWorld5x5-v0). The episode count is the round's (docs/beyond-the-paper.md).
+GRIDWORLD_K0 = 4
+GRIDWORLD_ALPHA = 20
+GRIDWORLD_EPISODES = 350
 
 # -- the headline table -----------------------------------------------------------------------
 #: The paper's Table I (REINFORCE, 100 simulated trials): SR %, PL m, EC.

@@ -128,7 +128,13 @@ FIXED_T_METHOD = f"fixed-{paper.HUSKY_T}"
 FIXED_T_METHODS = {FIXED_T_METHOD: fixed_method(paper.HUSKY_T)}
 ALPHA_SWEEP = (400, 800, 1600)
 ALPHA_SWEEP_METHODS = {f"cce-alpha{alpha}": ["--trajectory", "cce"] for alpha in ALPHA_SWEEP}
-ALL_HUSKY_METHODS = HUSKY_METHODS | FIXED_T_METHODS | ALPHA_SWEEP_METHODS
+# The controls of the round beyond the paper: K = 180, the length CCE's K_c kept at alpha 400
+# (a shorter fixed K, or confidence control?), and random K, MAC's K = 2**J (does the entropy
+# signal matter, or only that K varies?). Both in the paper's Algorithm 1, as the grid's cells.
+RANDOM_METHOD = "random"
+RANDOM_FLAGS = ["--trajectory", "random", "--random-law", "geometric"]
+HUSKY_CONTROL_METHODS = {"fixed-180": fixed_method(180), RANDOM_METHOD: RANDOM_FLAGS}
+ALL_HUSKY_METHODS = HUSKY_METHODS | FIXED_T_METHODS | ALPHA_SWEEP_METHODS | HUSKY_CONTROL_METHODS
 
 
 def cce_alpha(method: str) -> int | None:
@@ -230,6 +236,248 @@ CHOSEN_POINTMAZE_CELLS = tuple(
     for env_id in ("cce/PointMazeMedium-v0", "cce/PointMazeLarge-v0"))
 
 
+# -- the round beyond the paper's tasks (docs/preregistration-beyond-the-paper.md) -----------
+#: The profile of the round, and the group of its runs on envs other than the Husky (its Husky
+#: controls are ``husky`` runs, :data:`HUSKY_CONTROL_CELLS`).
+BEYOND_PROFILE = "beyond-the-paper"
+BEYOND_GROUP = "beyond"
+
+
+@dataclass(frozen=True)
+class Published:
+    """A score another project published for an env: what the round's fixed K is set beside,
+    and the level of "samples to the published score"."""
+
+    score: float
+    spread: float | None  # the +- the source gives (None: none given)
+    samples: int  # the training samples it was reached at
+    source: str
+
+
+@dataclass(frozen=True)
+class BeyondEnv:
+    """An env of the round: its id, budget, evaluation, and what the learners need for it."""
+
+    env_id: str
+    short: str  # its name in run names and on the page
+    horizon: int  # T, the episode step limit (k0 and alpha by the project's rule from it)
+    budget: tuple[str, int]  # the flag and its value: ("--total-timesteps", 100_000)
+    eval_episodes: int  # of the final deterministic evaluation (0: training metrics only)
+    metric: str  # the primary outcome: a key of eval.json's metrics, or a training metric
+    flags: tuple[str, ...] = ()  # what the scripts of algos/ need to train on it
+    published: Mapping[str, Published] = field(default_factory=dict)  # by algorithm family
+    schedule: tuple[int, int] | None = None  # (k0, alpha); None: schedule_for_horizon(T)
+    note: str = ""
+
+    def k0_alpha(self) -> tuple[int, int]:
+        if self.schedule is not None:
+            return self.schedule
+        return self.horizon // 10, 2 * self.horizon  # cce_wrappers.schedule_for_horizon
+
+
+_ZOO = "SB3 zoo (rl-baselines3-zoo benchmark.md: one trained agent, deterministic evaluation)"
+BEYOND_ENVS: dict[str, BeyondEnv] = {env.short: env for env in (
+    BeyondEnv("cce/DoorKey5x5Flat-v0", "DoorKey5x5", 250, ("--total-timesteps", 100_000), 50,
+              "mean_return",
+              published={"ppo": Published(0.964, None, 100_000, "SB3 zoo's published PPO "
+                                          "agent (8 envs, n_steps 128)")},
+              note="MiniGrid-DoorKey-5x5-v0 in MiniGrid's FlatObsWrapper, as the zoo trains "
+                   "it; discrete actions; the return is 1 - 0.9 t / 250 at the goal"),
+    BeyondEnv("MountainCarContinuous-v0", "MountainCarContinuous", 999,
+              ("--total-timesteps", 20_000), 20, "mean_return",
+              published={"ppo": Published(88.3, 2.6, 20_000, _ZOO),
+                         "sac": Published(94.7, 1.1, 50_000, _ZOO)}),
+    BeyondEnv("gymnasium_robotics:PointMaze_UMaze-v3", "PointMazeUMaze", 300,
+              ("--total-timesteps", 30_000), 50, "success_rate",
+              flags=("--flatten-obs", "--success-key", "success", "--env-kwargs",
+                     '{"continuing_task": false}'),
+              note="gymnasium-robotics' sparse reward (1 at the goal); continuing_task=False: "
+                   "the goal ends the episode. No published number for it"),
+    BeyondEnv("dm_control/cartpole-swingup_sparse-v0", "CartpoleSwingupSparse", 1000,
+              ("--total-timesteps", 500_000), 10, "mean_return",
+              flags=("--flatten-obs", "--max-episode-steps", "1000"),
+              published={"ppo": Published(51.3, 58.4, 1_000_000, "CleanRL's PPO "
+                                          "(ppo_continuous_action.py), 10 seeds")},
+              note="DeepMind Control through Shimmy: 1000-step episodes the env ends itself"),
+    BeyondEnv("cce/GridWorld5x5-v0", "GridWorld5x5", 200,
+              ("--total-episodes", paper.GRIDWORLD_EPISODES), 0, "reward_rate_last",
+              schedule=(paper.GRIDWORLD_K0, paper.GRIDWORLD_ALPHA),
+              note="the paper's actor-critic gridworld (cce_envs.gridworld); k0 and alpha "
+                   "the authors' code's"),
+)}
+
+
+@dataclass(frozen=True)
+class BeyondLearner:
+    """A learner of the round: the command that trains it and its flags ("ours at their
+    defaults": none; the zoo's settings are ``examples/sb3_train.py``'s own)."""
+
+    command: tuple[str, ...]  # after the Python
+    family: str  # "ppo", "sac" or "actor-critic": which published score it stands beside
+    flags: tuple[str, ...] = ()
+    sb3: bool = False  # examples/sb3_train.py (its --method flags and its own evaluation)
+
+    @property
+    def script(self) -> str:
+        """The ``algo`` its ``summary.json`` names: ``ppo``, ``sb3-ppo``, ``actor_critic``."""
+        if self.sb3:
+            return f"sb3-{self.command[self.command.index('--algo') + 1]}"
+        return self.command[-1].removeprefix("algos.")
+
+
+# CleanRL's ppo_continuous_action.py settings in algos/ppo.py (its docstring), the rollouts
+# spanning episodes as CleanRL's do: the settings CleanRL's published DMC score was reached at.
+CLEANRL_PPO_FLAGS = ("--hidden-sizes", "64", "64", "--activation", "tanh", "--learning-rate",
+                     "3e-4", "--anneal-lr", "--minibatch-size", "64", "--update-epochs", "10",
+                     "--normalize-obs", "--normalize-reward", "--clip-vloss", "--norm-adv",
+                     "minibatch", "--no-skip-no-signal", "--policy-std", "parameter",
+                     "--init-log-std", "0")
+SB3_TRAIN = (f"{ROOT_DIR}/examples/sb3_train.py",)
+BEYOND_LEARNERS: dict[str, BeyondLearner] = {
+    "sb3-ppo": BeyondLearner((*SB3_TRAIN, "--algo", "ppo"), "ppo", sb3=True),
+    "sb3-sac": BeyondLearner((*SB3_TRAIN, "--algo", "sac"), "sac", sb3=True),
+    "ppo": BeyondLearner(("-m", "algos.ppo"), "ppo"),
+    "ppo-8-envs": BeyondLearner(("-m", "algos.ppo"), "ppo", flags=("--num-envs", "8")),
+    "ppo-cleanrl-settings": BeyondLearner(("-m", "algos.ppo"), "ppo", flags=CLEANRL_PPO_FLAGS),
+    "sac": BeyondLearner(("-m", "algos.sac"), "sac"),
+    "actor-critic": BeyondLearner(("-m", "algos.actor_critic"), "actor-critic"),
+}
+
+
+@dataclass(frozen=True)
+class BeyondCells:
+    """A pre-registered block of the round: one learner on one env (a key of
+    :data:`BEYOND_ENVS`), these methods x seeds. A method is ``cce``, ``random`` (MAC's
+    geometric K), ``fixed-<K>`` or ``fixed-<K>-maxent`` (the entropy bonus)."""
+
+    learner: str
+    env: str
+    methods: tuple[str, ...]
+    seeds: tuple[int, ...]
+    budget: int | None = None  # the budget flag's value; None: the env's
+
+
+def usual_methods(k: int) -> tuple[str, ...]:
+    """CCE, the learner's usual fixed K, random K and fixed K with an entropy bonus."""
+    return ("cce", f"fixed-{k}", RANDOM_METHOD, f"fixed-{k}-maxent")
+
+
+def _fixed_length(method: str) -> int | None:
+    """K of ``fixed-<K>`` and ``fixed-<K>-maxent``, else None.
+
+    >>> _fixed_length("fixed-128-maxent"), _fixed_length("cce")
+    (128, None)
+    """
+    if not method.startswith("fixed-"):
+        return None
+    return int(method.removeprefix("fixed-").removesuffix("-maxent"))
+
+
+def beyond_method_flags(learner: BeyondLearner, env: BeyondEnv, method: str) -> list[str]:
+    """The command-line flags of ``method`` for ``learner`` on ``env``: the trajectory
+    scheme, and for our scripts the spanning mode (a boundary only every K steps, as the
+    published baselines collect their rollouts).
+
+    >>> beyond_method_flags(BEYOND_LEARNERS["sb3-ppo"], BEYOND_ENVS["DoorKey5x5"], "cce")
+    ['--method', 'cce', '--k0', '25', '--alpha', '500']
+    >>> beyond_method_flags(BEYOND_LEARNERS["sac"], BEYOND_ENVS["MountainCarContinuous"],
+    ...                     "fixed-1-maxent")[:5]
+    ['--trajectory', 'fixed', '--fixed-length', '1', '--ent-coef']
+    """
+    k0, alpha = env.k0_alpha()
+    k = _fixed_length(method)
+    if learner.sb3:
+        if method == "cce":
+            return ["--method", "cce", "--k0", str(k0), "--alpha", str(alpha)]
+        if method == RANDOM_METHOD:
+            return ["--method", "random", "--random-law", "geometric"]
+        maxent = method.endswith("-maxent")
+        return ["--method", "fixed-maxent" if maxent else "fixed", "--fixed-length", str(k),
+                *(["--ent-bonus", cli_number(MAX_ENTROPY_COEF)] if maxent else [])]
+    if method == "cce":
+        scheme = ["--trajectory", "cce", "--k0", str(k0), "--alpha", str(alpha)]
+    elif method == RANDOM_METHOD:
+        scheme = list(RANDOM_FLAGS)
+    else:
+        scheme = fixed_method(k) + (["--ent-coef", cli_number(MAX_ENTROPY_COEF)]
+                                    if method.endswith("-maxent") else [])
+    return [*scheme, "--no-boundary-at-episode-end"]
+
+
+def beyond_trajectory_settings(env_id: str, method: str) -> dict[str, Any]:
+    """What ``summary.json``'s arguments say of a method of the round (as
+    :func:`trajectory_settings`)."""
+    env = next((e for e in BEYOND_ENVS.values() if e.env_id == env_id), None)
+    k = _fixed_length(method)
+    if k is not None:
+        return {"trajectory": "fixed", "fixed_length": k}
+    if method == RANDOM_METHOD:
+        return {"trajectory": "random"}
+    if method == "cce" and env is not None:
+        k0, alpha = env.k0_alpha()
+        return {"trajectory": "cce", "k0": k0, "alpha": alpha}
+    return {}
+
+
+_TEN, _FIVE = tuple(range(10)), tuple(range(5))
+#: The round's cells on envs nobody here wrote and on the paper's gridworld.
+BEYOND_CELLS: tuple[BeyondCells, ...] = (
+    # MiniGrid DoorKey 5x5: the zoo's PPO (8 envs, n_steps 128) and ours with 8 envs.
+    BeyondCells("sb3-ppo", "DoorKey5x5", usual_methods(128), _TEN),
+    BeyondCells("ppo-8-envs", "DoorKey5x5", usual_methods(128), _TEN),
+    # MountainCarContinuous: PPO (the zoo's n_steps 8; ours CleanRL's 2048), SAC (the zoo's
+    # train_freq 32; ours one update per step) at 5 seeds.
+    BeyondCells("sb3-ppo", "MountainCarContinuous", usual_methods(8), _TEN),
+    BeyondCells("ppo", "MountainCarContinuous", usual_methods(2048), _TEN),
+    BeyondCells("sb3-sac", "MountainCarContinuous", usual_methods(32), _FIVE, budget=50_000),
+    BeyondCells("sac", "MountainCarContinuous", usual_methods(1), _FIVE, budget=50_000),
+    # PointMaze UMaze, sparse: ours.
+    BeyondCells("ppo", "PointMazeUMaze", usual_methods(2048), _TEN),
+    BeyondCells("sac", "PointMazeUMaze", usual_methods(1), _FIVE),
+    # DeepMind Control cartpole swing-up, sparse: CCE and CleanRL's settings' fixed K.
+    BeyondCells("ppo-cleanrl-settings", "CartpoleSwingupSparse", ("cce", "fixed-2048"), _FIVE),
+    # The paper's gridworld: CCE (k0 4, alpha 20) against fixed 4, fixed 20 and MAC.
+    BeyondCells("actor-critic", "GridWorld5x5",
+                ("cce", f"fixed-{paper.GRIDWORLD_K0}", f"fixed-{paper.GRIDWORLD_ALPHA}",
+                 RANDOM_METHOD), _TEN),
+)
+#: The round's Husky controls, beside the committed grid's cells (results/full): fixed 180
+#: for REINFORCE at the script's defaults on both terrains, random K on uneven terrain.
+HUSKY_CONTROL_CELLS = (
+    *(Cells(SCRIPT_DEFAULTS_LEARNER, env_id, ("fixed-180",), _TEN_SEEDS)
+      for env_id in ARRIVAL_ENVS),
+    Cells(SCRIPT_DEFAULTS_LEARNER, "cce/HuskyUnevenArrival-v0", (RANDOM_METHOD,), _TEN_SEEDS),
+    Cells("ppo", "cce/HuskyUnevenArrival-v0", (RANDOM_METHOD,), _TEN_SEEDS),
+)
+
+
+def beyond_runs(cells: Iterable[BeyondCells], runs_root: Path) -> list[Run]:
+    """The runs of the round's :class:`BeyondCells` (folders under ``runs_root``)."""
+    runs = []
+    for block in cells:
+        learner, env = BEYOND_LEARNERS[block.learner], BEYOND_ENVS[block.env]
+        for method, seed in itertools.product(block.methods, block.seeds):
+            name = f"{block.learner}__{env.short}__{method}__s{seed}"
+            budget = env.budget[1] if block.budget is None else block.budget
+            train = [PYTHON, *learner.command, "--env-id", env.env_id, "--seed", str(seed),
+                     env.budget[0], str(budget), "--output-dir", RUNS_DIR,
+                     "--run-name", name, *learner.flags]
+            if learner.sb3:  # the zoo's settings; its own evaluation, from 10000 + seed
+                train += ["--eval-episodes", str(env.eval_episodes),
+                          "--eval-seed", str(evaluation_seed(seed))]
+            else:
+                train += [*env.flags, "--no-progress",
+                          *(["--save-model"] if env.eval_episodes else [])]
+            commands = [[*train, *beyond_method_flags(learner, env, method)]]
+            if env.eval_episodes and not learner.sb3:
+                commands.append([PYTHON, f"{ROOT_DIR}/examples/evaluate.py", "--run-dir",
+                                 FOLDER, "--episodes", str(env.eval_episodes),
+                                 "--seed", str(evaluation_seed(seed))])
+            runs.append(Run(name, BEYOND_GROUP, block.learner, env.env_id, method, seed,
+                            runs_root / name, commands))
+    return runs
+
+
 @dataclass(frozen=True)
 class Profile:
     """One grid: its learners, envs, methods and seeds (:func:`build_runs` lists its runs)."""
@@ -250,6 +498,7 @@ class Profile:
     methods: tuple[str, ...] = tuple(HUSKY_METHODS)  # Husky trajectory methods to run
     learning_rate: str | None = None  # overrides the paper's per-algorithm learning rate
     cells: tuple[Cells, ...] = ()  # further pre-registered blocks of Husky runs
+    beyond_cells: tuple[BeyondCells, ...] = ()  # the round beyond the paper's tasks
 
 
 PROFILES: dict[str, Profile] = {
@@ -283,6 +532,11 @@ PROFILES: dict[str, Profile] = {
         ego_graph=False, pointmaze_cells=tuple(
             Cells(learner, POINTMAZE_SELECTION_ENV, (POINTMAZE_SELECTION_METHOD,),
                   tuple(range(POINTMAZE_SELECTION_SEEDS))) for learner in POINTMAZE_LEARNERS)),
+    # Beyond the paper's tasks: envs others wrote with their published numbers, the paper's
+    # gridworld, and the Husky controls (docs/preregistration-beyond-the-paper.md).
+    BEYOND_PROFILE: Profile(algos=(), husky_envs=(), seeds=0, test_episodes=100,
+                            ego_graph=False, cells=HUSKY_CONTROL_CELLS,
+                            beyond_cells=BEYOND_CELLS),
 }
 
 
@@ -301,10 +555,14 @@ def trajectory_settings(group: str, env_id: str, method: str) -> dict[str, Any]:
     >>> trajectory_settings("pointmaze", "cce/PointMazeLarge-v0", "fixed-280-maxent")
     {'trajectory': 'fixed', 'fixed_length': 280}
     """
+    if group == BEYOND_GROUP:
+        return beyond_trajectory_settings(env_id, method)
     methods = ALL_HUSKY_METHODS if group == "husky" else POINTMAZE_METHODS
     flags = methods.get(method)
     if flags is None:
         return {}
+    if method == RANDOM_METHOD:
+        return {"trajectory": "random"}
     if "--fixed-length" in flags:
         return {"trajectory": "fixed",
                 "fixed_length": int(flags[flags.index("--fixed-length") + 1])}
@@ -380,7 +638,7 @@ def build_runs(profile_name: str, results: Path = RESULTS) -> list[Run]:
                      *_schedule_flags(trajectory_settings("pointmaze", block.env_id, method))]
             runs.append(Run(name, "pointmaze", block.learner, block.env_id, method, seed,
                             runs_root / name, [train]))
-    return runs
+    return runs + beyond_runs(profile.beyond_cells, runs_root)
 
 
 def select_runs(runs: Iterable[Run], name_contains: str | None = None,
@@ -403,6 +661,9 @@ def training_script(run: Run) -> str | None:
     the plan does not know."""
     if run.group == "pointmaze":
         return "reinforce" if run.algo in POINTMAZE_LEARNERS else None
+    if run.group == BEYOND_GROUP:
+        learner = BEYOND_LEARNERS.get(run.algo)
+        return None if learner is None else learner.script
     return LEARNERS[run.algo][0] if run.algo in LEARNERS else None
 
 
@@ -410,8 +671,10 @@ def expected_outputs(run: Run) -> list[str]:
     """The files a finished ``run`` holds that the report reads: ``run.json``, and
     ``summary.json`` if it trains, ``eval.json`` if it evaluates (every Husky run)."""
     trains = run.algo != PLANNER
+    evaluates = run.group == "husky" or (run.group == BEYOND_GROUP and any(
+        env.env_id == run.env_id and env.eval_episodes for env in BEYOND_ENVS.values()))
     return (["run.json"] + (["summary.json"] if trains else [])
-            + (["eval.json"] if run.group == "husky" else []))
+            + (["eval.json"] if evaluates else []))
 
 
 def _disagreements(file: Mapping[str, Any], expected: Mapping[str, Any]) -> list[str]:
