@@ -6,6 +6,9 @@
     python examples/reproduce.py --profile quick --backend ray [--ray-address auto]
     python examples/report.py                               # full: docs/results.md, figures
     python examples/report.py --profile quick               # docs/quick/results.md
+    python examples/reproduce.py --profile beyond-the-paper # the round beyond the paper's
+                                                            # tasks (its pre-registration)
+    python examples/beyond_report.py                        # docs/beyond-the-paper.md
 
 Every run trains with one of the single-file scripts in ``algos/`` at the paper's budget
 (150 episodes x 400 steps on the Husky) and is then evaluated on held-out terrain by
@@ -59,7 +62,15 @@ from cce_experiments.grid import (
     stray_folders,
     unusable_folders,
 )
-from cce_experiments.plan import LEARNERS, PLANNER, PROFILES, RESULTS, build_runs, select_runs
+from cce_experiments.plan import (
+    BEYOND_LEARNERS,
+    LEARNERS,
+    PLANNER,
+    PROFILES,
+    RESULTS,
+    build_runs,
+    select_runs,
+)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -75,7 +86,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--only", default=None,
                         help="run only the cells whose name contains this text")
     parser.add_argument("--algos", nargs="+", default=None,
-                        choices=[*LEARNERS, PLANNER],
+                        choices=[*LEARNERS, PLANNER,
+                                 *(name for name in BEYOND_LEARNERS if name not in LEARNERS)],
                         help="run only these algorithms' cells (default: all the profile's)")
     parser.add_argument("--seeds", nargs="+", type=int, default=None,
                         help="run only these seeds (default: all the profile's)")

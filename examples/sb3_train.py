@@ -22,8 +22,9 @@ Settings: the SB3 zoo's published hyperparameters for the env where it publishes
 normalisation, ``VecNormalize``, and its number of envs), SB3's defaults otherwise. One torch
 thread. The run folder ``<--output-dir>/<--run-name>/`` gets ``summary.json`` (format:
 ``cce_experiments.formats``), SB3's TensorBoard files and ``eval.json``: the final policy's
-deterministic return (and success, where the env reports it) over ``--eval-episodes``
-episodes seeded from ``--eval-seed``. A line of progress every ``--progress-seconds``.
+deterministic return, length and success (where the env reports it) in ``--eval-episodes``
+episodes, the ``i``-th reset with seed ``--eval-seed * 1000 + i``, in the format
+``examples/evaluate.py`` writes for any env. A line of progress every ``--progress-seconds``.
 """
 
 from __future__ import annotations
@@ -368,29 +369,36 @@ class EpisodeLog(BaseCallback):
 
 def evaluate(model: BaseAlgorithm, args: argparse.Namespace, venv: VecEnv, episodes: int
              ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
-    """The final policy's deterministic actions for ``episodes`` episodes of a fresh env
-    seeded ``--eval-seed`` (its observations normalised with the training statistics,
-    frozen): the metrics and every episode's return, length and success."""
-    env = Monitor(make_base_env(args))
+    """The final policy's deterministic actions in ``episodes`` episodes of a fresh env, the
+    ``i``-th reset with seed ``--eval-seed * 1000 + i`` (its observations normalised with
+    the training statistics, frozen): ``eval.json``'s metrics and episodes, as
+    ``examples/evaluate.py`` writes them for any env but the Husky."""
+    env = make_base_env(args)
     normalize = venv if isinstance(venv, VecNormalize) else None
     trials: list[dict[str, Any]] = []
-    obs, _ = env.reset(seed=args.eval_seed)
-    while len(trials) < episodes:
-        policy_obs = normalize.normalize_obs(obs) if normalize is not None else obs
-        action, _ = model.predict(policy_obs, deterministic=True)
-        obs, _, terminated, truncated, info = env.step(action)
-        if terminated or truncated:
-            trials.append({"return": float(info["episode"]["r"]),
-                           "length": int(info["episode"]["l"]),
-                           "success": episode_success(info)})
-            obs, _ = env.reset()
+    for index in range(episodes):
+        seed = args.eval_seed * 1000 + index
+        obs, info = env.reset(seed=seed)
+        total, length, terminated, truncated = 0.0, 0, False, False
+        while not (terminated or truncated):
+            policy_obs = normalize.normalize_obs(obs) if normalize is not None else obs
+            action, _ = model.predict(policy_obs, deterministic=True)
+            obs, reward, terminated, truncated, info = env.step(action)
+            total, length = total + float(reward), length + 1
+        trials.append({"seed": seed, "return": total, "length": length,
+                       "success": episode_success(info), "terminated": bool(terminated),
+                       "truncated": bool(truncated)})
     env.close()
     returns = np.array([trial["return"] for trial in trials])
     successes = [trial["success"] for trial in trials if trial["success"] is not None]
     metrics = {"episodes": len(trials), "mean_return": float(returns.mean()),
-               "std_return": float(returns.std()),
+               "std_return": float(returns.std()), "min_return": float(returns.min()),
+               "max_return": float(returns.max()),
+               "mean_length": float(np.mean([trial["length"] for trial in trials])),
                "success_rate": float(np.mean(successes)) if successes else None,
-               "mean_length": float(np.mean([trial["length"] for trial in trials]))}
+               "success_reported": len(successes),
+               "terminated_rate": float(np.mean([trial["terminated"] for trial in trials])),
+               "truncated_rate": float(np.mean([trial["truncated"] for trial in trials]))}
     return metrics, trials
 
 
