@@ -252,8 +252,9 @@ def _shown(value: Any) -> str:
 def is_finite_number(value: Any) -> bool:
     """Whether ``value`` is an int or a float (not a bool) that a float holds finitely.
 
-    >>> [is_finite_number(v) for v in (3, 0.5, True, "1", float("nan"), 10**400, None)]
-    [True, True, False, False, False, False, False]
+    Example:
+        >>> [is_finite_number(v) for v in (3, 0.5, True, "1", float("nan"), 10**400, None)]
+        [True, True, False, False, False, False, False]
     """
     if isinstance(value, bool) or not isinstance(value, int | float):
         return False
