@@ -188,7 +188,7 @@ def test_bad_entropy_helper_input(call, message):
         call()
 
 
-# -- issue 22, item 8: what a reservoir probe and a mapping may be given --------------------
+# -- what a reservoir probe and a mapping may be given --------------------
 class _SpaceEnv(gym.Env):
     """An env with a given observation space (its observations are samples of it)."""
 
