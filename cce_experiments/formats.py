@@ -28,31 +28,12 @@ classes or globals. The module imports the standard library and numpy at module 
 is imported inside the functions that need it (the policy's), so that the report, which reads
 summaries only, runs without it.
 
-``policy.pt`` (format ``cce-rl/policy-v1``)
-    A ``torch.save``'d dict of tensors, strings, numbers and lists only, so it loads with
-    ``torch.load(path, weights_only=True)`` (no pickled code runs, and no class of the
-    training script is needed). It describes the deterministic actor, an MLP::
-
-        x = obs                                  # shape (..., *observation_shape)
-        x = clip((x - obs_mean) / sqrt(obs_var + obs_epsilon), -obs_clip, obs_clip)
-                                                 # only if obs_normalization is set
-        u = W_n(act(... act(W_1 x + b_1) ...)) + b_n    # float32 Linear layers
-        y = clip(u, -1, 1)  if squash == "clip"  # REINFORCE, PPO: the Gaussian's mean
-            tanh(u)         if squash == "tanh"  # SAC: the squashed mean
-        action = action_low + (y + 1) / 2 * (action_high - action_low)
-
-    Keys: ``format``, ``algo``, ``env_id``, ``observation_shape`` (list of int),
-    ``action_low``/``action_high`` (lists of float: the env's bounded ``Box``),
-    ``activation`` (``"relu"`` or ``"tanh"``), ``squash``, ``weights``/``biases`` (lists
-    of tensors, ``weights[i]`` of shape ``(out, in)`` as in ``torch.nn.Linear``),
-    ``obs_normalization`` (``None`` or a dict ``mean``, ``var``, ``epsilon``, ``clip``),
-    ``agent_state_dict`` (every network the script trained, for inspection or resuming; the
-    actor above is what evaluation needs) and ``args`` (the script's arguments, also in
-    ``args.json``).
-
-    Why not TorchScript: ``torch.jit`` is deprecated in the installed torch (2.13) and a
-    TorchScript/pickle file needs ``weights_only=False`` to load; a plain MLP description is
-    safe to load, stable across torch versions, and enough for every actor in ``algos/``.
+``policy.pt`` (format ``cce-rl/policy-v1``), ``args.json``
+    The deterministic policy and the script's arguments: defined, written and read by
+    :mod:`cce_deploy.policy` (the package a deploying user installs, which needs numpy and
+    torch only); :func:`save_policy`, :func:`load_policy` and :class:`Policy` are
+    re-exported here. ``args.json`` is the ``args`` of ``policy.pt`` as JSON: the env a
+    run trained on is rebuilt from it by :func:`make_run_env`.
 
 ``summary.json`` (format ``cce-rl/summary-v1``)
     ``format``; ``algo``; ``env_id``; ``trajectory`` (``"cce"`` or ``"fixed"``); ``seed``;
@@ -77,7 +58,8 @@ summaries only, runs without it.
     Learning curves are drawn from ``per_episode`` without parsing TensorBoard.
 
 Episode success (:func:`cce_wrappers.episode_success`, re-exported here for the scripts) is
-``info["is_success"]`` at an episode's last step, ``None`` when the env reports none.
+read from an episode's last step's ``info``: ``info["is_success"]``, else ``info["success"]``
+(:data:`cce_wrappers.DEFAULT_SUCCESS_KEYS`), ``None`` when the env reports neither.
 
 ``eval.json`` (written compact: a grid commits one per run)
     ``env_id``; ``policy`` (:func:`policy_label`: the script and the run folder's name, or
@@ -118,22 +100,28 @@ Episode success (:func:`cce_wrappers.episode_success`, re-exported here for the 
 
 from __future__ import annotations
 
-import contextlib
-import io
+import importlib
 import json
 import math
 import os
 import sys
 import tempfile
 import time
-import warnings
-import zipfile
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from cce_deploy import (
+    POLICY_FORMAT,
+    Policy,
+    UnreadableFileError,
+    check_action_bounds,
+    load_policy,
+    save_policy,
+)
+from cce_deploy.files import atomic_write
 from cce_wrappers import budget_saved_by_success, episode_success
 
 __all__ = [
@@ -149,6 +137,7 @@ __all__ = [
     "check_action_bounds",
     "clear_error",
     "close_abandoned_invocations",
+    "env_name",
     "episode_success",
     "has_error",
     "has_evaluation",
@@ -159,9 +148,11 @@ __all__ = [
     "load_policy",
     "load_run_record",
     "load_summary",
+    "make_run_env",
     "mark_done",
     "observation_normalization",
     "policy_label",
+    "run_env_kwargs",
     "save_policy",
     "summary_line",
     "update_grid_log",
@@ -172,47 +163,7 @@ __all__ = [
     "write_summary",
 ]
 
-POLICY_FORMAT = "cce-rl/policy-v1"
 SUMMARY_FORMAT = "cce-rl/summary-v1"
-
-
-class UnreadableFileError(ValueError):
-    """A result file that exists but does not parse as its format; ``path`` names it."""
-
-    def __init__(self, path: str | os.PathLike[str], reason: str) -> None:
-        self.path = Path(path)
-        self.reason = reason
-        super().__init__(f"{self.path}: {reason}")
-
-
-def atomic_write(path: str | os.PathLike[str], data: bytes | str) -> Path:
-    """Write ``data`` to ``path`` so that a reader, or a crash, finds the old file or the new
-    one and never a part of one: a temporary file in the same folder, flushed to disk, then
-    renamed over ``path`` (a rename within one file system is atomic in POSIX).
-
-    Example:
-        >>> folder = Path(tempfile.mkdtemp())
-        >>> atomic_write(folder / "a.txt", "complete").read_text()
-        'complete'
-        >>> sorted(p.name for p in folder.iterdir())  # no temporary file is left behind
-        ['a.txt']
-    """
-    path = Path(path)
-    payload = data.encode() if isinstance(data, str) else data
-    descriptor, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp",
-                                             dir=path.parent)
-    try:
-        with os.fdopen(descriptor, "wb") as handle:
-            handle.write(payload)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.chmod(temporary, 0o644)  # mkstemp's 0600 would hide results from other users
-        os.replace(temporary, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(temporary)
-        raise
-    return path
 
 
 def why_unwritable(folder: str | os.PathLike[str]) -> str | None:
@@ -292,8 +243,6 @@ def _check_fields(path: Path, content: Mapping[str, Any], kinds: Mapping[str, _K
 EPISODE_KEYS = (
     "return", "length", "success", "trajectory_length", "policy_entropy", "samples_used"
 )
-_ACTIVATIONS = ("relu", "tanh")
-_SQUASHES = ("clip", "tanh")
 
 
 def observation_normalization(env: Any, clip: float = 10.0) -> dict[str, Any] | None:
@@ -314,309 +263,58 @@ def observation_normalization(env: Any, clip: float = 10.0) -> dict[str, Any] | 
     return None
 
 
-# -- policy checkpoints -----------------------------------------------------------------------
-def _linear_layers(actor: Any, activation: str) -> tuple[list[Any], list[Any]]:
-    """The Linear layers of an ``nn.Sequential`` MLP; checks one activation between them."""
-    import torch
-
-    activation_type = {"relu": torch.nn.ReLU, "tanh": torch.nn.Tanh}[activation]
-    modules = list(actor.children()) if isinstance(actor, torch.nn.Sequential) else None
-    if not modules:
-        raise TypeError(f"actor must be a non-empty torch.nn.Sequential MLP, got {actor!r}")
-    weights, biases = [], []
-    expect_linear = True
-    for module in modules:
-        if expect_linear and isinstance(module, torch.nn.Linear) and module.bias is not None:
-            weights.append(module.weight.detach().cpu().clone())
-            biases.append(module.bias.detach().cpu().clone())
-        elif not expect_linear and isinstance(module, activation_type):
-            pass
-        else:
-            raise TypeError(
-                f"actor must alternate Linear (with bias) and {activation_type.__name__} "
-                f"layers, starting and ending with Linear; found {module!r}"
-            )
-        expect_linear = not expect_linear
-    if expect_linear:
-        raise TypeError("actor must end with a Linear layer (the mean head)")
-    return weights, biases
+# -- the env a run trained on ----------------------------------------------------------------
+def env_name(env_id: str) -> str:
+    """Import the module that registers ``env_id`` and return the id gymnasium knows
+    (``module:id`` imports ``module``; ``cce/...`` imports ``cce_envs``)."""
+    module, _, name = env_id.rpartition(":")
+    if not module and name.startswith("cce/"):
+        module = "cce_envs"
+    if module:
+        importlib.import_module(module)
+    return name
 
 
-def save_policy(
-    path: str | os.PathLike[str],
-    actor: Any,
-    *,
-    algo: str,
-    env_id: str,
-    observation_shape: Sequence[int],
-    action_low: Any,
-    action_high: Any,
-    activation: str,
-    squash: str,
-    args: Mapping[str, Any],
-    obs_normalization: Mapping[str, Any] | None = None,
-    agent_state_dict: Mapping[str, Any] | None = None,
-) -> Path:
-    """Write ``policy.pt`` (and ``args.json`` beside it) in the format of this module.
-
-    Args:
-        path: the file to write, or a run directory (then ``<dir>/policy.pt``).
-        actor: ``torch.nn.Sequential`` of ``Linear`` layers with one ``activation`` module
-            between consecutive ones; maps (normalised) observations to the pre-squash
-            action ``u`` in ``[-1, 1]`` units.
-        algo, env_id: recorded for the evaluation harness.
-        observation_shape: the env's observation shape.
-        action_low, action_high: the bounds of the env's ``Box`` action space (finite).
-        activation: ``"relu"`` or ``"tanh"``.
-        squash: ``"clip"`` (Gaussian mean clipped) or ``"tanh"`` (SAC's squash).
-        args: the script's arguments (JSON-serialisable); also written to ``args.json``.
-        obs_normalization: ``{"mean", "var", "epsilon", "clip"}`` when the actor was
-            trained on normalised observations (e.g. ``NormalizeObservation``).
-        agent_state_dict: the full training state (tensors), stored for inspection.
-
-    Returns:
-        The path of ``policy.pt``.
-    """
-    import torch
-
-    if activation not in _ACTIVATIONS:
-        raise ValueError(f"activation must be one of {_ACTIVATIONS}, got {activation!r}")
-    if squash not in _SQUASHES:
-        raise ValueError(f"squash must be one of {_SQUASHES}, got {squash!r}")
-    low = np.asarray(action_low, dtype=np.float64).reshape(-1)
-    high = np.asarray(action_high, dtype=np.float64).reshape(-1)
-    check_action_bounds(low, high)
-    weights, biases = _linear_layers(actor, activation)
-    if weights[-1].shape[0] != low.size:
-        raise ValueError(f"the actor outputs {weights[-1].shape[0]} values but the action "
-                         f"space has {low.size} dimensions")
-    normalization = None
-    if obs_normalization is not None:
-        normalization = {
-            "mean": torch.as_tensor(np.asarray(obs_normalization["mean"]), dtype=torch.float64),
-            "var": torch.as_tensor(np.asarray(obs_normalization["var"]), dtype=torch.float64),
-            "epsilon": float(obs_normalization["epsilon"]),
-            "clip": float(obs_normalization["clip"]),
-        }
-    args_json = json.loads(json.dumps(dict(args), default=str))
-    payload = {
-        "format": POLICY_FORMAT,
-        "algo": str(algo),
-        "env_id": str(env_id),
-        "observation_shape": [int(n) for n in observation_shape],
-        "action_low": low.tolist(),
-        "action_high": high.tolist(),
-        "activation": activation,
-        "squash": squash,
-        "weights": weights,
-        "biases": biases,
-        "obs_normalization": normalization,
-        "agent_state_dict": {k: v.detach().cpu().clone()
-                             for k, v in (agent_state_dict or {}).items()},
-        "args": args_json,
-    }
-    path = Path(path)
-    if path.is_dir():
-        path = path / "policy.pt"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    buffer = io.BytesIO()
-    torch.save(payload, buffer)
-    atomic_write(path, buffer.getvalue())
-    atomic_write(path.parent / "args.json", json.dumps(args_json, indent=2, sort_keys=True) + "\n")
-    return path
-
-
-_FLOAT32_MAX = float(np.finfo(np.float32).max)
-
-
-def check_action_bounds(low: Any, high: Any) -> None:
-    """A ``ValueError`` unless ``low`` and ``high`` are one-dimensional, of one length,
-    ``low <= high``, and the actions between them computable in float32 (the policy's
-    arithmetic): both bounds and the span ``high - low`` finite and within float32's range.
-    An unbounded ``Box`` (e.g. +-1.7e308) is not an action range: its span overflows and
-    every action would be NaN. :func:`save_policy` and :func:`load_policy` check it; a
-    script can check its env's action space with it before training.
-
-    >>> check_action_bounds([-1.0, 0.0], [1.0, 2.0])
-    >>> check_action_bounds([-1.7e308], [1.7e308])
-    Traceback (most recent call last):
-    ValueError: the action bounds must lie within float32's range (+-3.403e+38) ...
-    """
-    low, high = np.asarray(low, dtype=np.float64), np.asarray(high, dtype=np.float64)
-    if (low.ndim != 1 or low.shape != high.shape or not np.all(np.isfinite(low))
-            or not np.all(np.isfinite(high)) or np.any(low > high)):
-        raise ValueError(f"the action bounds must be finite, of one length, and low <= high, "
-                         f"got low={low.tolist()} high={high.tolist()}")
-    with np.errstate(over="ignore"):  # an overflow is what this looks for
-        span = high - low
-    if (np.any(np.abs(low) > _FLOAT32_MAX) or np.any(np.abs(high) > _FLOAT32_MAX)
-            or not np.all(np.isfinite(span)) or np.any(span > _FLOAT32_MAX)):
-        raise ValueError(f"the action bounds must lie within float32's range (+-{_FLOAT32_MAX:.4g}"
-                         f") with a finite span high - low, got low={low.tolist()} "
-                         f"high={high.tolist()}: an unbounded Box is not an action range "
-                         "(its actions would be NaN); bound the action space")
-
-
-class Policy:
-    """A deterministic policy loaded by :func:`load_policy`: ``policy(obs) -> action``.
-
-    Accepts one observation (shape ``observation_shape``) or a batch (``(B, *shape)``) and
-    returns float32 actions inside the action box, shape ``(N,)`` or ``(B, N)``. Attributes:
-    ``algo``, ``env_id``, ``args`` (dict), ``action_low``, ``action_high``, ``meta`` (the
-    whole payload but the tensors).
-    """
-
-    def __init__(self, payload: Mapping[str, Any]) -> None:
-        import torch
-
-        _check_policy_payload(payload)
-        self.algo: str = payload["algo"]
-        self.env_id: str = payload["env_id"]
-        self.args: dict[str, Any] = dict(payload["args"])
-        self.observation_shape = tuple(payload["observation_shape"])
-        self.action_low = np.asarray(payload["action_low"], dtype=np.float32)
-        self.action_high = np.asarray(payload["action_high"], dtype=np.float32)
-        self.meta = {k: v for k, v in payload.items()
-                     if k not in ("weights", "biases", "agent_state_dict", "obs_normalization")}
-        layers: list[torch.nn.Module] = []
-        activation = {"relu": torch.nn.ReLU, "tanh": torch.nn.Tanh}[payload["activation"]]
-        for i, (weight, bias) in enumerate(zip(payload["weights"], payload["biases"],
-                                               strict=True)):
-            if i:
-                layers.append(activation())
-            linear = torch.nn.Linear(weight.shape[1], weight.shape[0])
-            with torch.no_grad():
-                linear.weight.copy_(weight)
-                linear.bias.copy_(bias)
-            layers.append(linear)
-        self._net = torch.nn.Sequential(*layers).eval()
-        self._squash = payload["squash"]
-        self._normalization = payload["obs_normalization"]
-        self._torch = torch
-
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-        torch = self._torch
-        x = np.asarray(obs, dtype=np.float64)
-        single = x.shape == self.observation_shape
-        if not single and x.shape[1:] != self.observation_shape:
-            raise ValueError(f"expected an observation of shape {self.observation_shape} or a "
-                             f"batch of them, got shape {x.shape}")
-        if self._normalization is not None:
-            norm = self._normalization
-            x = (x - norm["mean"].numpy()) / np.sqrt(norm["var"].numpy() + norm["epsilon"])
-            x = np.clip(x, -norm["clip"], norm["clip"])
-        x = x.reshape(-1, int(np.prod(self.observation_shape, dtype=int)))
-        with torch.inference_mode():
-            u = self._net(torch.from_numpy(x.astype(np.float32))).numpy()
-        y = np.tanh(u) if self._squash == "tanh" else np.clip(u, -1.0, 1.0)
-        action = self.action_low + (y + 1.0) / 2.0 * (self.action_high - self.action_low)
-        action = np.clip(action, self.action_low, self.action_high).astype(np.float32)
-        return action[0] if single else action
-
-
-def load_policy(path: str | os.PathLike[str]) -> Policy:
-    """Load ``policy.pt`` (a file or its run directory) as a callable ``obs -> action``.
-
-    Example (``policy`` maps observations to actions inside the env's box)::
-
-        policy = load_policy("runs/my_run")
-        action = policy(obs)            # or policy(batch_of_obs)
-    """
-    import pickle
-
-    import torch
-
-    path = Path(path)
-    if path.is_dir():
-        path = path / "policy.pt"
-    if not path.is_file():
-        raise FileNotFoundError(f"no policy checkpoint at {path}")
-    try:
-        with warnings.catch_warnings():  # a foreign pickle's protocol: the refusal says more
-            warnings.filterwarnings("ignore", message="Detected pickle protocol")
-            payload = torch.load(path, map_location="cpu", weights_only=True)
-    except pickle.UnpicklingError as error:
-        # torch's message advises retrying with weights_only=False, i.e. running whatever
-        # code the file holds: a policy-v1 file never needs that, so only its cause is kept.
-        text = str(error)
-        cause = text.split("WeightsUnpickler error:")[-1].split("Check the documentation")[0]
-        cause = " ".join(cause.split()) or type(error).__name__
-        raise UnreadableFileError(path, f"refused: not a {POLICY_FORMAT} file, which holds "
-                                        f"tensors and plain data only ({cause}); it is not "
-                                        "loaded any other way, since that could run code"
-                                  ) from None
-    except (RuntimeError, EOFError, OSError, zipfile.BadZipFile, ValueError) as error:
-        reason = str(error).splitlines()[0] if str(error) else type(error).__name__
-        raise UnreadableFileError(path, f"not a readable {POLICY_FORMAT} checkpoint, e.g. "
-                                        f"truncated ({reason})") from None
-    try:
-        return Policy(payload)
-    except ValueError as error:
-        raise UnreadableFileError(path, str(error)) from None
-
-
-def _check_policy_payload(payload: Any) -> None:
-    """Raise a ``ValueError`` saying what is wrong unless ``payload`` is a whole, finite
-    :data:`POLICY_FORMAT` actor: the keys and types of the module docstring, layer shapes
-    that chain from the observation to the action, finite weights and bounds, ``low <= high``."""
-    import torch
-
-    if not isinstance(payload, Mapping) or payload.get("format") != POLICY_FORMAT:
-        found = payload.get("format") if isinstance(payload, Mapping) else type(payload).__name__
-        raise ValueError(f"not a {POLICY_FORMAT} checkpoint: format={found!r}")
-    kinds = {"algo": str, "env_id": str, "observation_shape": list, "action_low": list,
-             "action_high": list, "activation": str, "squash": str, "weights": list,
-             "biases": list, "args": Mapping}
-    wrong = [f"{key} (a {kind.__name__})" for key, kind in kinds.items()
-             if not isinstance(payload.get(key), kind)]
-    if wrong:
-        raise ValueError(f"the checkpoint lacks, or has the wrong type of: {', '.join(wrong)}")
-    if payload["activation"] not in _ACTIVATIONS or payload["squash"] not in _SQUASHES:
-        raise ValueError(f"activation must be one of {_ACTIVATIONS} and squash one of "
-                         f"{_SQUASHES}, got {payload['activation']!r} and {payload['squash']!r}")
-    shape = payload["observation_shape"]
-    if not shape or not all(isinstance(n, int) and n >= 1 for n in shape):
-        raise ValueError(f"observation_shape must be positive integers, got {shape}")
-    try:
-        low = np.asarray(payload["action_low"], dtype=np.float64)
-        high = np.asarray(payload["action_high"], dtype=np.float64)
-    except (TypeError, ValueError, OverflowError):
-        raise ValueError("action_low and action_high must be lists of numbers") from None
-    check_action_bounds(low, high)
-    weights, biases = payload["weights"], payload["biases"]
-    inputs = math.prod(shape)
-    if not weights or len(weights) != len(biases):
-        raise ValueError(f"weights and biases must be non-empty lists of one length, got "
-                         f"{len(weights)} and {len(biases)}")
-    for i, (weight, bias) in enumerate(zip(weights, biases, strict=True)):
-        if not (isinstance(weight, torch.Tensor) and isinstance(bias, torch.Tensor)
-                and weight.is_floating_point() and bias.is_floating_point()
-                and weight.ndim == 2 and weight.shape[1] == inputs
-                and tuple(bias.shape) == (weight.shape[0],)):
-            raise ValueError(f"layer {i}: expected a float weight of shape (out, {inputs}) and "
-                             f"a bias of shape (out,), got "
-                             f"{getattr(weight, 'shape', type(weight).__name__)} and "
-                             f"{getattr(bias, 'shape', type(bias).__name__)}")
-        if not (torch.isfinite(weight).all() and torch.isfinite(bias).all()):
-            raise ValueError(f"layer {i} holds NaN or infinite weights")
-        inputs = weight.shape[0]
-    if inputs != low.size:
-        raise ValueError(f"the actor outputs {inputs} values but the action bounds have "
-                         f"{low.size}")
-    normalization = payload.get("obs_normalization")
-    if normalization is not None:
+def run_env_kwargs(args: Mapping[str, Any]) -> dict[str, Any]:
+    """The keyword arguments a run passed to ``gym.make``: its ``env_kwargs``, a JSON object
+    (as the scripts' ``--env-kwargs`` takes it) or a dict; a ``ValueError`` naming it if it
+    is neither."""
+    kwargs = args.get("env_kwargs", "{}")
+    if isinstance(kwargs, str):
         try:
-            mean = np.asarray(normalization["mean"], dtype=np.float64)
-            var = np.asarray(normalization["var"], dtype=np.float64)
-            epsilon, clip = float(normalization["epsilon"]), float(normalization["clip"])
-        except (KeyError, TypeError, ValueError):
-            raise ValueError("obs_normalization must hold mean, var, epsilon and clip") from None
-        if (mean.shape != tuple(shape) or var.shape != tuple(shape)
-                or not (np.all(np.isfinite(mean)) and np.all(np.isfinite(var)))
-                or np.any(var < 0) or not epsilon > 0 or not clip > 0
-                or not math.isfinite(epsilon) or not math.isfinite(clip)):
-            raise ValueError(f"obs_normalization must be finite, of the observation's shape "
-                             f"{tuple(shape)}, with var >= 0 and epsilon, clip > 0")
+            kwargs = json.loads(kwargs)
+        except ValueError as error:
+            raise ValueError(f"env_kwargs must be a JSON object, got {kwargs!r} ({error})"
+                             ) from None
+    if not isinstance(kwargs, dict):
+        raise ValueError(f"env_kwargs must be a JSON object, got {kwargs!r}")
+    return kwargs
+
+
+def make_run_env(args: Mapping[str, Any], env_id: str | None = None) -> Any:
+    """The env a run trained on, rebuilt from its arguments (``args.json``, or
+    :attr:`Policy.args`) as its script built it: ``gym.make(env_id,
+    max_episode_steps=max_episode_steps, **env_kwargs)`` (T, the step limit of the run),
+    with its observations flattened (``gymnasium.wrappers.FlattenObservation``) if the run
+    set ``flatten_obs``. ``env_id`` replaces the run's own.
+
+    Not rebuilt: what the scripts wrap around it for training (the CCE wrapper, observation
+    normalisation, whose statistics the policy applies itself, episode statistics). So
+    ``policy(obs)`` takes this env's observations as they are.
+
+    >>> env = make_run_env({"env_id": "Pendulum-v1", "max_episode_steps": 50,
+    ...                     "env_kwargs": '{"g": 9.0}'})
+    >>> env.spec.max_episode_steps, env.unwrapped.g
+    (50, 9.0)
+    """
+    import gymnasium as gym
+
+    env_id = env_id or args["env_id"]
+    env = gym.make(env_name(env_id), max_episode_steps=args.get("max_episode_steps"),
+                   **run_env_kwargs(args))
+    if args.get("flatten_obs", False):
+        env = gym.wrappers.FlattenObservation(env)
+    return env
 
 
 # -- run summaries ----------------------------------------------------------------------------

@@ -24,7 +24,6 @@ It needs the ``algos`` extra (torch, tyro, TensorBoard, tqdm); only the scripts 
 from __future__ import annotations
 
 import dataclasses
-import importlib
 import itertools
 import json
 import math
@@ -48,6 +47,7 @@ from tqdm import tqdm
 from cce_experiments.formats import (
     EPISODE_KEYS,
     build_summary,
+    env_name,
     episode_success,
     observation_normalization,
     save_policy,
@@ -264,17 +264,6 @@ def cce_schedule(args: RunArgs, horizon: int | None = None) -> tuple[int, float]
     k0, alpha = schedule_for_horizon(horizon)
     return (k0 if args.k0 is None else args.k0,
             float(alpha) if args.alpha is None else args.alpha)
-
-
-def env_name(env_id: str) -> str:
-    """Import the module that registers ``env_id`` and return the id gymnasium knows
-    (``module:id`` imports ``module``; ``cce/...`` imports ``cce_envs``)."""
-    module, _, name = env_id.rpartition(":")
-    if not module and name.startswith("cce/"):
-        module = "cce_envs"
-    if module:
-        importlib.import_module(module)
-    return name
 
 
 def run_dir_errors(args: RunArgs) -> list[str]:

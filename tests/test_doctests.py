@@ -9,7 +9,7 @@ import pkgutil
 
 import pytest
 
-PACKAGES = ("cce_wrappers", "cce_envs", "cce_experiments", "cce_sb3")
+PACKAGES = ("cce_wrappers", "cce_envs", "cce_experiments", "cce_sb3", "cce_deploy")
 
 
 def module_names() -> list[str]:

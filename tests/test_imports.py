@@ -20,11 +20,14 @@ ROOT = Path(__file__).resolve().parent.parent
 LAYERS: dict[str, tuple[str, set[str], set[str] | None]] = {
     "cce_wrappers": ("cce_wrappers", {"cce_wrappers"}, {"gymnasium", "numpy"}),
     "cce_envs": ("envs", {"cce_envs", "cce_wrappers"}, None),
-    "cce_experiments": ("cce_experiments", {"cce_experiments", "cce_envs", "cce_wrappers"}, None),
+    "cce_experiments": ("cce_experiments", {"cce_experiments", "cce_envs", "cce_wrappers",
+                                            "cce_deploy"}, None),
     "cce_sb3": ("cce_sb3", {"cce_sb3", "cce_wrappers"}, None),
+    # What a deploying user installs: numpy and torch (onnx, onnxruntime: its export extra).
+    "cce_deploy": ("cce_deploy", {"cce_deploy"}, {"numpy", "torch", "onnx", "onnxruntime"}),
 }
-PROJECT = {"cce_wrappers", "cce_envs", "cce_experiments", "cce_sb3", "algos", "examples",
-           "benchmarks", "tests", "envs"}
+PROJECT = {"cce_wrappers", "cce_envs", "cce_experiments", "cce_sb3", "cce_deploy", "algos",
+           "examples", "benchmarks", "tests", "envs"}
 
 
 def imported_names(path: Path) -> set[str]:
