@@ -37,7 +37,10 @@ summaries only, runs without it.
 
 ``summary.json`` (format ``cce-rl/summary-v1``)
     ``format``; ``algo``; ``env_id``; ``trajectory`` (``"cce"`` or ``"fixed"``); ``seed``;
-    ``run_name``; ``episodes`` (E run); ``samples_used``; ``budget`` (E * T);
+    ``run_name``; ``episodes`` (E run); ``samples_used`` (the sum of the episodes' lengths,
+    plus ``unfinished_samples``); ``unfinished_samples`` (samples of an episode the run
+    stopped in, 0 for the scripts of ``algos/``, which run whole episodes; CleanRL's PPO,
+    whose budget is steps, stops mid-episode; older summaries lack it); ``budget`` (E * T);
     ``budget_saved`` (``1 - samples_used / budget``); ``budget_saved_success`` and
     ``budget_saved_failure`` (the part of ``budget_saved`` that successful episodes saved,
     :func:`cce_wrappers.budget_saved_by_success` with the run's T, ``args["max_episode_steps"]``
@@ -335,12 +338,20 @@ def build_summary(
     initial_entropy: float | None,
     entropy_floor: float | None,
     last_n: int = 10,
+    unfinished_samples: int = 0,
 ) -> dict[str, Any]:
     """Assemble the ``summary.json`` dict (format in the module docstring).
 
     ``per_episode`` must hold the lists named in :data:`EPISODE_KEYS`, all of one length;
     ``args`` must contain ``env_id``, ``trajectory``, ``seed``, ``run_name`` and
     ``max_episode_steps`` (T, which splits the saved budget by outcome).
+
+    ``samples_used`` must be the sum of the episodes' lengths: the samples of an episode
+    that did not finish are in no entry of ``per_episode``, and counted into
+    ``budget_saved`` unseen they would make it say what no episode shows. A learner that
+    stops mid-episode (a budget of steps, as CleanRL's PPO has) says how many samples its
+    unfinished episode took, ``unfinished_samples``; the summary records them, and
+    ``samples_used`` must then be the episodes' lengths plus them.
     """
     missing = [key for key in EPISODE_KEYS if key not in per_episode]
     if missing:
@@ -348,6 +359,17 @@ def build_summary(
     episodes = len(per_episode["return"])
     if any(len(per_episode[key]) != episodes for key in EPISODE_KEYS):
         raise ValueError("per_episode lists must all have one length (one entry per episode)")
+    if not (isinstance(unfinished_samples, int) and unfinished_samples >= 0):
+        raise ValueError(f"unfinished_samples must be an integer >= 0, got "
+                         f"{unfinished_samples!r}")
+    in_episodes = sum(int(length) for length in per_episode["length"])
+    if samples_used != in_episodes + unfinished_samples:
+        unfinished = f" + {unfinished_samples} unfinished" if unfinished_samples else ""
+        raise ValueError(f"samples_used ({samples_used}) must be the samples of the episodes "
+                         f"recorded ({in_episodes}, the sum of their lengths){unfinished}: "
+                         f"{samples_used - in_episodes - unfinished_samples:+d} samples are in "
+                         "no episode; record every finished episode, and pass the samples of "
+                         "one that did not finish as unfinished_samples")
     last_n = max(1, int(last_n))
     last_returns = [float(r) for r in per_episode["return"][-last_n:]]
     last_successes = [s for s in per_episode["success"][-last_n:] if s is not None]
@@ -368,6 +390,7 @@ def build_summary(
         "run_name": args_json["run_name"],
         "episodes": episodes,
         "samples_used": int(samples_used),
+        "unfinished_samples": unfinished_samples,
         "budget": int(budget),
         "budget_saved": budget_saved,
         "budget_saved_success": by_success,
@@ -441,7 +464,8 @@ def load_summary(path: str | os.PathLike[str]) -> dict[str, Any]:
 # What the report and the grid read of a summary; each is checked where the file has it.
 _SUMMARY_FIELDS: dict[str, _Kind] = {
     "algo": _TEXT, "env_id": _TEXT, "trajectory": _TEXT, "run_name": _TEXT, "seed": _INTEGER,
-    "episodes": _INTEGER, "samples_used": _NUMBER, "budget": _NUMBER_OR_NULL,
+    "episodes": _INTEGER, "samples_used": _NUMBER, "unfinished_samples": _INTEGER,
+    "budget": _NUMBER_OR_NULL,
     "budget_saved": _NUMBER, "budget_saved_success": _NUMBER, "budget_saved_failure": _NUMBER,
     "updates": _INTEGER, "trajectories": _INTEGER, "initial_entropy": _NUMBER_OR_NULL,
     "entropy_floor": _NUMBER_OR_NULL, "last_n": _INTEGER, "mean_return_last": _NUMBER_OR_NULL,

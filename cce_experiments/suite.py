@@ -263,7 +263,9 @@ def summarize_cleanrl(run: Run, env: SuiteEnv, total_timesteps: int) -> dict[str
             "max_episode_steps": env.max_episode_steps, "total_timesteps": total_timesteps,
             "command": run.commands[0][3:]}
     return build_summary(algo=CLEANRL_ALGO, args=args, per_episode=per_episode,
-                         samples_used=iterations * rollout, budget=total_timesteps,
+                         samples_used=iterations * rollout,
+                         unfinished_samples=iterations * rollout - steps[-1],
+                         budget=total_timesteps,
                          updates=iterations, trajectories=iterations, wall_time_s=seconds,
                          initial_entropy=None, entropy_floor=None, last_n=LAST_N)
 

@@ -147,3 +147,40 @@ def test_a_directory_where_a_result_file_belongs_is_unreadable_not_a_crash(tmp_p
     (tmp_path / "summary.json").mkdir()
     with pytest.raises(formats.UnreadableFileError, match=r"is a directory, not a JSON file"):
         formats.load_summary(tmp_path)
+
+
+def summary_of(lengths: list[int], samples_used: int, **kwargs):
+    """build_summary of episodes of ``lengths`` (T = 10), none successful."""
+    per_episode = {"return": [0.0] * len(lengths), "length": lengths,
+                   "success": [False] * len(lengths), "trajectory_length": [5] * len(lengths),
+                   "policy_entropy": [None] * len(lengths),
+                   "samples_used": np.cumsum(lengths).tolist()}
+    return formats.build_summary(
+        algo="x", args={"env_id": "e", "trajectory": "fixed", "seed": 0, "run_name": "r",
+                        "max_episode_steps": 10},
+        per_episode=per_episode, samples_used=samples_used, budget=10 * len(lengths),
+        updates=0, trajectories=0, wall_time_s=1.0, initial_entropy=None, entropy_floor=None,
+        **kwargs)
+
+
+def test_a_summary_counts_no_sample_outside_its_episodes():
+    """budget_saved = 1 - samples_used / budget: samples of an episode that never finished
+    (and so is in no per-episode entry) would lower it unseen."""
+    assert summary_of([4, 2, 10], 16)["unfinished_samples"] == 0
+    with pytest.raises(ValueError, match=r"samples_used \(21\) must be the samples of the "
+                                         r"episodes recorded \(16, the sum of their lengths\): "
+                                         r"\+5 samples are in no episode"):
+        summary_of([4, 2, 10], 21)
+    with pytest.raises(ValueError, match=r"\(16, the sum of their lengths\): -2 samples"):
+        summary_of([4, 2, 10], 14)
+
+
+def test_a_learner_that_stops_mid_episode_says_so():
+    summary = summary_of([4, 2, 10], 21, unfinished_samples=5)
+    assert summary["unfinished_samples"] == 5
+    assert summary["budget_saved"] == pytest.approx(1 - 21 / 30)  # they were used
+    with pytest.raises(ValueError, match=r"\(16, the sum of their lengths\) \+ 4 unfinished: "
+                                         r"\+1 samples are in no episode"):
+        summary_of([4, 2, 10], 21, unfinished_samples=4)
+    with pytest.raises(ValueError, match=r"unfinished_samples must be an integer >= 0, got -1"):
+        summary_of([4, 2, 10], 15, unfinished_samples=-1)
