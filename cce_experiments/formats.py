@@ -66,10 +66,31 @@ read from an episode's last step's ``info``: ``info["is_success"]``, else ``info
 
 ``eval.json`` (written compact: a grid commits one per run)
     ``env_id``; ``policy`` (:func:`policy_label`: the script and the run folder's name, or
-    :data:`PLANNER_LABEL`); ``seed`` (selects the test trials); ``terrain_seed``
-    (``null``: a held-out terrain per trial); ``metrics`` (:func:`cce_envs.evaluation.summarize`:
-    ``episodes``, ``success_rate``, ``path_length``, ``elevation_cost``, ``flip_rate``, ...);
-    ``wall_time_s``; ``episodes`` (every trial, :func:`cce_envs.evaluation.as_json`).
+    :data:`PLANNER_LABEL`); ``seed`` (selects the test trials: trial ``i`` resets with seed
+    ``seed * 1000 + i``, :func:`cce_envs.evaluation.trial_seed`); ``terrain_seed``;
+    ``metrics``; ``wall_time_s``; ``episodes``. What ``metrics`` and ``episodes`` hold
+    depends on the env:
+
+    - **a Husky id** (:data:`cce_envs.evaluation.HUSKY_IDS`), the navigation trials:
+      ``terrain_seed`` (``null``: a held-out terrain per trial); ``metrics``
+      (:func:`cce_envs.evaluation.summarize`): ``episodes``, ``success_rate``,
+      ``path_length`` (over successful trials), ``elevation_cost``,
+      ``elevation_cost_successful``, ``flip_rate``, ``out_of_bounds_rate``,
+      ``mean_steps``; ``episodes``: every trial (:func:`cce_envs.evaluation.as_json`:
+      ``success``, ``flipped``, ``out_of_bounds``, ``path_length``, ``elevation_cost``,
+      ``steps``, ``terrain_seed``, ``start``, ``goal``, ``path``).
+    - **any other env**, seeded episodes of the env rebuilt from the run's ``args.json``
+      (:func:`make_run_env`): ``terrain_seed`` ``null``; ``metrics``
+      (:func:`cce_envs.evaluation.summarize_episodes`): ``episodes``, ``mean_return``,
+      ``std_return``, ``min_return``, ``max_return``, ``mean_length``, ``success_rate``
+      (over the episodes whose last step's info reported success; ``null`` when none did),
+      ``success_reported`` (how many did), ``terminated_rate``, ``truncated_rate``;
+      ``episodes``: one entry per episode, ``seed`` (its reset seed), ``return``,
+      ``length``, ``success`` (bool or ``null``), ``terminated``, ``truncated``; and
+      ``env``, how the env was built: ``max_episode_steps`` (T), ``env_kwargs``,
+      ``flatten_obs``, ``success_key`` (the info keys read for success, in order).
+
+    Every metric is a finite number or ``null`` (:func:`load_evaluation` checks it).
 
 ``run.json``
     The grid's :class:`~cce_experiments.plan.Run` as a dict (``name``, ``group``, ``algo``,
@@ -500,12 +521,17 @@ def write_evaluation(
     metrics: Mapping[str, Any],
     wall_time_s: float,
     episodes: Sequence[Mapping[str, Any]],
+    env: Mapping[str, Any] | None = None,
 ) -> Path:
-    """Write ``<folder>/eval.json`` (format in the module docstring); returns its path."""
+    """Write ``<folder>/eval.json`` (format in the module docstring); returns its path.
+    ``env``: how an env other than the Husky was built (written as ``env``; None: no such
+    field, as in the Husky's evaluations)."""
+    content = {"env_id": env_id, "policy": policy, "seed": seed, "terrain_seed": terrain_seed,
+               "metrics": metrics, "wall_time_s": wall_time_s, "episodes": episodes}
+    if env is not None:
+        content["env"] = dict(env)
     return atomic_write(Path(folder) / "eval.json", json.dumps(
-        {"env_id": env_id, "policy": policy, "seed": seed, "terrain_seed": terrain_seed,
-         "metrics": metrics, "wall_time_s": wall_time_s, "episodes": episodes},
-        separators=(",", ":")))  # compact: grids commit one per run
+        content, separators=(",", ":")))  # compact: grids commit one per run
 
 
 #: The ``policy`` label of the Ego-graph planner's evaluations.
@@ -527,7 +553,7 @@ def has_evaluation(folder: str | os.PathLike[str]) -> bool:
 
 _EVALUATION_FIELDS: dict[str, _Kind] = {
     "env_id": _TEXT, "policy": _TEXT, "seed": _INTEGER, "terrain_seed": _INTEGER_OR_NULL,
-    "metrics": _OBJECT, "wall_time_s": _NUMBER, "episodes": _ARRAY,
+    "metrics": _OBJECT, "wall_time_s": _NUMBER, "episodes": _ARRAY, "env": _OBJECT,
 }
 
 

@@ -7,6 +7,10 @@ training), and a start and goal drawn on it; consecutive evaluation seeds use di
 terrains (:func:`held_out_terrain_seed`), so 10 seeds x 100 trials meet 1000 different terrains
 and confidence intervals over seeds include the variation across terrains. Every method
 evaluated with the same seed meets the same trials, so their results pair up.
+
+Any other env is evaluated by :func:`run_episodes`: return, length and success (where the env
+reports it) of seeded episodes, summarised by :func:`summarize_episodes`. Both kinds seed
+episode ``i`` of evaluation seed ``s`` with :func:`trial_seed` (``s * 1000 + i``).
 """
 
 from __future__ import annotations
@@ -20,10 +24,12 @@ import gymnasium as gym
 import numpy as np
 
 from cce_envs.terrain import TEST_TERRAIN_SEEDS, is_test_terrain_seed
+from cce_wrappers import episode_success
 
 __all__ = [
-    "EpisodeResult", "evaluate", "evaluation_trials", "held_out_terrain_seed", "space_mismatch",
-    "summarize",
+    "EpisodeOutcome", "EpisodeResult", "evaluate", "evaluation_trials", "held_out_terrain_seed",
+    "policy_space_mismatch", "run_episodes", "space_mismatch", "summarize",
+    "summarize_episodes", "trial_seed",
 ]
 
 #: The paper's test trials: "the goal 10 meters away".
@@ -96,8 +102,19 @@ def evaluation_trials(env_id: str, episodes: int, seed: int, terrain_seed: int |
         terrain = terrain_seed if terrain_seed is not None else held_out_terrain_seed(
             seed, episode, episodes)
         options = {"terrain_seed": terrain} if uneven else {}
-        tasks.append({"seed": seed * 1000 + episode, "options": options})
+        tasks.append({"seed": trial_seed(seed, episode), "options": options})
     return tasks
+
+
+def trial_seed(seed: int, episode: int) -> int:
+    """The reset seed of episode ``episode`` under evaluation seed ``seed``: ``seed * 1000 +
+    episode``, for the Husky's trials and any other env's episodes alike (the first 1000
+    episodes of consecutive evaluation seeds never share a reset seed).
+
+    >>> trial_seed(10_000, 0), trial_seed(10_000, 99)
+    (10000000, 10000099)
+    """
+    return seed * 1000 + episode
 
 
 def space_mismatch(env_id: str, observation_shape: tuple[int, ...],
@@ -207,4 +224,126 @@ def markdown_table(label: str, summary: dict[str, Any]) -> str:
         f"| {label} | {summary['episodes']} | {show(summary['success_rate'], 100, 0)} | "
         f"{show(summary['path_length'])} | {show(summary['elevation_cost'], 1, 3)} | "
         f"{show(summary['flip_rate'], 100, 0)} |",
+    ])
+
+
+# -- any other env: return, length and success of seeded episodes -----------------------------
+@dataclass
+class EpisodeOutcome:
+    """One evaluation episode of any env."""
+
+    seed: int  # what the env was reset with (:func:`trial_seed`)
+    episode_return: float  # the sum of its rewards
+    length: int
+    success: bool | None  # the last step's info (None: the env reported no success)
+    terminated: bool
+    truncated: bool
+
+    def as_json(self) -> dict[str, Any]:
+        """As ``eval.json`` lists it (``return``, as ``summary.json`` names it)."""
+        record = asdict(self)
+        return {"seed": record.pop("seed"), "return": record.pop("episode_return"), **record}
+
+
+def policy_space_mismatch(policy: Any, env: gym.Env) -> str | None:
+    """How a loaded policy (:class:`cce_deploy.Policy`) does not fit ``env``'s spaces, or
+    None when it does: the observation shape, and a Box policy's bounds or a Discrete
+    policy's actions. Checked before any episode, so that a policy of another env (or of an
+    env whose observations the run flattened) fails at once and not at the first step."""
+    observations = env.observation_space
+    if observations.shape != tuple(policy.observation_shape):
+        if observations.shape is None or isinstance(observations, gym.spaces.Dict):
+            return (f"the env's observations are {observations}, which the policy cannot "
+                    f"take (it takes arrays of shape {tuple(policy.observation_shape)}): the "
+                    "run flattened them (flatten_obs), or was trained on another env")
+        return (f"the policy takes observations of shape {tuple(policy.observation_shape)} "
+                f"but the env gives {observations.shape}: it was trained on another env")
+    actions = env.action_space
+    if isinstance(actions, gym.spaces.Discrete) and policy.discrete:
+        first, last = int(actions.start), int(actions.start + actions.n - 1)
+        if [first, last] == [int(policy.action_low[0]), int(policy.action_high[0])]:
+            return None
+        return (f"the policy chooses actions {int(policy.action_low[0])} to "
+                f"{int(policy.action_high[0])} but the env's are {actions}")
+    if isinstance(actions, gym.spaces.Box) and not policy.discrete:
+        if (actions.shape == policy.action_low.shape
+                and np.array_equal(actions.low.astype(np.float32), policy.action_low)
+                and np.array_equal(actions.high.astype(np.float32), policy.action_high)):
+            return None
+        return (f"the policy acts in the box [{policy.action_low.tolist()}, "
+                f"{policy.action_high.tolist()}] but the env's actions are {actions}")
+    kind = "a Discrete" if policy.discrete else "a Box"
+    return f"the policy acts in {kind} space but the env's actions are {actions}"
+
+
+def run_episodes(
+    policy: Policy,
+    env: gym.Env,
+    episodes: int,
+    seed: int,
+    success_key: str | tuple[str, ...] | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> list[EpisodeOutcome]:
+    """Run ``episodes`` episodes of ``policy`` in ``env``, episode ``i`` reset with
+    :func:`trial_seed` ``(seed, i)``, each to its end (termination or the env's step limit).
+
+    ``success_key``: the info keys of success, read at each episode's last step
+    (:func:`cce_wrappers.episode_success`; default ``is_success``, then ``success``).
+    ``progress`` is called with the episode index after each episode.
+    """
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    outcomes = []
+    for index in range(episodes):
+        observation, info = env.reset(seed=trial_seed(seed, index))
+        total, steps, terminated, truncated = 0.0, 0, False, False
+        while not (terminated or truncated):
+            observation, reward, terminated, truncated, info = env.step(policy(observation))
+            total += float(reward)
+            steps += 1
+        outcomes.append(EpisodeOutcome(
+            seed=trial_seed(seed, index), episode_return=total, length=steps,
+            success=episode_success(info, success_key), terminated=bool(terminated),
+            truncated=bool(truncated)))
+        if progress is not None:
+            progress(index)
+    return outcomes
+
+
+def summarize_episodes(outcomes: list[EpisodeOutcome]) -> dict[str, Any]:
+    """``eval.json``'s metrics of any env but the Husky: the episodes' return (mean, std,
+    min, max), mean length, success rate over the episodes that reported success (``None``
+    if none did) and how many did, and the shares that terminated and were truncated.
+
+    >>> summarize_episodes([EpisodeOutcome(0, 1.0, 10, True, True, False),
+    ...                     EpisodeOutcome(1, 3.0, 20, None, False, True)])["success_rate"]
+    1.0
+    """
+    returns = [outcome.episode_return for outcome in outcomes]
+    reported = [outcome.success for outcome in outcomes if outcome.success is not None]
+    return {
+        "episodes": len(outcomes),
+        "mean_return": float(np.mean(returns)),
+        "std_return": float(np.std(returns)),
+        "min_return": float(np.min(returns)),
+        "max_return": float(np.max(returns)),
+        "mean_length": float(np.mean([outcome.length for outcome in outcomes])),
+        "success_rate": _mean([float(success) for success in reported]),
+        "success_reported": len(reported),
+        "terminated_rate": sum(outcome.terminated for outcome in outcomes) / len(outcomes),
+        "truncated_rate": sum(outcome.truncated for outcome in outcomes) / len(outcomes),
+    }
+
+
+def episodes_table(label: str, summary: dict[str, Any]) -> str:
+    """The printed table of :func:`summarize_episodes`."""
+    success = ("n/a (not reported)" if summary["success_rate"] is None
+               else f"{100 * summary['success_rate']:.0f}")
+    return "\n".join([
+        "| policy | episodes | return (mean ± std) | min / max return | length (mean) | "
+        "success % |",
+        "|---|---|---|---|---|---|",
+        f"| {label} | {summary['episodes']} | {summary['mean_return']:.2f} ± "
+        f"{summary['std_return']:.2f} | {summary['min_return']:.2f} / "
+        f"{summary['max_return']:.2f} | {summary['mean_length']:.1f} | {success} |",
     ])

@@ -240,6 +240,39 @@ def test_cce_deploy_loads_runs_and_exports_with_numpy_and_torch_only(tmp_path: P
     assert result.stdout.splitlines() == ["(2,)", "[]"]
 
 
+@pytest.mark.parametrize(("script", "env_id", "squash"), [
+    ("ppo", "MountainCarContinuous-v0", "clip"), ("sac", "Pendulum-v1", "tanh")])
+def test_the_onnx_export_of_a_real_run_acts_as_its_policy(tmp_path, script, env_id, squash):
+    """A short run of the script (PPO normalises its observations; SAC does not), its
+    policy.pt exported, and onnxruntime on 1000 observations that the env itself gave."""
+    pytest.importorskip("onnxruntime", reason="the export extra: pip install 'cce-rl[export]'")
+    import gymnasium as gym
+
+    import algos.ppo
+    import algos.sac
+
+    module = {"ppo": algos.ppo, "sac": algos.sac}[script]
+    extra = {"batch_size": 16} if script == "sac" else {}
+    module.main(module.Args(env_id=env_id, max_episode_steps=50, total_episodes=2,
+                            hidden_sizes=(16, 16), output_dir=str(tmp_path), run_name="run",
+                            save_model=True, progress=False, **extra))
+    run = tmp_path / "run"
+    policy = load_policy(run)
+    assert policy.squash == squash
+    assert (torch.load(run / "policy.pt", weights_only=True)["obs_normalization"] is not None
+            ) == (script == "ppo")
+    env = gym.make(env_id)
+    env.action_space.seed(0)
+    seen, (observation, _) = [], env.reset(seed=0)
+    while len(seen) < OBSERVATIONS:
+        seen.append(observation)
+        observation, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        if terminated or truncated:
+            observation, _ = env.reset()
+    batch = np.asarray(seen, dtype=np.float32)
+    assert_same_actions(onnx_actions(export_onnx(run, tmp_path / "p.onnx"), batch), policy, batch)
+
+
 def _one_thread() -> dict[str, str]:
     import os
 
