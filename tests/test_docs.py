@@ -30,8 +30,8 @@ PAGES = [*sorted(DOCS.rglob("*.md")), ROOT / "README.md"]
 # when code is renamed); their links and files are checked all the same.
 RECORDS = {DOCS / "preregistration-round3.md"}
 # What a path in a page may start with: the repository's own top-level entries.
-REPO_ROOTS = ("algos/", "benchmarks/", "cce_experiments/", "cce_sb3/", "cce_wrappers/",
-              "docs/", "envs/", "examples/", "results/", "tests/", ".ci/")
+REPO_ROOTS = ("algos/", "benchmarks/", "cce_deploy/", "cce_experiments/", "cce_sb3/",
+              "cce_wrappers/", "docs/", "envs/", "examples/", "results/", "tests/", ".ci/")
 REPO_FILES = {"Makefile", "pyproject.toml", "README.md", "mkdocs.yml", ".gitignore"}
 # One torch thread and a timeout far above an idle machine's time (seconds, not minutes),
 # so that a loaded 2-core CI box passes too.
@@ -154,7 +154,8 @@ def resolves(name: str) -> bool:
             obj = importlib.import_module(".".join(parts[:i]))
         except ModuleNotFoundError as error:
             if error.name and error.name.split(".")[0] in ("cce_wrappers", "cce_envs",
-                                                           "cce_experiments", "cce_sb3"):
+                                                           "cce_experiments", "cce_sb3",
+                                                           "cce_deploy"):
                 continue
             pytest.skip(f"{name} needs {error.name}, not installed")
         for attribute in parts[i:]:
@@ -168,7 +169,8 @@ def resolves(name: str) -> bool:
 @pytest.mark.parametrize("page", [p for p in PAGES if p not in RECORDS], ids=page_id)
 def test_every_library_name_a_page_gives_exists(page: Path) -> None:
     names = {name for code in inline_code(page.read_text())
-             for name in re.findall(r"\bcce_(?:wrappers|envs|experiments|sb3)(?:\.\w+)*", code)}
+             for name in re.findall(r"\bcce_(?:wrappers|envs|experiments|sb3|deploy)(?:\.\w+)*",
+                                    code)}
     missing = sorted(name for name in names if not resolves(name))
     assert not missing, f"{page_id(page)} names what the library does not have: {missing}"
 

@@ -17,7 +17,7 @@ from packaging.requirements import Requirement
 
 ROOT = Path(__file__).resolve().parent.parent
 CORE = {"gymnasium", "numpy"}
-EXTRAS = {"envs", "algos", "experiments", "ray", "sb3", "docs", "dev", "all"}
+EXTRAS = {"envs", "algos", "experiments", "ray", "sb3", "docs", "export", "dev", "all"}
 
 
 def requirements(metadata: str) -> list[Requirement]:
@@ -52,7 +52,7 @@ def wheel(tmp_path_factory) -> Path:
     source = tmp_path_factory.mktemp("source")
     for name in ("pyproject.toml", "README.md"):
         shutil.copy(ROOT / name, source / name)
-    for package in ("cce_wrappers", "envs", "cce_experiments", "cce_sb3", "algos"):
+    for package in ("cce_wrappers", "envs", "cce_experiments", "cce_sb3", "cce_deploy", "algos"):
         shutil.copytree(ROOT / package, source / package,
                         ignore=shutil.ignore_patterns("__pycache__"))
     subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
