@@ -50,10 +50,12 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
 
+from cce_envs.evaluation import run_episodes, summarize_episodes
 from cce_experiments import training
 from cce_experiments.formats import (
     EPISODE_KEYS,
     build_summary,
+    env_name,
     episode_success,
     policy_label,
     summary_line,
@@ -62,6 +64,7 @@ from cce_experiments.formats import (
 )
 from cce_sb3 import CCEPPO, CCESAC
 from cce_wrappers import (
+    DEFAULT_SUCCESS_KEYS,
     POLICY_ENTROPY,
     TRAJECTORY_LENGTH,
     ConfidenceControlledExploration,
@@ -199,7 +202,7 @@ def check_args(args: argparse.Namespace) -> None:
     if errors:
         raise ArgumentError("; ".join(errors))
     try:
-        spec = gym.spec(training.env_name(args.env_id))
+        spec = gym.spec(env_name(args.env_id))
     except (gym.error.Error, ImportError) as error:
         raise ArgumentError(f"unknown --env-id {args.env_id!r}: {error}") from None
     args.max_episode_steps = args.max_episode_steps or spec.max_episode_steps
@@ -240,7 +243,7 @@ def check_args(args: argparse.Namespace) -> None:
 
 
 def make_base_env(args: argparse.Namespace) -> gym.Env:
-    return gym.make(training.env_name(args.env_id), max_episode_steps=args.max_episode_steps,
+    return gym.make(env_name(args.env_id), max_episode_steps=args.max_episode_steps,
                     **json.loads(args.env_kwargs))
 
 
@@ -368,38 +371,26 @@ class EpisodeLog(BaseCallback):
 
 
 def evaluate(model: BaseAlgorithm, args: argparse.Namespace, venv: VecEnv, episodes: int
-             ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
-    """The final policy's deterministic actions in ``episodes`` episodes of a fresh env, the
-    ``i``-th reset with seed ``--eval-seed * 1000 + i`` (its observations normalised with
-    the training statistics, frozen): ``eval.json``'s metrics and episodes, as
-    ``examples/evaluate.py`` writes them for any env but the Husky."""
+             ) -> tuple[dict[str, Any], list[dict[str, Any]], dict[str, Any]]:
+    """The final policy's deterministic actions in ``episodes`` episodes of a fresh env
+    (``cce_envs.evaluation.run_episodes``: the ``i``-th reset with seed ``--eval-seed *
+    1000 + i``), its observations normalised with the training statistics, frozen:
+    ``eval.json``'s metrics, episodes and ``env``, as ``examples/evaluate.py`` writes them
+    for any env but the Husky."""
+    normalize = venv.normalize_obs if isinstance(venv, VecNormalize) else (lambda obs: obs)
+
+    def policy(observation: Any) -> Any:
+        return model.predict(normalize(observation), deterministic=True)[0]
+
     env = make_base_env(args)
-    normalize = venv if isinstance(venv, VecNormalize) else None
-    trials: list[dict[str, Any]] = []
-    for index in range(episodes):
-        seed = args.eval_seed * 1000 + index
-        obs, info = env.reset(seed=seed)
-        total, length, terminated, truncated = 0.0, 0, False, False
-        while not (terminated or truncated):
-            policy_obs = normalize.normalize_obs(obs) if normalize is not None else obs
-            action, _ = model.predict(policy_obs, deterministic=True)
-            obs, reward, terminated, truncated, info = env.step(action)
-            total, length = total + float(reward), length + 1
-        trials.append({"seed": seed, "return": total, "length": length,
-                       "success": episode_success(info), "terminated": bool(terminated),
-                       "truncated": bool(truncated)})
-    env.close()
-    returns = np.array([trial["return"] for trial in trials])
-    successes = [trial["success"] for trial in trials if trial["success"] is not None]
-    metrics = {"episodes": len(trials), "mean_return": float(returns.mean()),
-               "std_return": float(returns.std()), "min_return": float(returns.min()),
-               "max_return": float(returns.max()),
-               "mean_length": float(np.mean([trial["length"] for trial in trials])),
-               "success_rate": float(np.mean(successes)) if successes else None,
-               "success_reported": len(successes),
-               "terminated_rate": float(np.mean([trial["terminated"] for trial in trials])),
-               "truncated_rate": float(np.mean([trial["truncated"] for trial in trials]))}
-    return metrics, trials
+    try:
+        outcomes = run_episodes(policy, env, episodes, args.eval_seed)
+    finally:
+        env.close()
+    built = {"max_episode_steps": args.max_episode_steps,
+             "env_kwargs": json.loads(args.env_kwargs), "flatten_obs": False,
+             "success_key": list(DEFAULT_SUCCESS_KEYS)}
+    return (summarize_episodes(outcomes), [outcome.as_json() for outcome in outcomes], built)
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
@@ -427,6 +418,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     summary = build_summary(
         algo=f"sb3-{args.algo}", args=settings, per_episode=log.history,
         samples_used=model.num_timesteps, budget=args.total_timesteps, updates=log.rollouts,
+        # the sub-envs' episodes in progress when the budget ran out (SB3 stops mid-episode)
+        unfinished_samples=model.num_timesteps - sum(log.history["length"]),
         trajectories=wrapper_counts, wall_time_s=wall_time,
         initial_entropy=getattr(venv.get_attr("schedule", indices=[0])[0],
                                 "initial_entropy", None) if args.method == "cce" else None,
@@ -434,11 +427,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     write_summary(run_dir, summary)
     if args.eval_episodes:
         evaluation_started = time.time()
-        metrics, trials = evaluate(model, args, venv, args.eval_episodes)
+        metrics, trials, built = evaluate(model, args, venv, args.eval_episodes)
         write_evaluation(run_dir, env_id=args.env_id,
                          policy=policy_label(f"sb3-{args.algo}", args.run_name),
                          seed=args.eval_seed, terrain_seed=None, metrics=metrics,
-                         wall_time_s=time.time() - evaluation_started, episodes=trials)
+                         wall_time_s=time.time() - evaluation_started, episodes=trials,
+                         env=built)
         print(f"evaluation: {metrics['episodes']} episodes, mean return "
               f"{metrics['mean_return']:.3f} (std {metrics['std_return']:.3f})"
               + ("" if metrics["success_rate"] is None

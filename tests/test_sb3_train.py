@@ -45,7 +45,10 @@ def test_every_method_trains_ppo_with_the_zoo_settings_and_writes_the_run_format
         assert summary["updates"] == summary["samples_used"] // 8
     assert evaluation["metrics"]["episodes"] == 2
     assert evaluation["policy"] == "sb3-ppo (run)" and evaluation["seed"] == 10_003
-    assert len(evaluation["episodes"]) == 2
+    # examples/evaluate.py's format for any env: episode i resets with seed 10003 * 1000 + i.
+    assert [episode["seed"] for episode in evaluation["episodes"]] == [10_003_000, 10_003_001]
+    assert evaluation["metrics"]["success_reported"] == 0
+    assert evaluation["env"]["max_episode_steps"] == 100
 
 
 @pytest.mark.parametrize(("algo", "steps"), [("ppo", "400"), ("sac", "256")])
