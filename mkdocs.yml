@@ -66,6 +66,8 @@ nav:
       - Stable-Baselines3 learning suite: sb3_learning_suite.md
       - PointMaze selection: pointmaze_selection.md
       - Pre-registration, third round: preregistration-round3.md
+      - Beyond the paper: beyond-the-paper.md
+      - Pre-registration, beyond the paper: preregistration-beyond-the-paper.md
   - Performance: performance.md
   - Development:
       - Development: development.md

@@ -174,3 +174,10 @@ def test_the_command_writes_the_page(tmp_path, capsys):
     assert (tmp_path / "page.md").read_text().startswith("# Beyond the paper's tasks")
     with pytest.raises(SystemExit):
         report.main(["--runs-dir", str(tmp_path / "runs")])
+
+
+def test_the_committed_page_is_what_the_committed_runs_give(tmp_path):
+    """docs/beyond-the-paper.md regenerates from the committed runs with no diff."""
+    page, _ = beyond.write_page(page=tmp_path / "beyond-the-paper.md",
+                                figures=tmp_path / "figures" / "beyond")
+    assert page.read_text() == beyond.PAGE.read_text()
