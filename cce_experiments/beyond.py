@@ -18,8 +18,8 @@ and whether random K did as well as CCE.
 Example:
     >>> len(registered_comparisons()), registered_comparisons()[0].baseline
     (33, 'fixed-128')
-    >>> episodes_to_goal(np.array([30.0] * 12 + [10.0] * 10), shortest=8)
-    (22, False)
+    >>> episodes_to_goal(np.array([30.0] * 12 + [10.0] * 10), shortest=8)  # (3 x 30 + 70) / 10
+    (19, False)
 """
 
 from __future__ import annotations

@@ -6,7 +6,10 @@ a profile into its runs. Every Husky run trains with one of the single-file scri
 ``algos/`` at the paper's budget (150 episodes x 400 steps) and is then evaluated on
 held-out terrain by ``examples/evaluate.py`` (100 test episodes, the paper's count); the
 Ego-graph planner is evaluated on the same test episodes without training; PointMaze runs
-train only (learning curves, as in the paper).
+train only (learning curves, as in the paper). The profile ``beyond-the-paper`` adds the round
+on envs others wrote (:class:`BeyondCells`, group ``beyond``: ``examples/sb3_train.py`` or the
+scripts with their budgets in samples, evaluated by ``examples/evaluate.py`` on any env) and
+the Husky controls (docs/preregistration-beyond-the-paper.md).
 
 A finished run's files must agree with its planned run: :func:`read_finished_run` says what
 is wrong with them (a missing or unreadable file, or a name, learner, method, seed or env
@@ -32,6 +35,7 @@ from pathlib import Path
 from typing import Any
 
 from cce_experiments import ROOT, formats, paper
+from cce_wrappers import schedule_for_horizon
 
 RESULTS = ROOT / "results"
 
@@ -180,7 +184,7 @@ class Run:
     """One cell of the grid: the commands that produce its folder."""
 
     name: str
-    group: str  # "husky" or "pointmaze" (what report.py draws for it)
+    group: str  # "husky", "pointmaze" (what report.py draws for it) or "beyond"
     algo: str  # the learner: a key of LEARNERS or POINTMAZE_LEARNERS, or PLANNER
     env_id: str
     method: str
@@ -270,9 +274,11 @@ class BeyondEnv:
     note: str = ""
 
     def k0_alpha(self) -> tuple[int, int]:
+        """CCE's (k0, alpha): the registered ones, else the project's rule from T."""
         if self.schedule is not None:
             return self.schedule
-        return self.horizon // 10, 2 * self.horizon  # cce_wrappers.schedule_for_horizon
+        k0, alpha = schedule_for_horizon(self.horizon)
+        return k0, int(alpha)
 
 
 _ZOO = "SB3 zoo (rl-baselines3-zoo benchmark.md: one trained agent, deterministic evaluation)"

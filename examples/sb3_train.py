@@ -32,12 +32,13 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
+import shutil
 import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import SimpleNamespace
 from typing import Any
 
 import gymnasium as gym
@@ -51,7 +52,6 @@ from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecNormalize
 
 from cce_envs.evaluation import run_episodes, summarize_episodes
-from cce_experiments import training
 from cce_experiments.formats import (
     EPISODE_KEYS,
     build_summary,
@@ -59,6 +59,7 @@ from cce_experiments.formats import (
     episode_success,
     policy_label,
     summary_line,
+    why_unwritable,
     write_evaluation,
     write_summary,
 )
@@ -71,10 +72,15 @@ from cce_wrappers import (
     FixedTrajectoryLength,
     RandomTrajectoryLength,
     TrajectoryBoundaryWrapper,
+    diagonal_gaussian_entropy,
     schedule_for_horizon,
 )
 
 METHODS = ("cce", "fixed", "random", "fixed-maxent")
+RUN_OUTPUTS = ("summary.json", "eval.json", "tensorboard_1")  # what a run writes in its folder
+# The training scripts' log-std floor (cce_experiments.training.LOG_STD_MIN): its Gaussian's
+# entropy is the entropy floor of a box of actions, as for our scripts.
+FLOOR_LOG_STD = -5.0
 FIXED_METHODS = ("fixed", "fixed-maxent")
 ENT_BONUS = 0.01  # the grid's max-entropy coefficient (cce_experiments.plan.MAX_ENTROPY_COEF)
 
@@ -222,9 +228,7 @@ def check_args(args: argparse.Namespace) -> None:
     args.run_name = args.run_name or (f"{args.env_id.replace('/', '_').replace(':', '_')}__"
                                       f"sb3-{args.algo}__{args.method}__{args.seed}__"
                                       f"{int(time.time())}")
-    errors += training.run_dir_errors(SimpleNamespace(
-        exp_name=f"sb3-{args.algo}", run_name=args.run_name, output_dir=args.output_dir,
-        overwrite=args.overwrite))
+    errors += run_folder_errors(args)
     if not errors:
         try:
             env = make_base_env(args)
@@ -240,6 +244,36 @@ def check_args(args: argparse.Namespace) -> None:
         env.close()
     if errors:
         raise ArgumentError("; ".join(errors))
+
+
+def run_folder_errors(args: argparse.Namespace) -> list[str]:
+    """The run folder ``<--output-dir>/<--run-name>`` must be a plain name inside
+    --output-dir, writable, and hold no earlier run unless --overwrite (one run a folder)."""
+    name = args.run_name
+    if name in (".", "..") or any(sep and sep in name for sep in (os.sep, os.altsep, "\0")):
+        return [f"--run-name must be a plain folder name inside --output-dir (not '.' or '..', "
+                f"no path separator), got {name!r}"]
+    folder = Path(args.output_dir) / name
+    existing = next(path for path in (folder, *folder.parents) if path.exists())
+    if not existing.is_dir():
+        return [f"--output-dir {args.output_dir!r} / --run-name {name!r}: {str(existing)!r} is "
+                "a file, where a folder belongs"]
+    if why := why_unwritable(existing):
+        return [f"--output-dir {args.output_dir!r} cannot be written ({why})"]
+    earlier = earlier_run_files(folder)
+    if earlier and not args.overwrite:
+        return [f"--run-name {name!r} names an earlier run ({str(folder)!r} holds "
+                f"{', '.join(path.name for path in earlier)}): pass --overwrite to replace it "
+                "(its files are removed first), or choose another --run-name"]
+    return []
+
+
+def earlier_run_files(folder: Path) -> list[Path]:
+    """What an earlier run of this script left in ``folder``: its result files and SB3's
+    TensorBoard folder (others, such as the grid's ``log.txt``, are not a run's)."""
+    if not folder.is_dir():
+        return []
+    return sorted(path for path in folder.iterdir() if path.name in RUN_OUTPUTS)
 
 
 def make_base_env(args: argparse.Namespace) -> gym.Env:
@@ -264,10 +298,9 @@ def boundary_wrapper(args: argparse.Namespace) -> Callable[[gym.Env], Trajectory
 
 def entropy_floor(action_space: gym.Space) -> float:
     """The entropy eq. 5 measures from: 0 for discrete actions (a deterministic policy's),
-    the Gaussian's at the scripts' log-std floor for a box (``training.LOG_STD_MIN``)."""
+    the Gaussian's at the scripts' log-std floor for a box (:data:`FLOOR_LOG_STD`)."""
     if isinstance(action_space, gym.spaces.Box):
-        return float(action_space.shape[0] * (training.LOG_STD_MIN
-                                              + 0.5 * np.log(2 * np.pi * np.e)))
+        return float(diagonal_gaussian_entropy(np.full(action_space.shape[0], FLOOR_LOG_STD)))
     return 0.0
 
 
@@ -397,8 +430,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     args = parse_args(argv)
     torch.set_num_threads(1)
     run_dir = Path(args.output_dir) / args.run_name
-    for path in training.earlier_run_files(run_dir):  # --overwrite (checked): one run a folder
-        path.unlink()
+    for path in earlier_run_files(run_dir):  # --overwrite (checked): one run a folder
+        if path.is_dir():
+            shutil.rmtree(path)
+        else:
+            path.unlink()
     run_dir.mkdir(parents=True, exist_ok=True)
     zoo = zoo_settings(args.algo, args.env_id)
     venv = make_vec_env(args, zoo)
