@@ -1,13 +1,13 @@
 """PPO whose rollouts are the trajectories of Confidence-Controlled Exploration.
 
 Patel et al., "Confidence-Controlled Exploration" (arXiv 2306.06192), Algorithm 1, with PPO
-as the update. The outermost wrapper, ``ConfidenceControlledExploration``
-(``FixedTrajectoryLength`` for the fixed-K baselines), flags the K-th step of every
-trajectory and the last step of every episode. The rollout buffer is the variable-length
-trajectory between two flags ("PPO adaptively changes the size of its buffer" with K_c): at
-every flag the script runs ``--update-epochs`` epochs of clipped-surrogate minibatch updates
-on exactly those transitions. The policy, its entropy and the probe states are REINFORCE's
-(docs/scripts/reinforce.md). The CCE lines are marked ``# CCE:``.
+as the update. The outermost wrapper (CCE, or a fixed or random K) flags the K-th step of
+every trajectory and, by default, the last step of every episode; at every flag the script
+runs ``--update-epochs`` epochs of clipped-surrogate minibatch updates on exactly the
+transitions since the last ("PPO adaptively changes the size of its buffer" with K_c).
+``--num-envs N``: a rollout is K_c steps of N sub-envs, as CleanRL's. Box actions get the
+clipped Gaussian policy of docs/scripts/reinforce.md, Discrete ones a categorical policy.
+The CCE lines are marked ``# CCE:``.
 
 Where it differs from CleanRL's PPO: a trajectory cut at K_c or truncated at T bootstraps
 from V(s_next); every epoch splits the trajectory into minibatches of ``--minibatch-size``,
@@ -30,19 +30,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Literal, NamedTuple
 
+import gymnasium as gym
 import numpy as np
 import torch
 import torch.nn as nn
 
 from cce_experiments import training
-from cce_wrappers import (
-    POLICY_ENTROPY,
-    TRAJECTORY_BOUNDARY,
-    TRAJECTORY_LENGTH,
-    ConfidenceControlledExploration,
-    FixedTrajectoryLength,
-    ReservoirProbeStates,
-)
+from cce_wrappers import ReservoirProbeStates, categorical_entropy, check_wrapper_order
 
 
 @dataclass
@@ -106,23 +100,13 @@ def check_args(args: Args) -> None:
                 lambda value: value >= 0, ">= 0")
     if args.target_kl is not None:
         checks.check("target_kl", args.target_kl >= 0, ">= 0")
-    checks.finish(training.clipped_initial_entropy)
+    checks.finish(training.clipped_initial_entropy, discrete_actions=True)
 
 
-def make_env(args: Args) -> ConfidenceControlledExploration | FixedTrajectoryLength:
-    env = training.make_base_env(args)
-    if args.normalize_obs:
-        env = training.normalize_observations(env)
+def make_env(args: Args) -> Any:
+    env = training.base_env(args, normalize_obs=args.normalize_obs)
     # CCE: the outermost wrapper chooses the trajectory lengths and flags the boundaries.
-    if args.trajectory == "cce":
-        k0, alpha = training.cce_schedule(args)  # by default from T: T // 10 and 2 T
-        env = ConfidenceControlledExploration(
-            env, k0=k0, alpha=alpha, max_episode_steps=args.max_episode_steps,
-            entropy_floor=training.cce_entropy_floor(args, env.action_space.shape[0]))
-    else:
-        env = FixedTrajectoryLength(env, k=args.fixed_length,
-                                    max_episode_steps=args.max_episode_steps)
-    return training.seed_spaces(env, args.seed)
+    return training.seed_spaces(training.boundary_wrapper(env, args), args.seed)
 
 
 def gae(rewards: np.ndarray, values: np.ndarray, next_value: float, gamma: float,
@@ -153,6 +137,56 @@ class Agent(training.ClippedGaussianPolicy):
     def get_value(self, obs: torch.Tensor) -> torch.Tensor:
         return self.critic(obs).squeeze(-1)
 
+    def logprob_entropy(self, obs: torch.Tensor, actions: torch.Tensor
+                        ) -> tuple[torch.Tensor, torch.Tensor]:
+        """log pi(a|s), and the Gaussian entropy of the unclipped policy (the bonus's)."""
+        logprob, log_std = self.log_prob(obs, actions)
+        return logprob, (log_std + 0.5 * np.log(2 * np.pi * np.e)).sum(-1)
+
+
+class CategoricalAgent(nn.Module):
+    """For a Discrete action space: a categorical policy, an MLP from the observation to the
+    logits (CleanRL's ppo.py), and a critic MLP."""
+
+    def __init__(self, obs_dim: int, num_actions: int, args: Args) -> None:
+        super().__init__()
+        self.critic = training.mlp([obs_dim, *args.hidden_sizes, 1], args.activation, 1.0)
+        self.actor = training.mlp([obs_dim, *args.hidden_sizes, num_actions], args.activation,
+                                  0.01)
+
+    @property
+    def device(self) -> torch.device:
+        return self.actor[0].weight.device
+
+    def get_value(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.critic(obs).squeeze(-1)
+
+    def logprob_entropy(self, obs: torch.Tensor, actions: torch.Tensor
+                        ) -> tuple[torch.Tensor, torch.Tensor]:
+        log_probs = torch.log_softmax(self.actor(obs), -1)
+        return (log_probs.gather(-1, actions.long().unsqueeze(-1)).squeeze(-1),
+                -(log_probs.exp() * log_probs).sum(-1))
+
+    def sample(self, obs: np.ndarray, noise: np.random.Generator) -> np.ndarray:
+        """Actions at ``obs`` by the inverse CDF of ``noise``'s uniform draws."""
+        with torch.inference_mode():
+            probs = torch.softmax(self.actor(torch.from_numpy(obs).to(self.device)), -1)
+        cdf = np.cumsum(probs.cpu().numpy(), -1)
+        draws = noise.random(cdf.shape[:-1])[..., None]
+        return np.minimum((cdf < draws).sum(-1), cdf.shape[-1] - 1)
+
+    def entropy_at(self, obs: np.ndarray) -> np.ndarray:
+        """Per-state entropy of the action distribution (the CCE probe)."""
+        with torch.no_grad():
+            logits = self.actor(torch.as_tensor(obs, dtype=torch.float32, device=self.device))
+        return np.asarray(categorical_entropy(logits.cpu().numpy()))
+
+    def checkpoint(self, env: Any) -> dict[str, Any]:
+        """The deterministic policy: the action of the largest logit."""
+        return {"actor": self.actor, "squash": "argmax",
+                "obs_normalization": training.observation_statistics(env),
+                "agent_state_dict": self.state_dict()}
+
 
 class Batch(NamedTuple):
     """One trajectory, as the update reads it."""
@@ -169,7 +203,7 @@ def ppo_loss(agent: Agent, batch: Batch, mb: torch.Tensor, policy_weight: float,
              args: Args) -> tuple[torch.Tensor, dict[str, torch.Tensor | float]]:
     """The loss of minibatch ``mb``: clipped surrogate (times ``policy_weight``, 0 on no
     signal), value loss and entropy bonus; and its parts, for logging."""
-    newlogprob, new_log_std = agent.log_prob(batch.obs[mb], batch.actions[mb])
+    newlogprob, entropy = agent.logprob_entropy(batch.obs[mb], batch.actions[mb])
     newvalue = agent.get_value(batch.obs[mb])
     logratio = newlogprob - batch.logprobs[mb]
     ratio = logratio.exp()
@@ -190,35 +224,48 @@ def ppo_loss(agent: Agent, batch: Batch, mb: torch.Tensor, policy_weight: float,
                                  (v_clipped - batch.returns[mb]) ** 2).mean()
     else:
         v_loss = 0.5 * ((newvalue - batch.returns[mb]) ** 2).mean()
-    # Gaussian entropy of the unclipped policy: the max-entropy bonus.
-    entropy = (new_log_std + 0.5 * np.log(2 * np.pi * np.e)).sum(-1).mean()
-    loss = policy_weight * pg_loss - args.ent_coef * entropy + v_loss * args.vf_coef
+    # The max-entropy bonus (a Gaussian policy: the entropy of the unclipped Gaussian).
+    loss = policy_weight * pg_loss - args.ent_coef * entropy.mean() + v_loss * args.vf_coef
     return loss, {"policy_loss": pg_loss.detach(), "value_loss": v_loss.detach(),
                   "approx_kl": approx_kl, "clipfrac": clipfrac}
 
 
-def update(agent: Agent, optimizer: torch.optim.Optimizer, obs: np.ndarray,
-           actions: np.ndarray, rewards: np.ndarray, terminated: bool, policy_weight: float,
+def advantages_of(rollout: training.Rollout, values: np.ndarray, args: Args) -> np.ndarray:
+    """GAE of every transition, step-major: each segment of the rollout (a sub-env's steps
+    inside one episode) bootstraps from V(s_next) unless its episode terminated."""
+    grid = values[:rollout.n * rollout.num_envs].reshape(rollout.n, rollout.num_envs)
+    advantages = np.empty(grid.shape)
+    for env, start, stop, bootstrap in rollout.segments():
+        next_value = 0.0 if bootstrap is None else float(values[bootstrap])
+        advantages[start:stop, env] = gae(rollout.rewards[start:stop, env],
+                                          grid[start:stop, env], next_value, args.gamma,
+                                          args.gae_lambda)
+    return advantages.reshape(-1)
+
+
+def update(agent: Agent | CategoricalAgent, optimizer: torch.optim.Optimizer,
+           rollout: training.Rollout, policy_weight: float,
            advantage_stats: training.RunningVariance, args: Args,
            shuffle: np.random.Generator) -> dict[str, float]:
-    """PPO's update at a trajectory boundary, from its ``n`` transitions (``obs`` holds
-    n + 1 observations: the last is s_next, bootstrapped unless the episode ``terminated``):
-    ``--update-epochs`` epochs of minibatch steps; the numbers to log."""
-    n = len(rewards)
-    b_obs, b_actions = torch.from_numpy(obs[:n]), torch.from_numpy(actions)
+    """PPO's update at a trajectory boundary, from the ``n = N x K`` transitions of the
+    rollout: ``--update-epochs`` epochs of minibatch steps; the numbers to log."""
+    n, device = rollout.n * rollout.num_envs, agent.device
+    inputs = torch.from_numpy(rollout.value_inputs()).to(device)
+    b_obs = inputs[:n]
+    b_actions = torch.from_numpy(rollout.flat(rollout.actions)).to(device)
     # Values and log-probabilities in one batch: the parameters did not change during the
     # rollout, so this equals computing them per step, only faster.
     with torch.no_grad():
-        values = agent.get_value(torch.from_numpy(obs)).numpy()
-        b_logprobs = agent.log_prob(b_obs, b_actions)[0]
-    next_value = 0.0 if terminated else float(values[n])
-    advantages = gae(rewards, values[:n], next_value, args.gamma, args.gae_lambda)
+        values = agent.get_value(inputs).cpu().numpy()
+        b_logprobs = agent.logprob_entropy(b_obs, b_actions)[0]
+    advantages = advantages_of(rollout, values, args)
     returns = advantages + values[:n]
     if args.norm_adv == "running" and policy_weight:
         advantage_stats.update(advantages)  # informative advantages only
         advantages = advantages / (np.sqrt(advantage_stats.var) + 1e-8)
-    batch = Batch(b_obs, b_actions, b_logprobs, torch.from_numpy(advantages).float(),
-                  torch.from_numpy(returns).float(), torch.from_numpy(values[:n]).float())
+    batch = Batch(b_obs, b_actions, b_logprobs, *(torch.from_numpy(array).float().to(device)
+                                                  for array in (advantages, returns,
+                                                                values[:n])))
 
     indices = np.arange(n)
     clipfracs = []
@@ -242,81 +289,76 @@ def update(agent: Agent, optimizer: torch.optim.Optimizer, obs: np.ndarray,
             "clipfrac": float(np.mean(clipfracs)), "explained_variance": explained_var}
 
 
+class RewardScale:
+    """--normalize-reward, as gymnasium's NormalizeReward: rewards divided by a running std
+    of each sub-env's discounted return, clipped to [-10, 10]."""
+
+    def __init__(self, gamma: float, num_envs: int) -> None:
+        self.gamma, self.stats, self.returns = gamma, training.RunningVariance(), \
+            np.zeros(num_envs)
+
+    def __call__(self, step: training.Step) -> np.ndarray:
+        self.returns = self.returns * self.gamma + step.reward
+        self.stats.update(self.returns)
+        scaled = np.clip(step.reward / np.sqrt(self.stats.var + 1e-8), -10.0, 10.0)
+        self.returns[step.ended] = 0.0
+        return scaled
+
+
 def main(args: Args) -> dict[str, Any]:
     check_args(args)
     args, run_dir = training.prepare_run(args)
-    training.seed_everything(args)
+    device = training.seed_everything(args)
     noise = np.random.default_rng(args.seed)
     shuffle = np.random.default_rng(args.seed + 1)
 
     env = make_env(args)
-    obs_dim = int(np.prod(env.observation_space.shape))
-    act_dim = int(np.prod(env.action_space.shape))
-    action_low, action_half = training.action_scale(env.action_space)
-    agent = Agent(obs_dim, act_dim, args)
+    observation_space, action_space = training.single_spaces(env)
+    obs_dim = int(np.prod(observation_space.shape))
+    discrete = isinstance(action_space, gym.spaces.Discrete)
+    agent = (CategoricalAgent(obs_dim, int(action_space.n), args) if discrete else
+             Agent(obs_dim, int(np.prod(action_space.shape)), args)).to(device)
     optimizer = torch.optim.Adam(agent.parameters(), lr=args.learning_rate, eps=1e-5, fused=True)
     # CCE: the wrapper measures the policy's entropy over a reservoir of the states seen, at
-    # every episode start (pull protocol); the first measurement is H_0.
+    # every trajectory's first step (pull protocol); the first measurement is H_0.
     env.set_entropy_probe(agent.entropy_at, states=ReservoirProbeStates(seed=args.seed))
+    check_wrapper_order(env)  # CCE: TimeLimit inside, normalisation inside a probed wrapper
 
     log = training.RunLog(run_dir, args)
-    T = args.max_episode_steps
-    obs_buf = np.zeros((T + 1, obs_dim), dtype=np.float32)  # + the bootstrap observation
-    act_buf = np.zeros((T, act_dim), dtype=np.float32)
-    rew_buf = np.zeros(T, dtype=np.float64)  # as learned from (scaled if --normalize-reward)
-    raw_rew_buf = np.zeros(T, dtype=np.float64)
-    return_stats, discounted_return = training.RunningVariance(), 0.0  # --normalize-reward
+    runner = training.Runner(env, args, log)
+    rollout = runner.rollout(obs_dim, action_space.shape, np.int64 if discrete else np.float32)
+    to_env = training.action_map(action_space)
+    scale = RewardScale(args.gamma, runner.num_envs) if args.normalize_reward else None
     advantage_stats, signal = training.RunningVariance(), training.RewardSignal()
     updates = 0
-    initial_entropy: float | None = None
-    for episode in log.episodes():
-        if args.anneal_lr:
-            optimizer.param_groups[0]["lr"] = (1.0 - episode / args.total_episodes) * \
-                args.learning_rate
-        obs, info = env.reset(seed=args.seed if episode == 0 else None)
-        k_c, h_c = info[TRAJECTORY_LENGTH], info.get(POLICY_ENTROPY)
-        initial_entropy = h_c if initial_entropy is None else initial_entropy
-        n = 0  # transitions since the previous trajectory boundary
-        while True:
-            obs_buf[n] = obs
-            with torch.inference_mode():
-                mean, log_std = agent(torch.from_numpy(obs_buf[n]))
-            act_buf[n] = mean.numpy() + np.exp(log_std.numpy()) * noise.standard_normal(act_dim)
-            env_action = action_low + (np.clip(act_buf[n], -1.0, 1.0) + 1.0) * action_half
-            obs, reward, terminated, truncated, info = env.step(env_action)
-            raw_rew_buf[n] = rew_buf[n] = float(reward)
-            if args.normalize_reward:
-                discounted_return = discounted_return * args.gamma + float(reward)
-                return_stats.update(np.array([discounted_return]))
-                rew_buf[n] = np.clip(reward / np.sqrt(return_stats.var + 1e-8), -10.0, 10.0)
-                if terminated or truncated:
-                    discounted_return = 0.0
-            n += 1
+    obs = runner.reset()
+    while runner.running:
+        if args.anneal_lr and runner.at_length_choice:  # linearly to 0 over the budget
+            optimizer.param_groups[0]["lr"] = (1.0 - runner.progress) * args.learning_rate
+        action = rollout.add_action(agent.sample(rollout.add_obs(obs), noise))
+        step = runner.step(to_env(action))
+        rollout.add_step(step, None if scale is None else scale(step))
 
-            # CCE: one update at every flagged step, on the n transitions since the last.
-            if info[TRAJECTORY_BOUNDARY]:
-                obs_buf[n] = obs  # s_next: bootstrapped unless the episode terminated
-                # No update on no signal: while every raw reward is one value, only the
-                # critic trains (the advantages carry no information about the actions).
-                policy_weight = 1.0 if signal.update(raw_rew_buf[:n]) or \
-                    not args.skip_no_signal else 0.0
-                stats = update(agent, optimizer, obs_buf[:n + 1], act_buf[:n], rew_buf[:n],
-                               bool(terminated), policy_weight, advantage_stats, args, shuffle)
-                updates += 1
-                n = 0
-                log.scalar("charts/learning_rate", optimizer.param_groups[0]["lr"],
-                           env.samples_used)
-                for key, value in stats.items():
-                    log.scalar(f"losses/{key}", value, env.samples_used)
-                log.scalar("cce/updates", updates, env.samples_used)
-            if terminated or truncated:
-                break
-        log.end_episode(env, info, k_c, h_c)
-        if h_c is not None:
-            log.scalar("losses/entropy", h_c, env.samples_used)
+        # CCE: one update at every flagged step, on the N x K transitions since the last.
+        if step.boundary:
+            # No update on no signal: while every raw reward is one value, only the critic
+            # trains (the advantages carry no information about the actions).
+            policy_weight = 1.0 if signal.update(rollout.flat(rollout.raw_rewards),
+                                                 rollout.flat(rollout.terminated)) or \
+                not args.skip_no_signal else 0.0
+            stats = update(agent, optimizer, rollout, policy_weight, advantage_stats, args,
+                           shuffle)
+            updates += 1
+            rollout.clear()
+            log.scalar("charts/learning_rate", optimizer.param_groups[0]["lr"],
+                       env.samples_used)
+            for key, value in stats.items():
+                log.scalar(f"losses/{key}", value, env.samples_used)
+            log.scalar("cce/updates", updates, env.samples_used)
+        obs = runner.observation()
 
-    return log.finish(env, algo="ppo", updates=updates, initial_entropy=initial_entropy,
-                      entropy_floor=training.cce_entropy_floor(args, act_dim),
+    return log.finish(env, algo="ppo", updates=updates, initial_entropy=runner.initial_entropy,
+                      entropy_floor=training.cce_entropy_floor(args, action_space),
                       policy=agent.checkpoint(env))
 
 

@@ -1,13 +1,13 @@
 """REINFORCE that updates at the trajectory boundaries of Confidence-Controlled Exploration.
 
 Patel et al., "Confidence-Controlled Exploration" (arXiv 2306.06192), Algorithm 1. The
-outermost wrapper, ``ConfidenceControlledExploration`` (``FixedTrajectoryLength`` for the
-fixed-K baselines), flags the K-th step of every trajectory and the last step of every
-episode. At each flag this script makes one policy-gradient update from exactly the
-transitions since the previous flag. At every episode start the wrapper measures the policy's
-entropy over a reservoir of the states seen so far and picks that episode's K_c from it
-(eq. 5): a confident policy gets longer trajectories, hence fewer updates per sample. The
-CCE lines are marked ``# CCE:``.
+outermost wrapper (CCE, or a fixed or random K) flags the K-th step of every trajectory and,
+by default, the last step of every episode. At each flag this script makes one
+policy-gradient update from exactly the transitions since the previous flag (``--num-envs
+N``: K steps of N sub-envs). At every episode start the wrapper measures the policy's
+entropy over a reservoir of the states seen so far and picks K_c from it (eq. 5): a
+confident policy gets longer trajectories, hence fewer updates per sample. The CCE lines
+are marked ``# CCE:``.
 
 Where it differs from the textbook algorithm: the entropy that drives K_c is the clipped
 Gaussian's, largest at the start; the estimator is the discounted reward-to-go with a learned
@@ -34,14 +34,7 @@ import torch
 import torch.nn as nn
 
 from cce_experiments import training
-from cce_wrappers import (
-    POLICY_ENTROPY,
-    TRAJECTORY_BOUNDARY,
-    TRAJECTORY_LENGTH,
-    ConfidenceControlledExploration,
-    FixedTrajectoryLength,
-    ReservoirProbeStates,
-)
+from cce_wrappers import ReservoirProbeStates, check_wrapper_order
 
 
 @dataclass
@@ -110,20 +103,10 @@ def check_args(args: Args) -> None:
     checks.finish(training.clipped_initial_entropy)
 
 
-def make_env(args: Args) -> ConfidenceControlledExploration | FixedTrajectoryLength:
-    env = training.make_base_env(args)
-    if args.normalize_obs:
-        env = training.normalize_observations(env)
+def make_env(args: Args) -> Any:
+    env = training.base_env(args, normalize_obs=args.normalize_obs)
     # CCE: the outermost wrapper chooses the trajectory lengths and flags the boundaries.
-    if args.trajectory == "cce":
-        k0, alpha = training.cce_schedule(args)  # by default from T: T // 10 and 2 T
-        env = ConfidenceControlledExploration(
-            env, k0=k0, alpha=alpha, max_episode_steps=args.max_episode_steps,
-            entropy_floor=training.cce_entropy_floor(args, env.action_space.shape[0]))
-    else:
-        env = FixedTrajectoryLength(env, k=args.fixed_length,
-                                    max_episode_steps=args.max_episode_steps)
-    return training.seed_spaces(env, args.seed)
+    return training.seed_spaces(training.boundary_wrapper(env, args), args.seed)
 
 
 class Agent(training.ClippedGaussianPolicy):
@@ -151,16 +134,16 @@ def mean_kl(agent: Agent, obs: torch.Tensor, old_mean: torch.Tensor,
 class ValueBuffer:
     """The last ``capacity`` (observation, return) pairs, a ring buffer."""
 
-    def __init__(self, capacity: int, obs_dim: int) -> None:
-        self.obs = torch.zeros((capacity, obs_dim))
-        self.returns = torch.zeros(capacity)
+    def __init__(self, capacity: int, obs_dim: int, device: torch.device | str = "cpu") -> None:
+        self.obs = torch.zeros((capacity, obs_dim), device=device)
+        self.returns = torch.zeros(capacity, device=device)
         self.capacity, self.size, self.next = capacity, 0, 0
 
     def add(self, obs: torch.Tensor, returns: np.ndarray) -> None:
         obs, returns = obs[-self.capacity:], returns[-self.capacity:]
         slots = torch.from_numpy((self.next + np.arange(len(returns))) % self.capacity)
         self.obs[slots] = obs
-        self.returns[slots] = torch.from_numpy(returns).float()
+        self.returns[slots] = torch.from_numpy(returns).float().to(self.returns.device)
         self.next = (self.next + len(returns)) % self.capacity
         self.size = min(self.size + len(returns), self.capacity)
 
@@ -189,27 +172,33 @@ def discounted_returns(rewards: np.ndarray, bootstrap: float, gamma: float) -> n
     return returns
 
 
-def sample_weights(learner: Learner, obs: torch.Tensor, next_obs: torch.Tensor,
-                   rewards: np.ndarray, terminated: bool, args: Args
-                   ) -> tuple[np.ndarray, dict[str, float], np.ndarray | None]:
-    """Per-sample weights ``w`` of one trajectory's policy loss ``-sum_t w_t log pi(a_t|s_t)``,
-    the estimator's numbers for logging, and (reward-to-go) the critic's regression targets."""
-    n = len(rewards)
+def sample_weights(learner: Learner, inputs: torch.Tensor, rollout: training.Rollout,
+                   args: Args) -> tuple[np.ndarray, dict[str, float], np.ndarray | None]:
+    """Per-sample weights ``w`` of the rollout's policy loss ``-sum_t w_t log pi(a_t|s_t)``
+    (its ``n = N x K`` transitions, step-major; ``inputs``: its
+    :meth:`~cce_experiments.training.Rollout.value_inputs`), the estimator's numbers for
+    logging, and (reward-to-go) the critic's regression targets."""
+    n, rewards = rollout.n * rollout.num_envs, rollout.flat(rollout.rewards)
     # No update on no signal: while all rewards seen so far are one value, the advantages
     # are noise; the policy term is skipped.
-    signal = learner.signal.update(rewards)
+    signal = learner.signal.update(rewards, rollout.flat(rollout.terminated))
     policy_weight = 1.0 if signal or not args.skip_no_signal else 0.0
     stats: dict[str, float] = {"signal": policy_weight}
     returns = None
     if args.estimator == "average-reward":  # paper eq. 2 with an EMA reward baseline
-        weights = (rewards - learner.reward_baseline) / max(n - 1, 1)
+        weights = (rewards - learner.reward_baseline) / (max(rollout.n - 1, 1)
+                                                         * rollout.num_envs)
         learner.reward_baseline += args.baseline_ema * (rewards.mean() - learner.reward_baseline)
         stats["reward_baseline"] = learner.reward_baseline
     else:  # discounted reward-to-go, bootstrapped at cuts and time limits
         with torch.no_grad():
-            values = learner.agent.critic(torch.cat([obs, next_obs])).squeeze(-1).numpy()
-        bootstrap = 0.0 if terminated else float(values[n])
-        returns = discounted_returns(rewards, bootstrap, args.gamma)
+            values = learner.agent.critic(inputs).squeeze(-1).cpu().numpy()
+        returns = np.empty((rollout.n, rollout.num_envs))
+        for env, start, stop, bootstrap in rollout.segments():  # one episode each
+            returns[start:stop, env] = discounted_returns(
+                rollout.rewards[start:stop, env],
+                0.0 if bootstrap is None else float(values[bootstrap]), args.gamma)
+        returns = returns.reshape(-1)
         advantages = returns - values[:n]
         if args.norm_adv == "running":
             if policy_weight:  # statistics of informative advantages only
@@ -227,7 +216,8 @@ def policy_loss(agent: Agent, obs: torch.Tensor, actions: torch.Tensor, weights:
     the Gaussian entropy of the unclipped policy, mean over the states)."""
     log_prob, log_std = agent.log_prob(obs, actions)
     entropy = (log_std + 0.5 * np.log(2 * np.pi * np.e)).sum(-1).mean()
-    return -(torch.from_numpy(weights).float() * log_prob).sum() - args.ent_coef * entropy
+    weights_t = torch.from_numpy(weights).float().to(log_prob.device)
+    return -(weights_t * log_prob).sum() - args.ent_coef * entropy
 
 
 def limit_kl(agent: Agent, parameters: list[nn.Parameter], old_parameters: list[torch.Tensor],
@@ -259,7 +249,7 @@ def fit_critic(critic: nn.Module, optimizer: torch.optim.Optimizer, obs: torch.T
     """``--value-epochs`` epochs of minibatch regression of V(s) on the returns (with a
     ``buffer``: as many minibatch steps, drawn from the buffer's recent transitions); last
     loss."""
-    targets = torch.from_numpy(returns).float()
+    targets = torch.from_numpy(returns).float().to(obs.device)
     if buffer is not None:
         buffer.add(obs, returns)
         obs, targets = buffer.obs[:buffer.size], buffer.returns[:buffer.size]
@@ -278,15 +268,16 @@ def fit_critic(critic: nn.Module, optimizer: torch.optim.Optimizer, obs: torch.T
     return loss.item()
 
 
-def update(learner: Learner, obs: np.ndarray, actions: np.ndarray, rewards: np.ndarray,
-           terminated: bool, args: Args, shuffle: np.random.Generator) -> dict[str, float]:
-    """One update at a trajectory boundary, from its ``n`` transitions (``obs`` holds n + 1
-    observations: the last is s_next, bootstrapped unless the episode ``terminated``): one
-    pass of policy steps, held inside the trust region, then the critic's regression."""
-    agent, n = learner.agent, len(rewards)
-    b_obs, b_actions = torch.from_numpy(obs[:n]), torch.from_numpy(actions)
-    weights, stats, returns = sample_weights(learner, b_obs, torch.from_numpy(obs[n:]), rewards,
-                                             terminated, args)
+def update(learner: Learner, rollout: training.Rollout, args: Args,
+           shuffle: np.random.Generator) -> dict[str, float]:
+    """One update at a trajectory boundary, from the ``n = N x K`` transitions of the
+    rollout: one pass of policy steps, held inside the trust region, then the critic's
+    regression."""
+    agent, n = learner.agent, rollout.n * rollout.num_envs
+    inputs = torch.from_numpy(rollout.value_inputs()).to(agent.device)
+    b_obs = inputs[:n]
+    b_actions = torch.from_numpy(rollout.flat(rollout.actions)).to(agent.device)
+    weights, stats, returns = sample_weights(learner, inputs, rollout, args)
     parameters = actor_parameters(agent)
     # The trust region needs the policy before the step (none is taken on no signal, where
     # every weight is 0).
@@ -321,65 +312,51 @@ def update(learner: Learner, obs: np.ndarray, actions: np.ndarray, rewards: np.n
 def main(args: Args) -> dict[str, Any]:
     check_args(args)
     args, run_dir = training.prepare_run(args)
-    training.seed_everything(args)
+    device = training.seed_everything(args)
     noise = np.random.default_rng(args.seed)
     shuffle = np.random.default_rng(args.seed + 1)
 
     env = make_env(args)
-    obs_dim = int(np.prod(env.observation_space.shape))
-    act_dim = int(np.prod(env.action_space.shape))
-    action_low, action_half = training.action_scale(env.action_space)
-    agent = Agent(obs_dim, act_dim, args)
+    observation_space, action_space = training.single_spaces(env)
+    obs_dim = int(np.prod(observation_space.shape))
+    act_dim = int(np.prod(action_space.shape))
+    agent = Agent(obs_dim, act_dim, args).to(device)
     has_critic = args.estimator == "reward-to-go"
     learner = Learner(
         agent, torch.optim.Adam(actor_parameters(agent), lr=args.learning_rate),
         torch.optim.Adam(agent.critic.parameters(), lr=args.value_learning_rate
                          or args.learning_rate) if has_critic else None,
-        ValueBuffer(args.value_buffer, obs_dim) if has_critic and args.value_buffer else None)
+        ValueBuffer(args.value_buffer, obs_dim, device) if has_critic and args.value_buffer
+        else None)
     # CCE: the wrapper measures the policy's entropy over a reservoir of the states seen, at
-    # every episode start (pull protocol); the first measurement is H_0.
+    # every trajectory's first step (pull protocol); the first measurement is H_0.
     env.set_entropy_probe(agent.entropy_at, states=ReservoirProbeStates(seed=args.seed))
+    check_wrapper_order(env)  # CCE: TimeLimit inside, normalisation inside a probed wrapper
 
     log = training.RunLog(run_dir, args)
-    T = args.max_episode_steps
-    obs_buf = np.zeros((T + 1, obs_dim), dtype=np.float32)  # + the bootstrap observation
-    act_buf = np.zeros((T, act_dim), dtype=np.float32)
-    rew_buf = np.zeros(T, dtype=np.float64)
+    runner = training.Runner(env, args, log)
+    rollout = runner.rollout(obs_dim, action_space.shape)
+    to_env = training.action_map(action_space)
     updates = 0
-    initial_entropy: float | None = None
-    for episode in log.episodes():
-        obs, info = env.reset(seed=args.seed if episode == 0 else None)
-        k_c, h_c = info[TRAJECTORY_LENGTH], info.get(POLICY_ENTROPY)
-        initial_entropy = h_c if initial_entropy is None else initial_entropy
-        n = 0  # transitions since the previous trajectory boundary
-        while True:
-            obs_buf[n] = obs
-            with torch.inference_mode():
-                mean, log_std = agent(torch.from_numpy(obs_buf[n]))
-            act_buf[n] = mean.numpy() + np.exp(log_std.numpy()) * noise.standard_normal(act_dim)
-            env_action = action_low + (np.clip(act_buf[n], -1.0, 1.0) + 1.0) * action_half
-            obs, reward, terminated, truncated, info = env.step(env_action)
-            rew_buf[n] = float(reward)
-            n += 1
+    obs = runner.reset()
+    while runner.running:
+        action = rollout.add_action(agent.sample(rollout.add_obs(obs), noise))
+        step = runner.step(to_env(action))
+        rollout.add_step(step)
 
-            # CCE: one update at every flagged step, from the n transitions since the last.
-            if info[TRAJECTORY_BOUNDARY]:
-                obs_buf[n] = obs  # s_next: bootstrapped unless the episode terminated
-                stats = update(learner, obs_buf[:n + 1], act_buf[:n], rew_buf[:n],
-                               bool(terminated), args, shuffle)
-                updates += 1
-                n = 0
-                for key, value in stats.items():
-                    log.scalar(f"losses/{key}", value, env.samples_used)
-                log.scalar("cce/updates", updates, env.samples_used)
-            if terminated or truncated:
-                break
-        log.end_episode(env, info, k_c, h_c)
-        if h_c is not None:
-            log.scalar("losses/entropy", h_c, env.samples_used)
+        # CCE: one update at every flagged step, from the N x K transitions since the last.
+        if step.boundary:
+            stats = update(learner, rollout, args, shuffle)
+            updates += 1
+            rollout.clear()
+            for key, value in stats.items():
+                log.scalar(f"losses/{key}", value, env.samples_used)
+            log.scalar("cce/updates", updates, env.samples_used)
+        obs = runner.observation()
 
-    return log.finish(env, algo="reinforce", updates=updates, initial_entropy=initial_entropy,
-                      entropy_floor=training.cce_entropy_floor(args, act_dim),
+    return log.finish(env, algo="reinforce", updates=updates,
+                      initial_entropy=runner.initial_entropy,
+                      entropy_floor=training.cce_entropy_floor(args, action_space),
                       policy=agent.checkpoint(env))
 
 

@@ -38,14 +38,7 @@ import torch.nn.functional as F
 
 from cce_experiments import training
 from cce_experiments.training import LOG_STD_MAX, LOG_STD_MIN
-from cce_wrappers import (
-    POLICY_ENTROPY,
-    TRAJECTORY_BOUNDARY,
-    TRAJECTORY_LENGTH,
-    ConfidenceControlledExploration,
-    FixedTrajectoryLength,
-    tanh_gaussian_entropy,
-)
+from cce_wrappers import check_wrapper_order, tanh_gaussian_entropy
 
 
 @dataclass
@@ -117,6 +110,12 @@ def check_args(args: Args) -> None:
     checks.check("utd_ratio", args.utd_ratio > 0, "> 0")
     checks.each(("gamma", "tau"), lambda value: 0.0 <= value <= 1.0, "in [0, 1]")
     checks.check("noise_color", 0.0 <= args.noise_color <= 2.0, "in [0, 2]")
+    if training.vectorized(args):
+        checks.error("num_envs", "sac.py runs one env (--num-envs 1, no --async-envs): its "
+                                 "gradient steps per sample, not the env, bound its speed, so "
+                                 "sub-envs would not make it faster, and its exploration noise "
+                                 "and replay window follow one env's episodes; algos/ppo.py "
+                                 "and algos/reinforce.py take --num-envs")
     checks.finish(initial_policy_entropy)
 
 
@@ -129,18 +128,10 @@ def initial_policy_entropy(args: Args, act_dim: int) -> float:
                                        num_samples=2**16, seed=0))
 
 
-def make_env(args: Args) -> ConfidenceControlledExploration | FixedTrajectoryLength:
-    env = training.make_base_env(args)
+def make_env(args: Args) -> Any:
+    env = training.base_env(args, normalize_obs=False)
     # CCE: the outermost wrapper chooses the trajectory lengths and flags the boundaries.
-    if args.trajectory == "cce":
-        k0, alpha = training.cce_schedule(args)  # by default from T: T // 10 and 2 T
-        env = ConfidenceControlledExploration(
-            env, k0=k0, alpha=alpha, max_episode_steps=args.max_episode_steps,
-            entropy_floor=training.cce_entropy_floor(args, env.action_space.shape[0]))
-    else:
-        env = FixedTrajectoryLength(env, k=args.fixed_length,
-                                    max_episode_steps=args.max_episode_steps)
-    return training.seed_spaces(env, args.seed)
+    return training.seed_spaces(training.boundary_wrapper(env, args), args.seed)
 
 
 def colored_noise(rng: np.random.Generator, beta: float, shape: tuple[int, ...],
@@ -238,8 +229,9 @@ def policy_entropy(actor: Actor, observations: np.ndarray, floor: float) -> floa
     """The entropy CCE reads: the tanh-Gaussian estimate averaged over ``observations``, at
     least ``floor`` (the tanh Jacobian takes a saturated policy's estimate below any floor)."""
     with torch.no_grad():
-        mean, log_std = actor(torch.from_numpy(observations))
-    estimate = float(np.mean(tanh_gaussian_entropy(mean.numpy(), log_std.numpy(), seed=0)))
+        mean, log_std = actor(torch.from_numpy(observations).to(actor.fc_mean.weight.device))
+    estimate = float(np.mean(tanh_gaussian_entropy(mean.cpu().numpy(), log_std.cpu().numpy(),
+                                                   seed=0)))
     return max(estimate, floor)
 
 
@@ -283,15 +275,18 @@ class Learner:
     losses: dict[str, torch.Tensor | None] = field(default_factory=dict)
 
 
-def make_learner(obs_dim: int, act_dim: int, args: Args) -> Learner:
+def make_learner(obs_dim: int, act_dim: int, args: Args,
+                 device: torch.device | str = "cpu") -> Learner:
     q_lr = args.learning_rate if args.q_lr is None else args.q_lr
-    actor = Actor(obs_dim, act_dim, args)
+    actor = Actor(obs_dim, act_dim, args).to(device)
     qf, qf_target = TwinQ(obs_dim, act_dim, args), TwinQ(obs_dim, act_dim, args)
     qf_target.load_state_dict(qf.state_dict())
-    qf_target.requires_grad_(False)
+    qf.to(device)
+    qf_target.to(device).requires_grad_(False)
     q_optimizer = torch.optim.Adam(qf.parameters(), lr=q_lr, fused=True)
     actor_optimizer = torch.optim.Adam(actor.parameters(), lr=args.learning_rate, fused=True)
-    log_alpha = torch.tensor(float(np.log(max(args.sac_alpha, 1e-8))), requires_grad=True)
+    log_alpha = torch.tensor(float(np.log(max(args.sac_alpha, 1e-8))), requires_grad=True,
+                             device=device)
     alpha_optimizer = torch.optim.Adam([log_alpha], lr=q_lr, fused=True)
     return Learner(actor, qf, qf_target, actor_optimizer, q_optimizer, log_alpha,
                    alpha_optimizer, target_entropy=-float(act_dim),
@@ -328,7 +323,7 @@ def update(learner: Learner, batches: torch.Tensor, store: torch.Tensor, columns
         list(learner.qf_target.parameters())
     for step_indices in batches:
         learner.gradient_steps += 1
-        batch = store[step_indices]
+        batch = store[step_indices].to(learner.log_alpha.device)
         b_obs, b_act, b_next_obs = batch[:, columns.obs], batch[:, columns.act], \
             batch[:, columns.next_obs]
         b_rew, b_term = batch[:, columns.rew.start], batch[:, columns.term.start]
@@ -369,24 +364,26 @@ def log_losses(log: training.RunLog, learner: Learner, step: int) -> None:
 def main(args: Args) -> dict[str, Any]:
     check_args(args)
     args, run_dir = training.prepare_run(args)
-    training.seed_everything(args)
+    device = training.seed_everything(args)
     noise = np.random.default_rng(args.seed)
     sampler = np.random.default_rng(args.seed + 1)  # replay minibatches
     prober = np.random.default_rng(args.seed + 2)  # entropy probe states
 
     env = make_env(args)
+    check_wrapper_order(env)  # CCE: TimeLimit inside the boundary wrapper
     obs_dim = int(np.prod(env.observation_space.shape))
     act_dim = int(np.prod(env.action_space.shape))
     action_low, action_half = training.action_scale(env.action_space)
     entropy_floor = training.cce_entropy_floor(args, act_dim)
-    learner = make_learner(obs_dim, act_dim, args)
-    log = training.RunLog(run_dir, args)
+    learner = make_learner(obs_dim, act_dim, args, device)
+    log = training.RunLog(run_dir, args, entropy_tag=None)
+    runner = training.Runner(env, args, log)
 
     # Append-only storage of every transition of the budget, one row per transition
     # [obs, action, reward, terminated, next_obs] (one gather per minibatch); the replay
     # buffer is the window [replay_start, stored) of it, whose length may follow K_c.
     T = args.max_episode_steps
-    budget = args.total_episodes * T
+    budget = args.total_timesteps or args.total_episodes * T
     columns = Columns(*(slice(a, b) for a, b in itertools.pairwise(
         np.cumsum([0, obs_dim, act_dim, 1, 1, obs_dim]))))
     store = np.zeros((budget, columns.next_obs.stop), dtype=np.float32)
@@ -398,73 +395,72 @@ def main(args: Args) -> dict[str, Any]:
     initial_entropy: float | None = None
     h_next = float("nan")
     seconds = dict.fromkeys(("acting", "env", "updates"), 0.0)  # wall clock spent in each
-    for episode in log.episodes():
-        obs, info = env.reset(seed=args.seed if episode == 0 else None)
-        k_c, h_c = info[TRAJECTORY_LENGTH], info.get(POLICY_ENTROPY)
-        # CCE: the replay capacity follows the trajectory length in force.
-        capacity = budget if args.buffer_trajectories == 0 else args.buffer_trajectories * k_c
-        episode_noise = colored_noise(noise, args.noise_color, (act_dim,), T)
-        t = 0
-        while True:
+    obs = runner.reset()
+    while runner.running:
+        t = runner.episode_step
+        if t == 0:
+            episode_noise = colored_noise(noise, args.noise_color, (act_dim,), T)
+        clock = time.perf_counter()
+        row = store[stored]
+        row[columns.obs] = obs
+        if stored < args.learning_starts:
+            action = noise.uniform(-1.0, 1.0, act_dim).astype(np.float32)
+        else:
+            with torch.inference_mode():
+                mean, log_std = learner.actor(store_t[stored, columns.obs].to(device))
+            action = np.tanh(mean.cpu().numpy() + np.exp(log_std.cpu().numpy())
+                             * episode_noise[:, t])
+        row[columns.act] = action
+        seconds["acting"] += (now := time.perf_counter()) - clock
+        clock = now
+        step = runner.step(action_low + (row[columns.act] + 1.0) * action_half)
+        seconds["env"] += time.perf_counter() - clock
+        reward, terminated = float(step.reward[0]), bool(step.terminated[0])
+        row[columns.next_obs] = step.obs
+        row[columns.rew] = reward
+        row[columns.term] = float(terminated)  # truncation and cuts still bootstrap
+        first_reward = float(store[0, columns.rew.start])
+        signal = signal or informative(reward, first_reward, terminated)
+        stored += 1
+        pending += signal and stored > args.learning_starts
+
+        # CCE: one update (utd_ratio * n gradient steps) at every flagged step.
+        if step.boundary:
             clock = time.perf_counter()
-            row = store[stored]
-            row[columns.obs] = obs
-            if stored < args.learning_starts:
-                action = noise.uniform(-1.0, 1.0, act_dim).astype(np.float32)
-            else:
-                with torch.inference_mode():
-                    mean, log_std = learner.actor(store_t[stored, columns.obs])
-                action = np.tanh(mean.numpy() + np.exp(log_std.numpy()) * episode_noise[:, t])
-            row[columns.act] = action
-            seconds["acting"] += (now := time.perf_counter()) - clock
-            clock = now
-            obs, reward, terminated, truncated, info = env.step(
-                action_low + (row[columns.act] + 1.0) * action_half)
-            seconds["env"] += time.perf_counter() - clock
-            row[columns.next_obs] = obs
-            row[columns.rew] = float(reward)
-            row[columns.term] = float(terminated)  # truncation and cuts still bootstrap
-            first_reward = float(store[0, columns.rew.start])
-            signal = signal or informative(float(reward), first_reward, terminated)
-            stored += 1
-            t += 1
-            pending += signal and stored > args.learning_starts
-
-            # CCE: one update (utd_ratio * n gradient steps) at every flagged step.
-            if info[TRAJECTORY_BOUNDARY]:
-                clock = time.perf_counter()
-                if updates == 0:
-                    initial_entropy = policy_entropy(learner.actor, probe_observations(
-                        store, stored, columns.obs, prober, args.probe_states), entropy_floor)
-                    env.report_entropy(initial_entropy)  # CCE: H_0, the initial policy's
-                replay_start = max(replay_start, stored - capacity)
-                # No update on no signal: a boundary before the first informative reward
-                # takes no gradient step (it is still counted, and the entropy reported).
-                steps = max(1, round(args.utd_ratio * pending)) if pending else 0
-                pending = 0
-                update(learner, torch.from_numpy(sampler.integers(
-                    replay_start, stored, size=(steps, args.batch_size))), store_t, columns, args)
-                seconds["updates"] += time.perf_counter() - clock
-                updates += 1
-                if stored - replay_start != replay_size:  # logged when it changes
-                    replay_size = stored - replay_start
-                    log.scalar("cce/replay_size", replay_size, env.samples_used)
-                if terminated or truncated:  # CCE: the next episode's K_c follows it
-                    h_next = policy_entropy(learner.actor, probe_observations(
-                        store, stored, columns.obs, prober, args.probe_states), entropy_floor)
-                    env.report_entropy(h_next)
-            if terminated or truncated:
-                break
-
-        log.end_episode(env, info, k_c, h_c)
-        step = env.samples_used
-        log.scalar("losses/entropy", h_next, step)
-        log.scalar("losses/alpha", float(learner.temperature) - args.ent_coef, step)
-        log.scalar("losses/gradient_steps", learner.gradient_steps, step)
-        for name, value in seconds.items():  # cumulative seconds: where the time goes
-            log.scalar(f"charts/seconds_{name}", value, step)
-        log.scalar("cce/updates", updates, step)
-        log_losses(log, learner, step)
+            if updates == 0:
+                initial_entropy = policy_entropy(learner.actor, probe_observations(
+                    store, stored, columns.obs, prober, args.probe_states), entropy_floor)
+                env.report_entropy(initial_entropy)  # CCE: H_0, the initial policy's
+            # CCE: the replay capacity follows the trajectory length in force.
+            capacity = budget if args.buffer_trajectories == 0 else \
+                args.buffer_trajectories * step.trajectory_length
+            replay_start = max(replay_start, stored - capacity)
+            # No update on no signal: a boundary before the first informative reward
+            # takes no gradient step (it is still counted, and the entropy reported).
+            steps = max(1, round(args.utd_ratio * pending)) if pending else 0
+            pending = 0
+            update(learner, torch.from_numpy(sampler.integers(
+                replay_start, stored, size=(steps, args.batch_size))), store_t, columns, args)
+            seconds["updates"] += time.perf_counter() - clock
+            updates += 1
+            if stored - replay_start != replay_size:  # logged when it changes
+                replay_size = stored - replay_start
+                log.scalar("cce/replay_size", replay_size, env.samples_used)
+            # CCE: the next K_c follows it (Algorithm 1: the next episode's, at its end).
+            if step.ended[0] or runner.spanning:
+                h_next = policy_entropy(learner.actor, probe_observations(
+                    store, stored, columns.obs, prober, args.probe_states), entropy_floor)
+                env.report_entropy(h_next)
+        if step.ended[0]:
+            at = env.samples_used
+            log.scalar("losses/entropy", h_next, at)
+            log.scalar("losses/alpha", float(learner.temperature) - args.ent_coef, at)
+            log.scalar("losses/gradient_steps", learner.gradient_steps, at)
+            for name, value in seconds.items():  # cumulative seconds: where the time goes
+                log.scalar(f"charts/seconds_{name}", value, at)
+            log.scalar("cce/updates", updates, at)
+            log_losses(log, learner, at)
+        obs = runner.observation()
 
     state = {f"actor.{key}": value for key, value in learner.actor.state_dict().items()}
     for suffix, twin in (("", learner.qf), ("_target", learner.qf_target)):

@@ -362,15 +362,17 @@ BAD_SPACES = {
     "action bounds whose width overflows": (
         {"action_bound": 1.7e308},
         rf"--env-id '{FAULTY}' must have action bounds whose width is finite in float32 \(the "
-        r"scripts send low \+ \(y \+ 1\) \* \(high - low\) / 2 for y in \[-1, 1\]\), got "
-        r"low=\[-1.7e\+308\] high=\[1.7e\+308\]"),
+        r"scripts send low \+ \(y \+ 1\) \* \(high - low\) / 2 for y in \[-1, 1\]\): the "
+        r"action bounds must lie within float32's range .* got low=\[-1.7e\+308\] "
+        r"high=\[1.7e\+308\]"),
     "bounds beyond float32": ({"action_bound": 1e39}, r"must have action bounds whose width"),
     "a 2-D action space": ({"action_shape": [2, 2]},
                            rf"--env-id '{FAULTY}' must have a bounded Box action space of "
-                           r"shape \(N,\), got Box\(-1.0, 1.0, \(2, 2\), float64\)"),
+                           r"shape \(N,\)( or Discrete)?, got Box\(-1.0, 1.0, \(2, 2\), "
+                           r"float64\)"),
     "a 2-D observation space": ({"observation_shape": [2, 2]},
                                 rf"--env-id '{FAULTY}' must have a Box observation space of "
-                                r"shape \(N,\) \(wrap it in gymnasium.wrappers."
+                                r"shape \(N,\) \(pass --flatten-obs, gymnasium's "
                                 r"FlattenObservation\), got Box\(-10.0, 10.0, \(2, 2\)"),
 }
 

@@ -27,6 +27,7 @@ from gymnasium import spaces
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from cce_experiments import training
 from cce_experiments.training import LOG_STD_MAX, LOG_STD_MIN
 from cce_wrappers import clipped_gaussian_entropy, diagonal_gaussian_entropy
 from tests.test_algos import TINY, algo, run
@@ -368,7 +369,14 @@ def test_reinforce_advantages_stay_in_reward_units_by_default() -> None:
     learner = module.Learner(agent, torch.optim.Adam(agent.parameters()), None, None)
     obs, next_obs = torch.randn(5, 2), torch.randn(1, 2)
     rewards = np.array([0.0, 0.0, 0.0, 0.0, 1.0])
-    weights, stats, returns = module.sample_weights(learner, obs, next_obs, rewards, True, args)
+    rollout = training.Rollout(5, 1, 2, (2,))
+    for t in range(5):  # one trajectory of 5 steps, which terminates
+        rollout.add_obs(obs[t].numpy())
+        done = np.array([t == 4])
+        rollout.add_step(training.Step(None, rewards[t:t + 1], done, done,
+                                       next_obs.numpy(), bool(done[0]), 5))
+    inputs = torch.from_numpy(rollout.value_inputs())
+    weights, stats, returns = module.sample_weights(learner, inputs, rollout, args)
     with torch.no_grad():
         values = agent.critic(obs).squeeze(-1).numpy()
     assert stats["signal"] == 1.0

@@ -180,7 +180,9 @@ def test_the_documented_paper_flag_set_parses_to_the_paper_settings() -> None:
     flags = re.search(r"The paper's Husky settings.*?``(--[^`]+)``", module.__doc__, re.S)
     assert flags is not None
     args = tyro.cli(module.Args, args=flags.group(1).split())
-    assert args.env_id == "cce/HuskyEven-v0" and args.total_episodes == 150
+    # E = 150: the default budget (--total-episodes unset, and no --total-timesteps)
+    assert args.env_id == "cce/HuskyEven-v0" and args.total_episodes is None
+    assert args.total_timesteps is None and training.DEFAULT_EPISODES == 150
     assert args.hidden_sizes == (64, 128, 512, 128, 64) and args.activation == "relu"
     assert args.learning_rate == args.q_lr == 3e-4
     assert (args.k0, args.alpha) == (180, 3200.0)
