@@ -5,9 +5,8 @@ as the update. The outermost wrapper (CCE, or a fixed or random K) flags the K-t
 every trajectory and, by default, the last step of every episode; at every flag the script
 runs ``--update-epochs`` epochs of clipped-surrogate minibatch updates on exactly the
 transitions since the last ("PPO adaptively changes the size of its buffer" with K_c).
-``--num-envs N``: a rollout is K_c steps of N sub-envs, as CleanRL's. Box actions get the
-clipped Gaussian policy of docs/scripts/reinforce.md, Discrete ones a categorical policy.
-The CCE lines are marked ``# CCE:``.
+``--num-envs N``: K_c steps of N sub-envs. Box actions get REINFORCE's clipped Gaussian
+policy, Discrete ones a categorical one. The CCE lines are marked ``# CCE:``.
 
 Where it differs from CleanRL's PPO: a trajectory cut at K_c or truncated at T bootstraps
 from V(s_next); every epoch splits the trajectory into minibatches of ``--minibatch-size``,
@@ -15,14 +14,15 @@ so the work per sample does not depend on K; no policy step is taken while every
 is one value; advantages are divided by a running std. CleanRL's ppo_continuous_action settings::
 
     --hidden-sizes 64 64 --activation tanh --learning-rate 3e-4 --anneal-lr
-    --trajectory fixed --fixed-length 2048 --minibatch-size 64 --update-epochs 10
-    --normalize-obs --normalize-reward --clip-vloss --norm-adv minibatch
-    --no-skip-no-signal --policy-std parameter --init-log-std 0
+    --trajectory fixed --fixed-length 2048 --no-boundary-at-episode-end
+    --minibatch-size 64 --update-epochs 10 --normalize-obs --normalize-reward
+    --clip-vloss --norm-adv minibatch --no-skip-no-signal --policy-std parameter
+    --init-log-std 0
 
 The paper's Husky settings: ``--env-id cce/HuskyEven-v0 --hidden-sizes 64 128 512 128 64
 --activation relu --learning-rate 5e-4 --k0 180 --alpha 3200 --entropy-floor 0``.
-Why each choice, with its evidence: docs/scripts/ppo.md. Usage: ``python -m algos.ppo --help``
-(or ``python algos/ppo.py``); outputs: docs/api/formats.md.
+Why each choice: docs/scripts/ppo.md. Usage: ``python -m algos.ppo --help``; outputs:
+docs/api/formats.md.
 """
 
 from __future__ import annotations
