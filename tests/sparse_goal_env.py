@@ -8,6 +8,8 @@ then terminates) and 0 otherwise; the registered time limit is 25 steps. Every s
 carries ``is_success`` (True only on the reaching step), so the last step of an episode
 tells whether it succeeded. The initial policy of ``algos/`` (a clipped standard Gaussian)
 succeeds in about 15 % of the episodes; moving at full speed towards the goal takes 6 steps.
+Two options for the scripts' goal-env tests: ``goal_dict=True`` observes a goal env's Dict,
+``{"achieved_goal": [x], "desired_goal": [goal]}``; ``success_key`` renames the info key.
 
 Registered as ``SparseGoal-v0`` on import; ``gym.make("tests.sparse_goal_env:SparseGoal-v0")``
 imports it (with the repository root on ``sys.path``).
@@ -27,31 +29,41 @@ class SparseGoalEnv(gym.Env):
 
     metadata: dict[str, Any] = {"render_modes": []}
 
-    def __init__(self, distance: float = 0.6, radius: float = 0.1, step: float = 0.1) -> None:
+    def __init__(self, distance: float = 0.6, radius: float = 0.1, step: float = 0.1,
+                 goal_dict: bool = False, success_key: str = "is_success") -> None:
         self.distance, self.radius, self.step_size = float(distance), float(radius), float(step)
+        self.goal_dict, self.success_key = goal_dict, success_key
         bound = np.float32(2.0 * distance + 1.0)
-        self.observation_space = spaces.Box(-bound, bound, shape=(1,), dtype=np.float32)
+        self.observation_space: spaces.Space = spaces.Box(-bound, bound, shape=(1,),
+                                                          dtype=np.float32)
+        if goal_dict:
+            self.observation_space = spaces.Dict({"achieved_goal": self.observation_space,
+                                                  "desired_goal": self.observation_space})
         self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         self._x = 0.0
         self._goal = distance
 
-    def _observation(self) -> np.ndarray:
+    def _observation(self) -> Any:
+        if self.goal_dict:
+            return {"achieved_goal": np.array([self._x], dtype=np.float32),
+                    "desired_goal": np.array([self._goal], dtype=np.float32)}
         return np.array([self._goal - self._x], dtype=np.float32)
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[np.ndarray, dict[str, Any]]:
+    ) -> tuple[Any, dict[str, Any]]:
         super().reset(seed=seed)
         self._x = 0.0
         self._goal = self.distance if self.np_random.random() < 0.5 else -self.distance
         return self._observation(), {}
 
-    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         move = float(np.clip(np.asarray(action, dtype=np.float64).reshape(-1)[0], -1.0, 1.0))
         self._x = float(np.clip(self._x + self.step_size * move,
                                 -2.0 * self.distance, 2.0 * self.distance))
         reached = abs(self._goal - self._x) < self.radius
-        return self._observation(), float(reached), bool(reached), False, {"is_success": reached}
+        return (self._observation(), float(reached), bool(reached), False,
+                {self.success_key: reached})
 
 
 gym.register(id="SparseGoal-v0", entry_point=SparseGoalEnv, max_episode_steps=25)

@@ -39,7 +39,7 @@ def test_geometric_lengths_are_macs_and_seeded(name: str, tmp_path: Path) -> Non
     lengths = summary["per_episode"]["trajectory_length"]
     assert lengths == drawn_lengths(8, seed=1)
     assert set(lengths) <= {2 ** j for j in range(1, math.floor(math.log2(25)) + 1)}
-    assert len(set(lengths)) > 1  # seed 1 draws 4 distinct lengths in 8 episodes
+    assert len(set(lengths)) > 1  # seed 1 draws 2, 4 and 16 in 8 episodes
     other = run(name, tmp_path, run_name="seed-2", seed=2, total_episodes=8, **RANDOM)
     assert other["per_episode"]["trajectory_length"] == drawn_lengths(8, seed=2) != lengths
 
