@@ -84,11 +84,11 @@ class Args(training.RunArgs):
     activation: Literal["relu", "tanh"] = "tanh"
     """activation between the hidden layers (CleanRL: tanh; the paper: relu)"""
     policy_std: Literal["state", "parameter"] = "state"
-    """the log-std: an output of the policy network per state (the paper's), or one
-    state-independent parameter (CleanRL's)"""
+    """Box actions: the log-std is an output of the policy network per state (the paper's),
+    or one state-independent parameter (CleanRL's)"""
     init_log_std: float = 0.4
-    """initial log-std in every state; at 0.4 the clipped Gaussian's entropy peaks, so H_0
-    is the largest entropy the policy can have (CleanRL: 0)"""
+    """Box actions: the initial log-std in every state; at 0.4 the clipped Gaussian's
+    entropy peaks, so H_0 is the largest entropy the policy can have (CleanRL: 0)"""
 
 
 def check_args(args: Args) -> None:

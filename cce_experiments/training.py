@@ -1362,9 +1362,9 @@ class RunLog:
                entropy_floor: float | None, policy: dict[str, Any] | None) -> dict[str, Any]:
         """Write ``summary.json`` and, with --save-model, ``policy.pt`` (``policy``: the
         :func:`~cce_experiments.formats.save_policy` arguments the script knows: ``actor``,
-        ``squash``, ``agent_state_dict``, ``obs_normalization``, and for a discrete policy
-        ``action_low``/``action_high``); close everything, print a last progress line and
-        the summary line, and return the summary.
+        ``squash``, ``agent_state_dict``, ``obs_normalization``; the action bounds are the
+        Box's, or a ``Discrete`` space's first and last action); close everything, print a
+        last progress line and the summary line, and return the summary.
 
         The summary's budget is T per finished episode plus the samples of the episodes
         still running at the end (they saved nothing): E * T when every episode ended."""
@@ -1381,8 +1381,11 @@ class RunLog:
         write_summary(self.run_dir, summary)
         if args.save_model and policy is not None:
             observation_space, action_space = single_spaces(env)
-            bounds = {} if isinstance(action_space, gym.spaces.Discrete) else {
-                "action_low": action_space.low, "action_high": action_space.high}
+            if isinstance(action_space, gym.spaces.Discrete):  # the actions' first and last
+                bounds = {"action_low": int(action_space.start),
+                          "action_high": int(action_space.start + action_space.n - 1)}
+            else:
+                bounds = {"action_low": action_space.low, "action_high": action_space.high}
             save_policy(self.run_dir, algo=algo, env_id=args.env_id,
                         observation_shape=observation_space.shape, activation=args.activation,
                         args=dataclasses.asdict(args), **bounds, **policy)

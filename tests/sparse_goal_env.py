@@ -8,8 +8,10 @@ then terminates) and 0 otherwise; the registered time limit is 25 steps. Every s
 carries ``is_success`` (True only on the reaching step), so the last step of an episode
 tells whether it succeeded. The initial policy of ``algos/`` (a clipped standard Gaussian)
 succeeds in about 15 % of the episodes; moving at full speed towards the goal takes 6 steps.
-Two options for the scripts' goal-env tests: ``goal_dict=True`` observes a goal env's Dict,
-``{"achieved_goal": [x], "desired_goal": [goal]}``; ``success_key`` renames the info key.
+Options for the scripts' tests: ``goal_dict=True`` observes a goal env's Dict,
+``{"achieved_goal": [x], "desired_goal": [goal]}``; ``success_key`` renames the info key;
+``actions="discrete"`` moves by ``step * (a - 1)`` for ``a`` in ``Discrete(3)`` (left,
+stay, right), ``"multi_discrete"`` likewise from ``MultiDiscrete([3])``.
 
 Registered as ``SparseGoal-v0`` on import; ``gym.make("tests.sparse_goal_env:SparseGoal-v0")``
 imports it (with the repository root on ``sys.path``).
@@ -30,16 +32,20 @@ class SparseGoalEnv(gym.Env):
     metadata: dict[str, Any] = {"render_modes": []}
 
     def __init__(self, distance: float = 0.6, radius: float = 0.1, step: float = 0.1,
-                 goal_dict: bool = False, success_key: str = "is_success") -> None:
+                 goal_dict: bool = False, success_key: str = "is_success",
+                 actions: str = "box") -> None:
         self.distance, self.radius, self.step_size = float(distance), float(radius), float(step)
-        self.goal_dict, self.success_key = goal_dict, success_key
+        self.goal_dict, self.success_key, self.actions = goal_dict, success_key, actions
         bound = np.float32(2.0 * distance + 1.0)
         self.observation_space: spaces.Space = spaces.Box(-bound, bound, shape=(1,),
                                                           dtype=np.float32)
         if goal_dict:
             self.observation_space = spaces.Dict({"achieved_goal": self.observation_space,
                                                   "desired_goal": self.observation_space})
-        self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+        self.action_space: spaces.Space = {
+            "box": lambda: spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32),
+            "discrete": lambda: spaces.Discrete(3),
+            "multi_discrete": lambda: spaces.MultiDiscrete([3])}[actions]()
         self._x = 0.0
         self._goal = distance
 
@@ -58,7 +64,8 @@ class SparseGoalEnv(gym.Env):
         return self._observation(), {}
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
-        move = float(np.clip(np.asarray(action, dtype=np.float64).reshape(-1)[0], -1.0, 1.0))
+        move = float(np.clip(np.asarray(action, dtype=np.float64).reshape(-1)[0], -1.0, 1.0)
+                     if self.actions == "box" else np.asarray(action).reshape(-1)[0] - 1)
         self._x = float(np.clip(self._x + self.step_size * move,
                                 -2.0 * self.distance, 2.0 * self.distance))
         reached = abs(self._goal - self._x) < self.radius
