@@ -540,12 +540,14 @@ RUN_FILES = ("summary.json", "policy.pt", "args.json", "eval.json")
 
 
 def earlier_run_files(run_dir: Path) -> list[Path]:
-    """The files of an earlier run in ``run_dir`` (none if it does not exist). Other files,
-    such as the grid's ``log.txt``, are not a run's."""
+    """The files of an earlier run in ``run_dir`` (none if it does not exist), its
+    --capture-video files (``videos/``) included. Other files, such as the grid's
+    ``log.txt``, are not a run's."""
     if not run_dir.is_dir():
         return []
+    videos = sorted(path for path in (run_dir / "videos").glob("*") if path.is_file())
     return sorted(path for path in run_dir.iterdir() if path.is_file() and (
-        path.name in RUN_FILES or path.name.startswith("events.out.tfevents.")))
+        path.name in RUN_FILES or path.name.startswith("events.out.tfevents."))) + videos
 
 
 def reuse_error(name: str, run_dir: Path) -> str:
@@ -554,6 +556,8 @@ def reuse_error(name: str, run_dir: Path) -> str:
     events = sum(path.name.startswith("events.out.tfevents.") for path in files)
     listed = [path.name for path in files if path.name in RUN_FILES]
     listed += [f"{events} TensorBoard event file{'s' * (events > 1)}"] if events else []
+    videos = sum(path.parent.name == "videos" for path in files)
+    listed += [f"{videos} file{'s' * (videos > 1)} in videos/"] if videos else []
     return (f"--run-name {name!r} names an earlier run ({str(run_dir)!r} holds "
             f"{', '.join(listed)}): pass --overwrite to replace it (its files are removed "
             "first), or choose another --run-name")
@@ -590,7 +594,8 @@ def check_env(args: RunArgs, discrete_actions: bool = False
     if errors:
         return errors, None, None
     try:
-        env = make_base_env(dataclasses.replace(args, env_kwargs=resolved_env_kwargs(args)))
+        env = make_base_env(dataclasses.replace(args, env_kwargs=resolved_env_kwargs(args)),
+                            video=False)
     except (TypeError, ValueError, KeyError, AssertionError, gym.error.Error) as error:
         reason = " ".join(f"{type(error).__name__}: {error}".split())  # one line
         return [f"--env-kwargs {args.env_kwargs!r} must be keyword arguments that "
@@ -600,10 +605,30 @@ def check_env(args: RunArgs, discrete_actions: bool = False
     env.close()
     horizon = args.max_episode_steps or spec.max_episode_steps
     errors = space_errors(args.env_id, space, observation_space, discrete_actions)
-    if args.capture_video and "rgb_array" not in render_modes:
-        errors.append(f"--capture-video needs an env that renders rgb_array frames; --env-id "
-                      f"{args.env_id!r} renders {list(render_modes)}")
+    if args.capture_video and not errors:
+        errors += render_errors(args, render_modes)
     return errors, None if errors else space, horizon
+
+
+def render_errors(args: RunArgs, render_modes: list[str]) -> list[str]:
+    """--capture-video: the env must render an rgb_array frame (one is rendered here)."""
+    if "rgb_array" not in render_modes:
+        return [f"--capture-video needs an env that renders rgb_array frames; --env-id "
+                f"{args.env_id!r} renders {list(render_modes)}"]
+    try:
+        env = gym.make(env_name(args.env_id), max_episode_steps=args.max_episode_steps,
+                       render_mode="rgb_array", **json.loads(resolved_env_kwargs(args)))
+        env.reset(seed=0)
+        frame = env.render()
+        env.close()
+    except Exception as error:  # a missing renderer (pygame, OpenGL) surfaces as anything
+        reason = " ".join(f"{type(error).__name__}: {error}".split())
+        return [f"--capture-video: --env-id {args.env_id!r} could not render a frame "
+                f"({reason})"]
+    if not isinstance(frame, np.ndarray) or frame.ndim != 3:
+        return [f"--capture-video: --env-id {args.env_id!r} rendered no rgb_array frame, got "
+                f"{type(frame).__name__}"]
+    return []
 
 
 #: Where the scripts that learn continuous actions only send users with a discrete env.
