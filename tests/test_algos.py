@@ -399,3 +399,27 @@ def test_the_module_docstring_is_short_and_links_to_its_page(name: str) -> None:
     docstring = algo(name).__doc__
     assert len(docstring.strip().splitlines()) <= 25
     assert f"docs/scripts/{name}.md" in docstring
+
+
+# -- the wrapper stack ------------------------------------------------------------------------
+@pytest.mark.parametrize("name", ALGOS)
+def test_every_script_checks_its_wrapper_stack_once_before_training(
+        name: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """cce_wrappers.check_wrapper_order (TimeLimit inside the boundary wrapper, observation
+    changes inside a probed one) on the env the script steps, before any run file."""
+    from cce_wrappers import TrajectoryBoundaryWrapper, check_wrapper_order
+
+    module = algo(name)
+    checked: list[Any] = []
+    monkeypatch.setattr(module, "check_wrapper_order",
+                        lambda env: checked.append(env) or check_wrapper_order(env))
+    run(name, tmp_path, total_episodes=2)
+    assert len(checked) == 1 and isinstance(checked[0], TrajectoryBoundaryWrapper)
+
+    def refuse(env: Any) -> None:
+        raise ValueError("wrong order")
+
+    monkeypatch.setattr(module, "check_wrapper_order", refuse)
+    with pytest.raises(ValueError, match="wrong order"):
+        run(name, tmp_path, run_name="refused")
+    assert not (tmp_path / "refused").exists()
