@@ -111,11 +111,11 @@ def check_args(args: Args) -> None:
     checks.each(("gamma", "tau"), lambda value: 0.0 <= value <= 1.0, "in [0, 1]")
     checks.check("noise_color", 0.0 <= args.noise_color <= 2.0, "in [0, 2]")
     if training.vectorized(args):
-        checks.error("num_envs", "sac.py runs one env (--num-envs 1, no --async-envs): its "
-                                 "gradient steps per sample, not the env, bound its speed, so "
-                                 "sub-envs would not make it faster, and its exploration noise "
-                                 "and replay window follow one env's episodes; algos/ppo.py "
-                                 "and algos/reinforce.py take --num-envs")
+        checks.error("num_envs", "--num-envs must be 1, without --async-envs: SAC's gradient "
+                                 "steps per sample, not the env, bound its speed, so sub-envs "
+                                 "would not make it faster, and its exploration noise and "
+                                 "replay window follow one env's episodes; algos/ppo.py and "
+                                 "algos/reinforce.py take --num-envs")
     checks.finish(initial_policy_entropy)
 
 

@@ -212,3 +212,13 @@ def test_ppo_advantages_are_gae_over_sub_envs_with_truncation_bootstraps() -> No
             following = delta + 0.9 * 0.8 * (1 - ended[t, i]) * following
             expected[t, i] = following
     assert np.allclose(advantages, expected, atol=1e-5)
+
+
+@pytest.mark.parametrize("flags", [{"num_envs": 4}, {"async_envs": True}])
+def test_sac_stays_with_one_env_and_says_why(flags: dict, tmp_path: Path) -> None:
+    from tests.test_cli_errors import refused
+
+    message = refused("sac", tmp_path, **flags)
+    assert message.startswith("--num-envs must be 1, without --async-envs: SAC's gradient steps "
+                              "per sample, not the env, bound its speed")
+    assert "algos/ppo.py and algos/reinforce.py take --num-envs" in message
