@@ -219,8 +219,8 @@ class RunArgs:
     """cce: K_c from the policy entropy (paper eq. 5); fixed: K = --fixed-length; random: K
     drawn for every trajectory (--random-law)"""
     boundary_at_episode_end: bool = True
-    """a boundary at every episode end too (the paper's Algorithm 1); --no-boundary-at-episode-end:
-    rollouts of K steps span episode ends (CleanRL's and SB3's; vector envs always span)"""
+    """a boundary at every episode end too (the paper's Algorithm 1); off: rollouts of K
+    steps span episode ends (CleanRL's and SB3's n_steps; vector envs always span)"""
     k0: int | None = None
     """K_0, CCE's initial trajectory length (and the low end of --random-law uniform);
     default T // 10 (the project's rule, docs/choosing-k0-alpha.md)"""
