@@ -68,6 +68,7 @@ nav:
       - Pre-registration, third round: preregistration-round3.md
       - Beyond the paper: beyond-the-paper.md
       - Pre-registration, beyond the paper: preregistration-beyond-the-paper.md
+      - Pre-registration, parallel envs: preregistration-vector-envs.md
   - Performance: performance.md
   - Development:
       - Development: development.md

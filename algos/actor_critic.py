@@ -41,6 +41,7 @@ from cce_wrappers import (
     FixedTrajectoryLength,
     RandomTrajectoryLength,
     categorical_entropy,
+    episode_success,
 )
 
 
@@ -93,6 +94,16 @@ class TabularChecks(training.ArgChecks):
         if args.save_model:
             self.error("save_model", "--save-model must be off: policy.pt describes an MLP "
                                      "actor, and this policy is a table")
+        # The shared flags a tabular learner on one env has no use for: refused, never ignored.
+        unused = {"total_timesteps": (None, "the budget is --total-episodes"),
+                  "num_envs": (1, "one env: the table updates transition by transition"),
+                  "async_envs": (False, "one env"),
+                  "device": ("cpu", "a table runs on numpy"), "cuda": (False, "numpy only"),
+                  "flatten_obs": (False, "observations are Discrete states")}
+        for flag, (default, why) in unused.items():
+            if getattr(args, flag) != default:
+                self.error(flag, f"--{flag.replace('_', '-')} is not used by the tabular "
+                                 f"actor-critic ({why}); leave it at its default")
 
     def finish(self) -> None:
         """The run folder, the env (Discrete spaces), the schedule against T and the floor
@@ -228,8 +239,9 @@ def main(args: Args) -> dict[str, Any]:
             update_waits = False
         return int(obs)
 
-    for episode in log.episodes():
-        obs = start_episode(args.seed if episode == 0 else None)
+    log.start()
+    while log.episodes < args.total_episodes:
+        obs = start_episode(args.seed if log.episodes == 0 else None)
         while True:
             action = agent.act(obs, rng)
             next_obs, reward, terminated, truncated, info = env.step(action)
@@ -250,9 +262,8 @@ def main(args: Args) -> dict[str, Any]:
                     update_now()
             if terminated or truncated:
                 break
-        log.end_episode(env, info, info[TRAJECTORY_LENGTH], h_c)
-        if h_c is not None:
-            log.scalar("losses/entropy", h_c, env.samples_used)
+        log.end_episode(env, float(info["episode"]["r"]), int(info["episode"]["l"]),
+                        episode_success(info, env.success_key), info[TRAJECTORY_LENGTH], h_c)
     if update_waits:  # the last flag fell on the goal: its start state comes from a reset
         start_episode(None)
 

@@ -49,7 +49,13 @@ from cce_experiments.formats import (
 )
 from cce_experiments.grid import run_local
 from cce_experiments.plan import Run
-from cce_experiments.stats import format_estimate, iqm_with_ci
+from cce_experiments.stats import (
+    compare,
+    format_difference,
+    format_estimate,
+    holm,
+    iqm_with_ci,
+)
 
 RESULTS = ROOT / "results" / "learning_suite"
 SB3_RESULTS = ROOT / "results" / "sb3_suite"  # examples/sb3_learning_suite.py's runs
@@ -72,7 +78,19 @@ ALGOS = ("reinforce", "ppo", "sac")
 
 SIDE_BY_SIDE = "cleanrl-settings"  # the method of both side-by-side runs (PPO only)
 
-METHODS = ("cce", "fixed", SIDE_BY_SIDE)
+# Our PPO at CleanRL's settings with rollouts that span episode ends, for 6e4 steps: the
+# like-for-like partner of CleanRL's runs (SIDE_BY_SIDE's own PPO runs update at every episode
+# end as well, the paper's Algorithm 1, and were made before the spanning mode existed).
+SPANNING = "cleanrl-spanning"
+
+# CCE against fixed K = T with N sub-envs (PPO only, every env): rollouts of K steps per
+# sub-env, spanning episode ends (one env too, --no-boundary-at-episode-end), for 6e4 steps.
+VECTOR_SIZES = (1, 4, 8)
+VECTOR_METHODS = tuple(f"{method}-n{n}" for n in VECTOR_SIZES for method in ("cce", "fixed"))
+
+METHODS = ("cce", "fixed", SIDE_BY_SIDE, SPANNING, *VECTOR_METHODS)
+
+PPO_ONLY = (SIDE_BY_SIDE, SPANNING, *VECTOR_METHODS)
 
 SEEDS = (0, 1, 2, 3, 4)
 
@@ -87,17 +105,26 @@ SB3_METHODS = ("cce", "fixed")
 # the keys).
 ALGO_NAMES = {"reinforce": "REINFORCE", "ppo": "PPO", "sac": "SAC",
               CLEANRL_ALGO: "CleanRL's PPO", "sb3-ppo": "SB3 PPO", "sb3-sac": "SB3 SAC"}
-METHOD_NAMES = {"cce": "CCE", "fixed": "fixed K = T", SIDE_BY_SIDE: "CleanRL's settings"}
+METHOD_NAMES = {"cce": "CCE", "fixed": "fixed K = T",
+                SIDE_BY_SIDE: "CleanRL's settings, an update at every episode end too",
+                SPANNING: "CleanRL's settings", CLEANRL_ALGO: "CleanRL's settings"} | {
+    f"{method}-n{n}": f"{name}, N = {n}" for n in VECTOR_SIZES
+    for method, name in (("cce", "CCE"), ("fixed", "fixed K = T"))}
 
 # The flags of algos/ppo.py's docstring, "CleanRL's ppo_continuous_action settings" (a test
-# checks that they still are); its rollouts never span episodes: 2048 = update per episode.
+# checks that they still are): 2048-step rollouts that span episode ends, as CleanRL's do.
 PPO_CLEANRL_SETTINGS = ["--hidden-sizes", "64", "64", "--activation", "tanh",
                         "--learning-rate", "3e-4", "--anneal-lr",
                         "--trajectory", "fixed", "--fixed-length", "2048",
+                        "--no-boundary-at-episode-end",
                         "--minibatch-size", "64", "--update-epochs", "10",
                         "--normalize-obs", "--normalize-reward", "--clip-vloss",
                         "--norm-adv", "minibatch", "--no-skip-no-signal",
                         "--policy-std", "parameter", "--init-log-std", "0"]
+
+# SIDE_BY_SIDE's runs of our PPO: the same but for the spanning flag (committed runs).
+PPO_CLEANRL_EPISODE_END_SETTINGS = [flag for flag in PPO_CLEANRL_SETTINGS
+                                    if flag != "--no-boundary-at-episode-end"]
 
 # Training speed on this 2-core machine (README, "Performance"; CleanRL: peers/README.md),
 # for --dry-run's projection only.
@@ -177,15 +204,21 @@ def run_name(algo: str, env: SuiteEnv, method: str, seed: int) -> str:
 def our_run(algo: str, env: SuiteEnv, method: str, seed: int, selection: Selection,
             runs_dir: Path) -> Run:
     name = run_name(algo, env, method, seed)
-    command = [sys.executable, "-m", f"algos.{algo}", "--env-id", env.env_id,
-               "--total-episodes", str(env.episodes(selection.episodes)),
+    budget = (["--total-timesteps", str(steps_of(env, selection))]
+              if method in (SPANNING, *VECTOR_METHODS) else
+              ["--total-episodes", str(env.episodes(selection.episodes))])
+    command = [sys.executable, "-m", f"algos.{algo}", "--env-id", env.env_id, *budget,
                "--max-episode-steps", str(env.max_episode_steps),
                "--k0", str(env.k0), "--alpha", str(env.alpha), "--seed", str(seed),
                "--threads", "1", "--no-progress", "--output-dir", str(runs_dir),
                "--run-name", name]
-    if method == "fixed":
+    if method in ("fixed", *VECTOR_METHODS[1::2]):
         command += ["--trajectory", "fixed", "--fixed-length", str(env.fixed_length)]
+    if method in VECTOR_METHODS:
+        command += ["--num-envs", method.rsplit("-n", 1)[1], "--no-boundary-at-episode-end"]
     elif method == SIDE_BY_SIDE:
+        command += PPO_CLEANRL_EPISODE_END_SETTINGS
+    elif method == SPANNING:
         command += PPO_CLEANRL_SETTINGS
     return Run(name, "learning_suite", algo, env.env_id, method, seed, runs_dir / name,
                [command])
@@ -193,7 +226,7 @@ def our_run(algo: str, env: SuiteEnv, method: str, seed: int, selection: Selecti
 
 def cleanrl_run(env: SuiteEnv, seed: int, selection: Selection, runs_dir: Path) -> Run:
     name = run_name(CLEANRL_ALGO, env, SIDE_BY_SIDE, seed)
-    steps = env.episodes(selection.episodes) * env.max_episode_steps
+    steps = steps_of(env, selection)
     # Without a checkout the run can still be listed and reported, never started
     # (cleanrl_checkout_error refuses it first).
     script = (selection.cleanrl_dir / CLEANRL_SCRIPT if selection.cleanrl_dir is not None
@@ -206,14 +239,22 @@ def cleanrl_run(env: SuiteEnv, seed: int, selection: Selection, runs_dir: Path) 
                runs_dir / name, [command])
 
 
+def steps_of(env: SuiteEnv, selection: Selection) -> int:
+    """A run's budget in steps: E * T (with --episodes, that many episodes of T steps); the
+    methods run by episodes stop sooner where episodes end at the goal."""
+    return env.episodes(selection.episodes) * env.max_episode_steps
+
+
 def build_runs(selection: Selection, runs_dir: Path) -> list[Run]:
     runs = []
     for env_id in selection.envs:
         env = SUITE[env_id]
-        side_by_side = env.cleanrl and SIDE_BY_SIDE in selection.methods
+        side_by_side = env.cleanrl and bool({SIDE_BY_SIDE, SPANNING} & {*selection.methods})
         for algo in selection.algos:
             for method in selection.methods:
-                if method != SIDE_BY_SIDE or (algo == "ppo" and side_by_side):
+                wanted = method not in PPO_ONLY or (
+                    algo == "ppo" and (env.cleanrl or method not in (SIDE_BY_SIDE, SPANNING)))
+                if wanted:
                     runs += [our_run(algo, env, method, seed, selection, runs_dir)
                              for seed in selection.seeds]
         if side_by_side and "ppo" in selection.algos and selection.cleanrl:
@@ -284,7 +325,7 @@ def run_all(runs: list[Run], selection: Selection, jobs: int) -> int:
         pending.remove(run)
         if result["ok"] and run.algo == CLEANRL_ALGO:
             env = SUITE[run.env_id]
-            steps = env.episodes(selection.episodes) * env.max_episode_steps
+            steps = steps_of(env, selection)
             try:
                 write_summary(run.folder, summarize_cleanrl(run, env, steps))
             except RuntimeError as error:
@@ -312,7 +353,7 @@ def dry_run(runs: list[Run], selection: Selection, jobs: int) -> None:
     total_steps = total_seconds = 0.0
     for run in runs:
         env = SUITE[run.env_id]
-        steps = env.episodes(selection.episodes) * env.max_episode_steps
+        steps = steps_of(env, selection)
         seconds = steps / STEPS_PER_SECOND[run.algo]
         finished = has_summary(run.folder)
         if not finished:
@@ -423,7 +464,7 @@ def build_report(runs: list[Run], runs_dir: Path,
         rows.sort(key=lambda row: env_ids.index(row["env_id"]))  # stable: ours, then SB3's
     shown = runs_dir.resolve()
     return {"budget": BUDGET, "last_n": LAST_N, "rows": rows, "missing_runs": missing,
-            "side_by_side": side_by_side(rows),
+            "side_by_side": side_by_side(rows), "vector": vector_comparisons(rows),
             "runs_dir": str(shown.relative_to(ROOT) if shown.is_relative_to(ROOT) else shown),
             "envs": {env.env_id: {"T": env.max_episode_steps, "episodes": env.episodes(),
                                   "k0": env.k0, "alpha": env.alpha,
@@ -433,22 +474,61 @@ def build_report(runs: list[Run], runs_dir: Path,
 
 
 def side_by_side(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Per env: our PPO at CleanRL's settings against CleanRL's PPO, success over the last
-    LAST_N episodes (IQM over seeds); the project's bar is ours >= CleanRL's - 0.1."""
+    """Per env and per mode of our PPO at CleanRL's settings (SPANNING, like-for-like; then
+    SIDE_BY_SIDE, which also updates at every episode end): ours against CleanRL's PPO,
+    success over the last LAST_N episodes (IQM over seeds); the project's bar is ours >=
+    CleanRL's - 0.1."""
     by_key = {(row["env_id"], row["algo"], row["method"]): row for row in rows}
     pairs = []
     for env_id in dict.fromkeys(row["env_id"] for row in rows):
-        ours = by_key.get((env_id, "ppo", SIDE_BY_SIDE))
         peer = by_key.get((env_id, CLEANRL_ALGO, SIDE_BY_SIDE))
-        if ours is None or peer is None or None in (ours["success_last"]["iqm"],
-                                                    peer["success_last"]["iqm"]):
-            continue
-        difference = ours["success_last"]["iqm"] - peer["success_last"]["iqm"]
-        pairs.append({"env_id": env_id, "ours": ours["success_last"],
-                      "cleanrl": peer["success_last"], "ours_samples": ours["mean_samples"],
-                      "cleanrl_samples": peer["mean_samples"], "difference": difference,
-                      "meets_bar": difference >= -0.1})
+        for method in (SPANNING, SIDE_BY_SIDE):
+            ours = by_key.get((env_id, "ppo", method))
+            if ours is None or peer is None or None in (ours["success_last"]["iqm"],
+                                                        peer["success_last"]["iqm"]):
+                continue
+            difference = ours["success_last"]["iqm"] - peer["success_last"]["iqm"]
+            pairs.append({"env_id": env_id, "method": method, "ours": ours["success_last"],
+                          "cleanrl": peer["success_last"],
+                          "ours_samples": ours["mean_samples"],
+                          "cleanrl_samples": peer["mean_samples"], "difference": difference,
+                          "meets_bar": difference >= -0.1})
     return pairs
+
+
+def vector_comparisons(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per env and N (VECTOR_SIZES): CCE against fixed K = T, success over the last LAST_N
+    episodes, by :func:`cce_experiments.stats.compare` (IQM difference and P(CCE better),
+    95 % CIs); the verdict the pre-registration (docs/preregistration-vector-envs.md) names:
+    ``helped`` or ``hurt`` when the difference's bootstrap p-value, Holm-adjusted over all the
+    comparisons found, is below 0.05, else ``no difference detected``."""
+    by_key = {(row["env_id"], row["method"]): row for row in rows if row["algo"] == "ppo"}
+    results = []
+    for env_id in dict.fromkeys(row["env_id"] for row in rows):
+        for n in VECTOR_SIZES:
+            cce, fixed = by_key.get((env_id, f"cce-n{n}")), by_key.get((env_id, f"fixed-n{n}"))
+            if cce is None or fixed is None:
+                continue
+            comparison = compare(cce["per_seed_success_last"], fixed["per_seed_success_last"])
+            if comparison is None:
+                continue
+            results.append({"env_id": env_id, "num_envs": n,
+                            "cce": cce["success_last"], "fixed": fixed["success_last"],
+                            "difference": list(comparison.difference),
+                            "improvement": list(comparison.improvement),
+                            "p": comparison.difference_p,
+                            "cce_samples": cce["mean_samples"],
+                            "fixed_samples": fixed["mean_samples"]})
+    # One family: every (env, N) of the envs reported, Holm-adjusted at 0.05; a comparison
+    # still missing a side counts as p = 1, so that missing runs never make the rest easier.
+    envs = {key[0] for key in by_key if key[1] in VECTOR_METHODS}
+    padding = [1.0] * (len(envs) * len(VECTOR_SIZES) - len(results))
+    adjusted_p = holm([result["p"] for result in results] + padding)
+    for result, adjusted in zip(results, adjusted_p, strict=False):
+        result["p_holm"] = adjusted
+        result["verdict"] = ("no difference detected" if adjusted >= 0.05 else
+                             "helped" if result["difference"][0] > 0 else "hurt")
+    return results
 
 
 def percent(estimate_: dict[str, Any]) -> str:
@@ -458,14 +538,31 @@ def percent(estimate_: dict[str, Any]) -> str:
 
 
 def side_by_side_table(report: dict[str, Any]) -> list[str]:
-    """Our PPO at CleanRL's settings beside CleanRL's own, a row per env."""
-    lines = [f"| env | our PPO, success % last {report['last_n']} | CleanRL's PPO | "
-             "our samples | CleanRL's samples | bar met |", "|---|---|---|---|---|---|"]
+    """Our PPO at CleanRL's settings beside CleanRL's own, a row per env and mode."""
+    lines = [f"| env | our PPO | success % last {report['last_n']} | CleanRL's PPO | "
+             "our samples | CleanRL's samples | bar met |", "|---|---|---|---|---|---|---|"]
     for pair in report["side_by_side"]:
-        lines.append(f"| {SUITE[pair['env_id']].short} | {percent(pair['ours'])} | "
+        mode = ("rollouts span episodes (like-for-like)" if pair["method"] == SPANNING else
+                "an update at every episode end too (earlier runs)")
+        lines.append(f"| {SUITE[pair['env_id']].short} | {mode} | {percent(pair['ours'])} | "
                      f"{percent(pair['cleanrl'])} | {pair['ours_samples']:.0f} | "
                      f"{pair['cleanrl_samples']:.0f} | "
                      f"{'yes' if pair['meets_bar'] else 'no'} |")
+    return lines
+
+
+def vector_table(report: dict[str, Any]) -> list[str]:
+    """CCE against fixed K = T at N sub-envs, a row per (env, N)."""
+    lines = [f"| env | N | CCE, success % last {report['last_n']} | fixed K = T | "
+             "CCE - fixed, points | P(CCE better) | p (Holm) | verdict |",
+             "|---|---|---|---|---|---|---|---|"]
+    for row in report.get("vector", []):
+        difference = [100 * value for value in row["difference"][:3]] + [row["difference"][3]]
+        lines.append(f"| {SUITE[row['env_id']].short} | {row['num_envs']} | "
+                     f"{percent(row['cce'])} | {percent(row['fixed'])} | "
+                     f"{format_difference(tuple(difference), 0)} | "
+                     f"{format_estimate(tuple(row['improvement']), 2)} | "
+                     f"{row['p_holm']:.2f} | {row['verdict']} |")
     return lines
 
 
@@ -503,12 +600,18 @@ def markdown(report: dict[str, Any]) -> str:
                   "`examples/sb3_learning_suite.py` (its docstring: settings) with the same "
                   "envs, budgets, k0, alpha and fixed K.", ""]
     if report["side_by_side"]:
-        lines += [f"Side by side: our PPO at CleanRL's settings (PPO, "
-                  f"{METHOD_NAMES[SIDE_BY_SIDE]}: E episodes, at most 6e4 steps since episodes "
-                  f"end at the goal) and CleanRL's `{CLEANRL_SCRIPT}` "
-                  f"({ALGO_NAMES[CLEANRL_ALGO]}: 6e4 steps, all used); the bar is ours >= "
-                  "CleanRL's - 10 points.", ""]
+        lines += [f"Side by side: our PPO at CleanRL's settings and CleanRL's `{CLEANRL_SCRIPT}`"
+                  " (6e4 steps, 2048-step rollouts that span episode ends). Our like-for-like "
+                  "runs span episodes too and have the same 6e4 steps; the earlier runs also "
+                  "updated at every episode end and stopped after E episodes. The bar is ours "
+                  ">= CleanRL's - 10 points.", ""]
         lines += [*side_by_side_table(report), ""]
+    if report.get("vector"):
+        lines += ["Parallel envs (pre-registered: `docs/preregistration-vector-envs.md`): our "
+                  "PPO at its defaults with N sub-envs (`--num-envs N`, rollouts of K steps per "
+                  "sub-env that span episode ends), CCE against fixed K = T, 6e4 steps; "
+                  "difference and P(CCE better) with 95 % bootstrap CIs over seeds.", ""]
+        lines += [*vector_table(report), ""]
     if report["missing_runs"]:
         lines += [f"Missing runs ({len(report['missing_runs'])}): "
                   + ", ".join(f"`{name}`" for name in report["missing_runs"]), ""]

@@ -137,8 +137,11 @@ def test_random_lengths_are_mac_powers_of_two_up_to_t(tmp_path, monkeypatch):
     ({"critic_lr": 0.0}, "--critic-lr must be > 0"),
     ({"reward_rate_lr": float("nan")}, "--reward-rate-lr must be finite and > 0"),
     ({"k0": 30, "alpha": 20}, "must be <= --alpha"),
-    ({"k0": 200, "alpha": 400}, "must be below T = 200"),
+    ({"k0": 200, "alpha": 400, "boundary_at_episode_end": True}, "must be below T = 200"),
     ({"entropy_floor": 2.0}, "< H_0 = 1.6094"),
+    ({"total_timesteps": 5000}, "--total-timesteps is not used by the tabular actor-critic"),
+    ({"num_envs": 4}, "--num-envs is not used"),
+    ({"device": "cuda"}, "--device is not used"),
 ])
 def test_bad_settings_are_refused_before_any_work(tmp_path, overrides, message):
     with pytest.raises(ArgsError, match=message.replace("(", r"\(")):
