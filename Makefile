@@ -36,10 +36,13 @@ run: $(STAMP)
 # Material for MkDocs prints an end-of-life notice at every build; it is not about this site.
 MKDOCS := NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs
 
+# The tests run on TEST_WORKERS processes (pytest-xdist; CI's machines have 2 cores).
+TEST_WORKERS ?= 2
+
 test: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(MKDOCS) build --strict --quiet
-	$(PY) -m pytest
+	$(PY) -m pytest -n $(TEST_WORKERS)
 
 docs: $(STAMP)
 	$(MKDOCS) serve

@@ -77,4 +77,5 @@ nav:
       - cce_wrappers: api/cce_wrappers.md
       - cce_envs: api/cce_envs.md
       - cce_sb3: api/cce_sb3.md
+      - cce_deploy: api/deploy.md
       - cce_experiments.formats: api/formats.md

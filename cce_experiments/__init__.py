@@ -1,11 +1,12 @@
 """The experiment pipeline of the CCE replication: run formats, the paper's settings, the grid,
 run records, statistics, verdicts, tables, figures and the results page.
 
-Layering (``docs/ARCHITECTURE.md``; ``tests/test_imports.py`` checks it): this package may
-import :mod:`cce_wrappers` and :mod:`cce_envs`, never ``algos/``, ``examples/`` or
-``benchmarks/`` (the scripts on top, which import it). The grid runs the training scripts of
-``algos/`` and ``examples/evaluate.py`` as subprocesses, by path: it needs the repository
-checkout (an editable install, ``pip install -e ".[experiments]"``), which :data:`ROOT` is.
+Layering (``docs/architecture.md``; ``tests/test_imports.py`` checks it): this package may
+import :mod:`cce_wrappers`, :mod:`cce_envs` and :mod:`cce_deploy`, never ``algos/``,
+``examples/`` or ``benchmarks/`` (the scripts on top, which import it). The grid runs the
+training scripts of ``algos/`` and ``examples/evaluate.py`` as subprocesses, by path: it
+needs the repository checkout (an editable install, ``pip install -e ".[experiments]"``),
+which :data:`ROOT` is.
 
 ========================= ===================================================================
 module                    holds
@@ -21,6 +22,8 @@ module                    holds
 :mod:`.grid`              running the plan: local processes or Ray, one grid per results
                           folder (its lock), the grid log
 :mod:`.suite`             the learning suite (sparse goal envs, CleanRL side by side)
+:mod:`.beyond`            the round beyond the paper: its registered comparisons and
+                          ``docs/beyond-the-paper.md``
 :mod:`.records`           what the report knows of a finished run, grouped into cells
 :mod:`.stats`             IQM, bootstrap intervals, comparisons, Holm's correction
 :mod:`.verdicts`          the paper's claims and the verdict on each
@@ -31,6 +34,9 @@ module                    holds
 :mod:`.page`              ``docs/results.md``, ``results-details.md``, ``results.json``
 :mod:`.scripted`          scripted Husky policies (what the paper's reward pays)
 :mod:`.speed`             what the speed benchmarks share (timed child processes)
+:mod:`.training`          what the training scripts of ``algos/`` share (their flags, the
+                          checks before any work, the loop's machinery); imported by
+                          those scripts only, it needs the ``algos`` extra
 ========================= ===================================================================
 """
 

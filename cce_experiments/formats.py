@@ -36,11 +36,14 @@ summaries only, runs without it.
     run trained on is rebuilt from it by :func:`make_run_env`.
 
 ``summary.json`` (format ``cce-rl/summary-v1``)
-    ``format``; ``algo``; ``env_id``; ``trajectory`` (``"cce"`` or ``"fixed"``); ``seed``;
-    ``run_name``; ``episodes`` (E run); ``samples_used`` (the sum of the episodes' lengths,
-    plus ``unfinished_samples``); ``unfinished_samples`` (samples of an episode the run
-    stopped in, 0 for the scripts of ``algos/``, which run whole episodes; CleanRL's PPO,
-    whose budget is steps, stops mid-episode; older summaries lack it); ``budget`` (E * T);
+    ``format``; ``algo``; ``env_id``; ``trajectory`` (``"cce"``, ``"fixed"`` or
+    ``"random"``); ``seed``; ``run_name``; ``episodes`` (E, the episodes that finished);
+    ``samples_used`` (the sum of the episodes' lengths, plus ``unfinished_samples``);
+    ``unfinished_samples`` (samples of the episodes still running when the run stopped: 0
+    when every episode finished, as always under Algorithm 1 with one env; trajectories
+    that span episodes, sub-envs or CleanRL's PPO, whose budget is steps, can stop
+    mid-episode; older summaries lack it); ``budget`` (T per finished episode plus
+    ``unfinished_samples``, which saved nothing: E * T when every episode finished);
     ``budget_saved`` (``1 - samples_used / budget``); ``budget_saved_success`` and
     ``budget_saved_failure`` (the part of ``budget_saved`` that successful episodes saved,
     :func:`cce_wrappers.budget_saved_by_success` with the run's T, ``args["max_episode_steps"]``

@@ -11,8 +11,9 @@ values to ``Args`` as well, so their figures do not rest on this fixture alone.
 
 What these settings do not fix is the CPU: MKL, oneDNN and ATen pick kernels by instruction
 set (AVX2, AVX-512, ...), so one seed's trained policy differs between CPUs. No test asserts
-one seed's learning outcome; see "Which tests depend on floating point" in the README. The
-header line below says which kernels the run used, to compare a failure across machines.
+one seed's learning outcome; see "Which tests depend on floating point" in
+docs/development.md. The header line below says which kernels the run used, to compare a
+failure across machines.
 """
 
 from __future__ import annotations

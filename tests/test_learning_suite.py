@@ -30,8 +30,9 @@ def selection(**changes) -> Selection:
 
 def test_runs_pass_only_the_documented_flags(tmp_path):
     runs = {run.name: run for run in suite.build_runs(selection(), tmp_path)}
-    # 4 envs x 3 algos x 2 methods, and the side by side on the three envs CleanRL runs on.
-    assert len(runs) == 24 + 6
+    # 4 envs x 3 algos x 2 methods; the side by side on the three envs CleanRL runs on (ours
+    # in both modes, CleanRL's); PPO with N = 1, 4, 8 sub-envs, CCE and fixed, on all four.
+    assert len(runs) == 24 + 9 + 24
     command = runs["reinforce__PointGoal__cce__s0"].commands[0]
     assert command[1:3] == ["-m", "algos.reinforce"]  # the script as a module
     assert command[3:] == ["--env-id", "cce/PointGoal-v0", "--total-episodes", "300",
@@ -42,8 +43,21 @@ def test_runs_pass_only_the_documented_flags(tmp_path):
     fixed = runs["sac__PointMazeUMaze__fixed__s0"].commands[0]
     assert fixed[-4:] == ["--trajectory", "fixed", "--fixed-length", "300"]
     assert "--total-episodes" in fixed and fixed[fixed.index("--total-episodes") + 1] == "200"
-    ours = runs["ppo__LineGoal__cleanrl-settings__s0"].commands[0]
+    earlier = runs["ppo__LineGoal__cleanrl-settings__s0"].commands[0]
+    assert earlier[-len(suite.PPO_CLEANRL_EPISODE_END_SETTINGS):] == \
+        suite.PPO_CLEANRL_EPISODE_END_SETTINGS
+    assert "--no-boundary-at-episode-end" not in earlier  # the committed runs' mode
+    ours = runs["ppo__LineGoal__cleanrl-spanning__s0"].commands[0]
     assert ours[-len(suite.PPO_CLEANRL_SETTINGS):] == suite.PPO_CLEANRL_SETTINGS
+    assert ours[5:7] == ["--total-timesteps", "60000"]  # CleanRL's budget, in steps
+    vector = runs["ppo__PointMazeUMaze__fixed-n8__s0"].commands[0]
+    assert vector[5:7] == ["--total-timesteps", "60000"]
+    assert vector[-7:] == ["--trajectory", "fixed", "--fixed-length", "300", "--num-envs", "8",
+                           "--no-boundary-at-episode-end"]
+    assert runs["ppo__PointGoal__cce-n1__s0"].commands[0][-3:] == [
+        "--num-envs", "1", "--no-boundary-at-episode-end"]
+    assert not any(name.startswith(("reinforce__", "sac__")) and "-n" in name.split("__")[2]
+                   for name in runs)
     peer = runs["cleanrl-ppo__LineGoal__cleanrl-settings__s0"].commands[0]
     assert peer[-7:] == ["--env-id", "cce/LineGoal-v0", "--seed", "0",
                          "--total-timesteps", "60000", "--no-cuda"]
@@ -143,7 +157,8 @@ def test_cleanrl_is_skipped_with_a_message_without_its_venv(tmp_path, capsys, mo
     out = capsys.readouterr().out
     assert "skipping CleanRL's runs" in out and "does not exist" in out
     assert "ppo__PointGoal__cleanrl-settings__s0" in out and "cleanrl-ppo__" not in out
-    assert "to run: 180000 steps" in out  # cce, fixed, and our PPO at CleanRL's settings
+    # cce, fixed, our PPO at CleanRL's settings in both modes, and N = 1, 4, 8 x cce, fixed
+    assert f"to run: {(4 + 6) * 60000} steps" in out
 
 
 def test_ppo_cleanrl_settings_are_those_of_the_ppo_docstring():
@@ -172,7 +187,44 @@ def test_report_puts_our_ppo_and_cleanrls_side_by_side(tmp_path):
     assert pair["ours"]["iqm"] == 1.0 and pair["cleanrl"]["iqm"] == 0.8
     assert pair["difference"] == pytest.approx(0.2) and pair["meets_bar"] is True
     page = suite.markdown(report)
-    assert "| PointGoal | 100 [100, 100] | 80 [80, 80] | 1000 | 1000 | yes |" in page
+    assert ("| PointGoal | an update at every episode end too (earlier runs) | 100 [100, 100] | "
+            "80 [80, 80] | 1000 | 1000 | yes |") in page
+
+
+def fake_runs(tmp_path: Path, methods: tuple[str, ...], success: dict[str, list[float]]):
+    """Runs of PointGoal with summary.json files whose last-50 success is success[method]
+    (one value per seed)."""
+    runs = suite.build_runs(selection(envs=("cce/PointGoal-v0",), algos=("ppo",),
+                                      methods=methods, seeds=(0, 1, 2, 3, 4)), tmp_path)
+    for run in runs:
+        rate = success[run.method][run.seed]
+        run.folder.mkdir(parents=True)
+        per_episode = {key: [None] * 50 for key in EPISODE_KEYS}
+        per_episode["success"] = [i < round(50 * rate) for i in range(50)]
+        (run.folder / "summary.json").write_text(json.dumps(
+            {"format": SUMMARY_FORMAT, "per_episode": per_episode, "samples_used": 60000}))
+    return runs
+
+
+def test_vector_verdicts_are_holm_adjusted_over_every_n_of_the_env(tmp_path):
+    """CCE far above fixed K at N = 4 on all five seeds: the bootstrap p is 0 before and after
+    Holm's correction; N = 1 and 8 have no runs, so they count as p = 1 in the family of three
+    and get no row."""
+    runs = fake_runs(tmp_path, ("cce-n4", "fixed-n4"),
+                     {"cce-n4": [1.0, 0.9, 1.0, 0.96, 0.98], "fixed-n4": [0.0, 0.1, 0.0, 0.2, 0.1]})
+    [row] = suite.build_report(runs, tmp_path)["vector"]
+    assert (row["num_envs"], row["verdict"]) == (4, "helped")
+    assert row["p"] == 0.0 and row["p_holm"] == 0.0
+    assert row["improvement"][0] == 1.0  # every CCE seed beats every fixed seed
+
+
+def test_vector_verdict_needs_the_corrected_p_below_005(tmp_path):
+    runs = fake_runs(tmp_path, ("cce-n1", "fixed-n1"),
+                     {"cce-n1": [1.0, 0.0, 1.0, 0.0, 0.5], "fixed-n1": [0.0, 1.0, 0.5, 0.0, 1.0]})
+    report = suite.build_report(runs, tmp_path)
+    [row] = report["vector"]
+    assert row["verdict"] == "no difference detected" and row["p_holm"] >= 0.05
+    assert "| PointGoal | 1 |" in suite.markdown(report)
 
 
 def test_random_policy_success_counts_successful_episodes(capsys):
