@@ -447,7 +447,8 @@ def summary_line(summary: Mapping[str, Any]) -> str:
         f"episodes={summary['episodes']} samples={summary['samples_used']}/{summary['budget']} "
         f"budget_saved={summary['budget_saved']:.3f} "
         f"(success {summary['budget_saved_success']:.3f}, "
-        f"failure {summary['budget_saved_failure']:.3f}) "
+        # A difference of two sums: a float residue below 0 would print as -0.000.
+        f"failure {round(summary['budget_saved_failure'], 3) + 0.0:.3f}) "
         f"mean_return(last {n})={fmt(summary['mean_return_last'], '.3f')} "
         f"success_rate(last {n})={fmt(summary['success_rate_last'], '.2f')} "
         f"updates={summary['updates']} sps={fmt(summary['sps'], '.0f')}"
