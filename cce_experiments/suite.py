@@ -613,8 +613,13 @@ def markdown(report: dict[str, Any]) -> str:
                   "difference and P(CCE better) with 95 % bootstrap CIs over seeds.", ""]
         lines += [*vector_table(report), ""]
     if report["missing_runs"]:
+        cells: dict[str, list[str]] = {}  # seeds per cell, in the report's order
+        for name in report["missing_runs"]:
+            cell, seed = name.rsplit("__s", 1)
+            cells.setdefault(cell, []).append(seed)
         lines += [f"Missing runs ({len(report['missing_runs'])}): "
-                  + ", ".join(f"`{name}`" for name in report["missing_runs"]), ""]
+                  + ", ".join(f"`{cell}` (seeds {', '.join(seeds)})"
+                              for cell, seeds in cells.items()), ""]
     return "\n".join(lines)
 
 def write_report(report: dict[str, Any], output: Path) -> str:
