@@ -376,8 +376,8 @@ def plain_words(primary: list[Result], done: int, planned: int) -> list[str]:
         lines.append(
             f"- **Random K against CCE:** CCE beat random K in {len(beat)} of "
             f"{len(random_cells)} cells and lost to it in {len(lost)}"
-            + ("; random K did as well as CCE wherever the two ran, so the entropy signal "
-               "shows no effect of its own here." if not beat else
+            + ("; no cell resolved CCE as better than random K, so the entropy signal showed "
+               "no effect of its own beyond varying K." if not beat else
                f" ({names(beat)}): there the entropy signal did more than varying K."))
     return lines
 
