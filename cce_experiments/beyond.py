@@ -13,7 +13,7 @@ Holm's correction runs over the 33 of each family, a comparison without data cou
 
 With no finished run the page says so and lists the planned cells; the first lines say in
 plain words where CCE helped, hurt or made no resolved difference, against which baseline,
-and whether random K did as well as CCE.
+and whether CCE did better than random K.
 
 Example:
     >>> len(registered_comparisons()), registered_comparisons()[0].baseline

@@ -151,8 +151,8 @@ def test_no_difference_is_called_none_and_random_k_is_summarised(tmp_path):
                                                             "cce", False)]
     assert results["random"].cce == cce and all(0.03 < v < 0.1 for v in cce)
     lines = beyond.plain_words(beyond.compute(records), len(records.runs), 350)
-    assert any("CCE beat random K in 0 of 1 cells and lost to it in 0; random K did as well"
-               in line for line in lines)
+    assert any("CCE beat random K in 0 of 1 cells and lost to it in 0; no cell resolved CCE as "
+               "better than random K" in line for line in lines)
 
 
 def test_holm_counts_every_registered_comparison_even_without_data(tmp_path):
