@@ -26,6 +26,7 @@ docs/beyond-the-paper.md; outputs: docs/api/formats.md.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -77,31 +78,29 @@ class Args(training.RunArgs):
     """step size of eta, the average-reward estimate (Sutton and Barto's 0.01, Example 10.2)"""
 
 
-class TabularChecks(training.ArgChecks):
-    """The checks of :class:`training.ArgChecks` that apply to a tabular learner: it has no
-    network and no Gaussian, and its env must have Discrete spaces."""
+# The shared flags a tabular learner on one env has no use for, and why.
+UNUSED_FLAGS = {"total_timesteps": "the budget is --total-episodes",
+                "num_envs": "one env: the table updates transition by transition",
+                "async_envs": "one env", "device": "a table runs on numpy",
+                "cuda": "numpy only", "flatten_obs": "observations are Discrete states"}
 
-    def __init__(self, args: Args) -> None:  # not super().__init__: no network flags here
-        self.args, self.errors, self.failed = args, [], set()
+
+class TabularChecks(training.ArgChecks):
+    """The checks of :class:`training.ArgChecks` with a tabular learner's own in place of the
+    network's (it has no network and no Gaussian); its env must have Discrete spaces."""
+
+    def check_learner(self) -> None:
+        """Its step sizes and --save-model, and the shared flags a tabular learner on one env
+        has no use for: refused unless at :class:`training.RunArgs`' default, never ignored."""
+        args = self.args
         self.each(("learning_rate", "critic_lr", "reward_rate_lr"), lambda value: value > 0,
                   "> 0")
-        self.each(("fixed_length", "total_episodes", "threads", "summary_window"),
-                  lambda value: value >= 1, ">= 1")
-        for flag in ("k0", "alpha"):
-            if getattr(args, flag) is not None:
-                self.check(flag, getattr(args, flag) >= 1, ">= 1")
-        self.check("seed", 0 <= args.seed <= 2**64 - 1, "in [0, 2**64 - 1]")
         if args.save_model:
             self.error("save_model", "--save-model must be off: policy.pt describes an MLP "
                                      "actor, and this policy is a table")
-        # The shared flags a tabular learner on one env has no use for: refused, never ignored.
-        unused = {"total_timesteps": (None, "the budget is --total-episodes"),
-                  "num_envs": (1, "one env: the table updates transition by transition"),
-                  "async_envs": (False, "one env"),
-                  "device": ("cpu", "a table runs on numpy"), "cuda": (False, "numpy only"),
-                  "flatten_obs": (False, "observations are Discrete states")}
-        for flag, (default, why) in unused.items():
-            if getattr(args, flag) != default:
+        defaults = {field.name: field.default for field in dataclasses.fields(training.RunArgs)}
+        for flag, why in UNUSED_FLAGS.items():
+            if getattr(args, flag) != defaults[flag]:
                 self.error(flag, f"--{flag.replace('_', '-')} is not used by the tabular "
                                  f"actor-critic ({why}); leave it at its default")
 

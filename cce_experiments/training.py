@@ -254,7 +254,22 @@ class ArgChecks:
         self.args = args
         self.errors: list[str] = []
         self.failed: set[str] = set()  # flags that already have an error
+        self.check_learner()
+        self.check_run()
+
+    def check_learner(self) -> None:
+        """The flags of the scripts' neural learners (a script without them overrides this)."""
+        args = self.args
         self.check("learning_rate", args.learning_rate > 0, "> 0")
+        self.check("init_log_std", LOG_STD_MIN < args.init_log_std < LOG_STD_MAX,
+                   f"in ({LOG_STD_MIN}, {LOG_STD_MAX})")
+        self.check("hidden_sizes",
+                   bool(args.hidden_sizes) and min(args.hidden_sizes, default=0) >= 1,
+                   "positive widths")
+
+    def check_run(self) -> None:
+        """The flags of :class:`RunArgs`, which every script has."""
+        args = self.args
         if args.k0 is not None:
             self.check("k0", args.k0 >= 1, ">= 1")
         if args.alpha is not None:
@@ -263,13 +278,8 @@ class ArgChecks:
                   lambda value: value >= 1, ">= 1")
         self.check_budget()
         self.check("log_interval_seconds", args.log_interval_seconds >= 0, ">= 0")
-        self.check("init_log_std", LOG_STD_MIN < args.init_log_std < LOG_STD_MAX,
-                   f"in ({LOG_STD_MIN}, {LOG_STD_MAX})")
         if args.entropy_floor is not None:  # compared with H_0 in finish, once N is known
             self.check("entropy_floor", True, "< H_0, the initial policy's entropy")
-        self.check("hidden_sizes",
-                   bool(args.hidden_sizes) and min(args.hidden_sizes, default=0) >= 1,
-                   "positive widths")
         # torch.manual_seed takes at most 2**64 - 1; numpy and gymnasium refuse negative seeds.
         self.check("seed", 0 <= args.seed <= 2**64 - 1, "in [0, 2**64 - 1]")
         if args.success_key is not None:

@@ -142,6 +142,9 @@ def test_random_lengths_are_mac_powers_of_two_up_to_t(tmp_path, monkeypatch):
     ({"total_timesteps": 5000}, "--total-timesteps is not used by the tabular actor-critic"),
     ({"num_envs": 4}, "--num-envs is not used"),
     ({"device": "cuda"}, "--device is not used"),
+    # The checks every script shares (training.ArgChecks.check_run) apply here too.
+    ({"trajectory": "random", "k0": 4}, "the geometric law"),
+    ({"log_interval_seconds": -1.0}, "--log-interval-seconds must be >= 0"),
 ])
 def test_bad_settings_are_refused_before_any_work(tmp_path, overrides, message):
     with pytest.raises(ArgsError, match=message.replace("(", r"\(")):
