@@ -107,9 +107,23 @@ ALGO_NAMES = {"reinforce": "REINFORCE", "ppo": "PPO", "sac": "SAC",
               CLEANRL_ALGO: "CleanRL's PPO", "sb3-ppo": "SB3 PPO", "sb3-sac": "SB3 SAC"}
 METHOD_NAMES = {"cce": "CCE", "fixed": "fixed K = T",
                 SIDE_BY_SIDE: "CleanRL's settings, an update at every episode end too",
-                SPANNING: "CleanRL's settings", CLEANRL_ALGO: "CleanRL's settings"} | {
+                SPANNING: "CleanRL's settings"} | {
     f"{method}-n{n}": f"{name}, N = {n}" for n in VECTOR_SIZES
     for method, name in (("cce", "CCE"), ("fixed", "fixed K = T"))}
+
+
+def method_name(algo: str, method: str) -> str:
+    """What the page calls a row's method: CleanRL's own runs carry SIDE_BY_SIDE's key, but
+    its rollouts span episode ends (it has no update at an episode end)."""
+    return METHOD_NAMES[SPANNING if algo == CLEANRL_ALGO else method]
+
+
+def vector_setting(method: str) -> tuple[str, int] | None:
+    """``("cce" | "fixed", N)`` of one of VECTOR_METHODS, None for any other method."""
+    if method not in VECTOR_METHODS:
+        return None
+    trajectory, n = method.rsplit("-n", 1)
+    return trajectory, int(n)
 
 # The flags of algos/ppo.py's docstring, "CleanRL's ppo_continuous_action settings" (a test
 # checks that they still are): 2048-step rollouts that span episode ends, as CleanRL's do.
@@ -212,10 +226,11 @@ def our_run(algo: str, env: SuiteEnv, method: str, seed: int, selection: Selecti
                "--k0", str(env.k0), "--alpha", str(env.alpha), "--seed", str(seed),
                "--threads", "1", "--no-progress", "--output-dir", str(runs_dir),
                "--run-name", name]
-    if method in ("fixed", *VECTOR_METHODS[1::2]):
+    vector = vector_setting(method)
+    if (vector[0] if vector else method) == "fixed":
         command += ["--trajectory", "fixed", "--fixed-length", str(env.fixed_length)]
-    if method in VECTOR_METHODS:
-        command += ["--num-envs", method.rsplit("-n", 1)[1], "--no-boundary-at-episode-end"]
+    if vector:
+        command += ["--num-envs", str(vector[1]), "--no-boundary-at-episode-end"]
     elif method == SIDE_BY_SIDE:
         command += PPO_CLEANRL_EPISODE_END_SETTINGS
     elif method == SPANNING:
@@ -589,7 +604,7 @@ def markdown(report: dict[str, Any]) -> str:
     for row in report["rows"]:
         missing = ", ".join(map(str, row["missing"])) or "-"
         lines.append(f"| {SUITE[row['env_id']].short} | {ALGO_NAMES[row['algo']]} | "
-                     f"{METHOD_NAMES[row['method']]} | {len(row['seeds'])} | "
+                     f"{method_name(row['algo'], row['method'])} | {len(row['seeds'])} | "
                      f"{percent(row['success_last'])} | {percent(row['success_all'])} | "
                      f"{mean_samples(row)} | {missing} |")
     lines.append("")

@@ -189,6 +189,8 @@ def test_report_puts_our_ppo_and_cleanrls_side_by_side(tmp_path):
     page = suite.markdown(report)
     assert ("| PointGoal | an update at every episode end too (earlier runs) | 100 [100, 100] | "
             "80 [80, 80] | 1000 | 1000 | yes |") in page
+    # CleanRL's rollouts span episode ends: its row never says it updates at them.
+    assert "| PointGoal | CleanRL's PPO | CleanRL's settings | 2 |" in page
 
 
 def fake_runs(tmp_path: Path, methods: tuple[str, ...], success: dict[str, list[float]]):
