@@ -67,6 +67,7 @@ def commands(args: argparse.Namespace, workdir: str, run_name: str
              ) -> dict[str, tuple[list[str], dict]]:
     n = args.num_envs
     per_env = str(ROLLOUT // n)
+    # --fixed-length after the flag set's 2048: the last value given counts.
     ours = [sys.executable, "-m", "algos.ppo", "--env-id", "Pendulum-v1",
             "--total-timesteps", str(args.steps), *PPO_CLEANRL_SETTINGS,
             "--fixed-length", per_env, "--num-envs", str(n), "--threads", "1",
@@ -92,7 +93,7 @@ def paired_ratio(rates: dict[str, dict[str, list[float]]], peer: str, kind: str)
 
 def husky(args: argparse.Namespace) -> None:
     """Our PPO on the Husky: samples/s at N = 1 and N = 2 Async, interleaved."""
-    steps = args.steps if args.steps != DEFAULT_STEPS else HUSKY_STEPS
+    steps = args.steps or HUSKY_STEPS
     settings = {"N = 1": ["--num-envs", "1"], "N = 2 Async": ["--num-envs", "2", "--async-envs"]}
     rates: dict[str, list[float]] = {name: [] for name in settings}
     with tempfile.TemporaryDirectory() as workdir:
@@ -122,9 +123,9 @@ def main() -> None:
                              f"clone at commit fe8d8a03); default: ${CLEANRL_DIR_VARIABLE}")
     parser.add_argument("--cleanrl-python", default=str(ROOT / ".venv-cleanrl" / "bin" / "python"),
                         help="the interpreter of CleanRL's venv (Gymnasium 0.29)")
-    parser.add_argument("--steps", type=int, default=DEFAULT_STEPS,
-                        help=f"env steps per run, a multiple of {ROLLOUT} (--husky: default "
-                             f"{HUSKY_STEPS})")
+    parser.add_argument("--steps", type=int, default=None,
+                        help=f"env steps per run, a multiple of {ROLLOUT} (default "
+                             f"{DEFAULT_STEPS}; --husky: any number, default {HUSKY_STEPS})")
     parser.add_argument("--num-envs", type=int, default=8,
                         help=f"N, envs per learner, a divisor of {ROLLOUT} (default 8)")
     parser.add_argument("--cleanrl", action=argparse.BooleanOptionalAction, default=True,
@@ -136,9 +137,12 @@ def main() -> None:
     args = parser.parse_args()
     if args.repeats < 1:
         parser.error(f"--repeats must be >= 1, got {args.repeats}")
+    if args.steps is not None and args.steps < 1:
+        parser.error(f"--steps must be >= 1, got {args.steps}")
     if args.husky:
         husky(args)
         return
+    args.steps = args.steps or DEFAULT_STEPS
     if args.num_envs < 1 or ROLLOUT % args.num_envs:
         parser.error(f"--num-envs must divide {ROLLOUT}, got {args.num_envs}")
     if args.steps % ROLLOUT or args.steps < ROLLOUT:
