@@ -1,6 +1,7 @@
 """Write the "Beyond the paper" page from the round's committed runs.
 
     python examples/beyond_report.py            # docs/beyond-the-paper.md, docs/figures/beyond/
+    python examples/beyond_report.py --readme   # and the README's table of the round
 
 Reads ``results/beyond-the-paper/runs`` (``python examples/reproduce.py --profile
 beyond-the-paper`` writes them) and, for the Husky controls, the committed grid's CCE cells in
@@ -16,7 +17,17 @@ import argparse
 import sys
 from pathlib import Path
 
-from cce_experiments.beyond import FIGURES, GRID_RUNS, PAGE, RUNS, write_page
+from cce_experiments import ROOT
+from cce_experiments.beyond import (
+    FIGURES,
+    GRID_RUNS,
+    PAGE,
+    README_END,
+    README_START,
+    RUNS,
+    write_page,
+    write_readme_table,
+)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -30,7 +41,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--output", type=Path, default=PAGE, help="the page to write")
     parser.add_argument("--figures-dir", type=Path, default=None,
                         help="where its figures go (default: figures/beyond/ beside the page)")
+    parser.add_argument("--readme", type=Path, nargs="?", const=ROOT / "README.md",
+                        help="also write the round's table (one line per env) between the "
+                             f"README's '{README_START}' and '{README_END}' lines (default "
+                             "path: the repository's README.md)")
     args = parser.parse_args(argv)
+    if args.readme is not None and not args.readme.is_file():
+        parser.error(f"--readme {args.readme}: no such file (it needs the lines "
+                     f"'{README_START}' and '{README_END}')")
     if args.runs_dir.parent.name != "beyond-the-paper":
         parser.error(f"--runs-dir must be a <results>/beyond-the-paper/runs folder (the "
                      f"round's plan is read from its name), got {args.runs_dir}")
@@ -39,10 +57,13 @@ def main(argv: list[str] | None = None) -> int:
     figures = args.figures_dir or (FIGURES if args.output == PAGE
                                    else args.output.parent / "figures" / "beyond")
     page, records = write_page(args.runs_dir, args.grid_runs_dir, args.output, figures)
+    if args.readme is not None:
+        write_readme_table(args.readme, records)
     for problem in records.unreadable:
         print(f"warning: left out, unreadable: {problem}", file=sys.stderr)
     print(f"wrote {page} from {len(records.runs)} of {records.planned} planned runs "
-          f"({len(records.failed)} failed)")
+          f"({len(records.failed)} failed)"
+          + (f"; the round's table in {args.readme}" if args.readme is not None else ""))
     return 0
 
 

@@ -133,6 +133,42 @@ def test_a_resolved_gain_is_named_with_its_baseline_and_survives_holm(tmp_path):
     assert "![DoorKey5x5: training return" in text and "(figures/beyond/DoorKey5x5.png)" in text
 
 
+def test_the_readme_table_has_one_line_per_env_of_the_round(tmp_path):
+    doorkey_runs(tmp_path, cce=0.95, fixed=0.20)
+    records = beyond.load_records(tmp_path / plan.BEYOND_PROFILE / "runs", GRID_RUNS)
+    lines = beyond.readme_lines(records)
+    assert lines[0].startswith("Pre-registered") and "20 of 350 runs finished" in lines[0]
+    assert "not final yet" in lines[0]
+    rows = [line for line in lines if line.startswith("| ") and not line.startswith("| env")]
+    assert [row.split(" | ")[0].removeprefix("| ") for row in rows] == [
+        "DoorKey5x5", "MountainCarContinuous", "PointMazeUMaze", "CartpoleSwingupSparse",
+        "GridWorld5x5", "HuskyEvenArrival", "HuskyUnevenArrival"]
+    assert rows[0] == (
+        "| DoorKey5x5 | 20 of 80 | 1 of 6 | 1 · 0 · 0 | SB3 PPO (zoo settings), CCE vs fixed "
+        "128: +0.75 [+0.75, +0.75] (test return) | SB3 PPO (zoo settings) fixed 128: 0.20 "
+        "[0.20, 0.21]; published 0.964 at 100,000 samples |")
+    assert rows[1].startswith("| MountainCarContinuous | 0 of 120 | 0 of 12 | 0 · 0 · 0 | "
+                              "no runs on both sides yet | no runs yet; published 88.3 ± 2.6")
+    assert rows[2].endswith("| none published |")
+    assert rows[5].endswith("| - |")  # the Husky controls: nobody published a number
+
+
+def test_the_command_writes_the_readme_table_between_its_markers(tmp_path, capsys):
+    readme = tmp_path / "README.md"
+    readme.write_text(f"# x\n\n{beyond.README_START}\nold\n{beyond.README_END}\n\ntail\n")
+    runs_dir = tmp_path / plan.BEYOND_PROFILE / "runs"
+    runs_dir.mkdir(parents=True)
+    report = script("examples/beyond_report.py")
+    assert report.main(["--runs-dir", str(runs_dir), "--grid-runs-dir", str(GRID_RUNS),
+                        "--output", str(tmp_path / "page.md"), "--readme", str(readme)]) == 0
+    text = readme.read_text()
+    assert "old" not in text and text.endswith("\n\ntail\n")
+    assert "0 of 350 runs finished" in text and "the round's table in" in capsys.readouterr().out
+    with pytest.raises(SystemExit):  # a README without the markers is refused, not rewritten
+        report.main(["--runs-dir", str(runs_dir), "--output", str(tmp_path / "p.md"),
+                     "--readme", str(tmp_path / "missing.md")])
+
+
 def test_no_difference_is_called_none_and_random_k_is_summarised(tmp_path):
     runs = planned(tmp_path)
     rng = np.random.default_rng(0)
@@ -178,6 +214,10 @@ def test_the_command_writes_the_page(tmp_path, capsys):
 
 def test_the_committed_page_is_what_the_committed_runs_give(tmp_path):
     """docs/beyond-the-paper.md regenerates from the committed runs with no diff."""
-    page, _ = beyond.write_page(page=tmp_path / "beyond-the-paper.md",
+    page, records = beyond.write_page(page=tmp_path / "beyond-the-paper.md",
                                 figures=tmp_path / "figures" / "beyond")
     assert page.read_text() == beyond.PAGE.read_text()
+    readme = tmp_path / "README.md"
+    readme.write_text((plan.ROOT / "README.md").read_text())
+    beyond.write_readme_table(readme, records)
+    assert readme.read_text() == (plan.ROOT / "README.md").read_text()
