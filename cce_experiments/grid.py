@@ -626,11 +626,14 @@ def gym_spec_steps(env_id: str) -> int:
     return gym.spec(env_id).max_episode_steps
 
 
-def print_projection(profile: str, pending: list[Run], workers: int) -> None:
+def print_projection(profile: str, pending: list[Run], workers: int,
+                     finished: list[Run] = ()) -> None:
     """Projected training cost of the pending runs, per algorithm, from measured rates (per
-    env and learner, evaluation included, when the profile has runs beyond the paper)."""
+    env and learner, evaluation included, when the profile has runs beyond the paper; there
+    the rate of a cell whose runs have already finished is theirs, see
+    :func:`finished_rates`)."""
     if any(run.group == BEYOND_GROUP for run in pending):
-        print_env_projection(profile, pending, workers)
+        print_env_projection(profile, pending, workers, finished_rates(finished))
         return
     print(f"profile {profile}: {len(pending)} runs to do (an upper bound: runs that reach "
           "goals use fewer samples; evaluation adds ~20 s a run)")
@@ -648,16 +651,45 @@ def print_projection(profile: str, pending: list[Run], workers: int) -> None:
           f"workers, ~{total_hours / 16:.1f} h on 16 (e.g. a Ray cluster, --backend ray)")
 
 
-def projected_hours(run: Run) -> tuple[float | None, float]:
+def cell_key(run: Run) -> tuple[str, str, str]:
+    """(learner, env, method): the runs that share a rate."""
+    return run.algo, run_env_label(run), run.method
+
+
+def finished_rates(finished: list[Run]) -> dict[tuple[str, str, str], tuple[float, int]]:
+    """Training samples per second of the finished runs of each cell (:func:`cell_key`): the
+    median over its runs of samples used / training wall time, and how many runs.
+
+    A cell's own runs are the better guide to its pending ones than the benchmark's rate per
+    learner and env: the benchmark runs one method, under its own load, while a short K (random
+    K's mostly tiny rollouts, CCE's early ones) makes many more updates per sample."""
+    rates: dict[tuple[str, str, str], list[float]] = {}
+    for run in finished:
+        try:
+            summary = formats.load_summary(run.folder / "summary.json")
+        except (OSError, ValueError):
+            continue  # a damaged run is redone; its rate tells nothing
+        if summary["wall_time_s"] > 0 and summary["samples_used"] > 0:
+            rates.setdefault(cell_key(run), []).append(
+                summary["samples_used"] / summary["wall_time_s"])
+    return {key: (sorted(values)[len(values) // 2], len(values))
+            for key, values in rates.items()}
+
+
+def projected_hours(run: Run, measured: dict[tuple[str, str, str], tuple[float, int]]
+                    | None = None) -> tuple[float | None, float]:
     """Core-hours of a run's training (None: no measured rate) and of its evaluation, at
-    most: its samples at the measured rate, and every test episode lasting T."""
+    most: its samples at the rate of its cell's finished runs (``measured``, from
+    :func:`finished_rates`) or else the benchmark's, and every test episode lasting T."""
+    cell_rate = (measured or {}).get(cell_key(run))
     if run.group != BEYOND_GROUP:
-        rate = SAMPLES_PER_SECOND.get((training_script(run), run.group))
+        rate = (cell_rate[0] if cell_rate else
+                SAMPLES_PER_SECOND.get((training_script(run), run.group)))
         training = run_samples(run) / rate / 3600 if rate else None
         evaluates = run.group == "husky" and training_script(run) is not None
         return training, HUSKY_EVALUATION_SECONDS / 3600 if evaluates else 0.0
     env = next(env for env in BEYOND_ENVS.values() if env.env_id == run.env_id)
-    rate = BEYOND_SAMPLES_PER_SECOND.get((run.algo, env.short))
+    rate = cell_rate[0] if cell_rate else BEYOND_SAMPLES_PER_SECOND.get((run.algo, env.short))
     training = run_samples(run) / rate / 3600 if rate else None
     evaluation = (env.eval_episodes * env.horizon / BEYOND_EVAL_STEPS_PER_SECOND[env.short]
                   / 3600 if env.eval_episodes else 0.0)
@@ -672,12 +704,19 @@ def run_env_label(run: Run) -> str:
     return short_env(run.env_id)
 
 
-def print_env_projection(profile: str, pending: list[Run], workers: int) -> None:
-    """The projection per env and learner: runs, samples, the rate, training and evaluation
-    core-hours; a subtotal per env and the total."""
+def print_env_projection(profile: str, pending: list[Run], workers: int,
+                         measured: dict[tuple[str, str, str], tuple[float, int]]
+                         | None = None) -> None:
+    """The projection per env and learner: runs, samples, the rate (the samples over the
+    projected training time), training and evaluation core-hours; a subtotal per env and the
+    total. ``measured``: the rates of cells with finished runs (:func:`finished_rates`)."""
+    measured = measured or {}
     print(f"profile {profile}: {len(pending)} runs to do (upper bounds: a run whose episodes "
           "end early at a goal uses fewer samples when its budget is in episodes, and a test "
           "episode lasts at most T)")
+    print("  rates: a cell's (learner, env, method) finished runs where it has any (the median "
+          "of their samples / training time, under the load they ran with), otherwise "
+          "benchmarks/beyond_speed.py's for the learner and env")
     print(f"  {'env':23s} {'learner':21s} {'runs':>4s} {'samples':>12s} {'samples/s':>9s} "
           f"{'training':>9s} {'evaluation':>10s}")
     total = 0.0
@@ -689,19 +728,22 @@ def print_env_projection(profile: str, pending: list[Run], workers: int) -> None
         env_hours = 0.0
         for learner in dict.fromkeys(run.algo for run in in_env):
             runs = [run for run in in_env if run.algo == learner]
-            hours = [projected_hours(run) for run in runs]
+            hours = [projected_hours(run, measured) for run in runs]
             training = sum(h for h, _ in hours if h is not None)
             evaluation = sum(e for _, e in hours)
             unknown = sum(h is None for h, _ in hours)
-            rate = (BEYOND_SAMPLES_PER_SECOND.get((learner, env)) if runs[0].group ==
-                    BEYOND_GROUP else SAMPLES_PER_SECOND.get((training_script(runs[0]),
-                                                              runs[0].group)))
+            known_samples = sum(run_samples(run) for run, (h, _) in zip(runs, hours,
+                                                                         strict=True)
+                                if h is not None)
+            rate = known_samples / (training * 3600) if training > 0 else None
+            from_runs = sorted({cell_key(run)[2] for run in runs if cell_key(run) in measured})
             env_hours += training + evaluation
             print(f"  {env:23s} {learner:21s} {len(runs):4d} "
                   f"{sum(run_samples(run) for run in runs):>12,d} "
-                  f"{'n/a' if rate is None else f'{rate:g}':>9s} {training:8.2f}h "
-                  f"{evaluation:9.2f}h" + (f" ({unknown} runs without a rate)" if unknown
-                                            else ""))
+                  f"{'n/a' if rate is None else f'{rate:.0f}':>9s} {training:8.2f}h "
+                  f"{evaluation:9.2f}h"
+                  + (f" ({unknown} runs without a rate)" if unknown else "")
+                  + (f" (measured: {', '.join(from_runs)})" if from_runs else ""))
         total += env_hours
         print(f"  {env + ' in all':45s} {len(in_env):4d} {'':32s} ~{env_hours:.1f} core-hours")
     print(f"  total ~{total:.1f} core-hours: ~{total / workers:.1f} h on {workers} workers, "

@@ -121,7 +121,10 @@ def main(argv: list[str] | None = None) -> int:
             f"redoing {run.name}: it is marked done but {'; '.join(problems)}"))
 
     if args.dry_run:
-        print_projection(args.profile, pending(), args.workers)
+        to_do = pending()
+        names = {run.name for run in to_do}
+        print_projection(args.profile, to_do, args.workers,
+                         finished=[run for run in runs if run.name not in names])
         return 0
     command = " ".join(["python", "examples/reproduce.py",
                         *(sys.argv[1:] if argv is None else argv)])

@@ -10,9 +10,10 @@ from pathlib import Path
 
 import pytest
 
-from cce_experiments import grid, paper, plan
+from cce_experiments import formats, grid, paper, plan
 from cce_wrappers import schedule_for_horizon
 from tests.scripts import script
+from tests.test_beyond_page import write_run
 
 reproduce = script("examples/reproduce.py")
 PROFILE = plan.BEYOND_PROFILE
@@ -167,6 +168,32 @@ def test_the_dry_run_projects_core_hours_per_env_within_the_registered_limit(tmp
     rate = grid.BEYOND_SAMPLES_PER_SECOND["sb3-ppo", "DoorKey5x5"]
     assert "4,000,000" in doorkey and f"{40 * 100_000 / rate / 3600:8.2f}h" in doorkey
     assert not (tmp_path / PROFILE).exists()
+
+
+def test_the_dry_run_projects_a_cell_from_its_finished_runs(tmp_path, capsys):
+    """Two finished runs of PPO's random-K cell on MountainCar took 100 s for 20,000 samples
+    (200 samples/s, against the benchmark's 1076 for PPO there): the cell's 8 pending runs are
+    projected at that rate, its other methods at the benchmark's."""
+    by_name = {run.name: run for run in plan.build_runs(PROFILE, tmp_path)}
+    for seed in (0, 1):
+        run = by_name[f"ppo__MountainCarContinuous__random__s{seed}"]
+        write_run(run, [0.0] * 20, [1000] * 20, metrics={"episodes": 20, "mean_return": 0.0,
+                                                          "success_rate": None})
+        summary = formats.load_summary(run.folder / "summary.json")
+        summary["wall_time_s"] = 100.0
+        formats.write_summary(run.folder, summary)
+    finished = [by_name[f"ppo__MountainCarContinuous__random__s{seed}"] for seed in (0, 1)]
+    assert grid.finished_rates(finished) == {
+        ("ppo", "MountainCarContinuous", "random"): (200.0, 2)}
+    assert reproduce.main(["--profile", PROFILE, "--dry-run", "--only", "MountainCarContinuous",
+                           "--algos", "ppo", "--results-dir", str(tmp_path)]) == 0
+    row = next(line for line in capsys.readouterr().out.splitlines()
+               if line.startswith("  MountainCarContinuous   ppo "))
+    # 8 runs x 20,000 samples at 200/s, 30 at the benchmark's rate: 2.22 h + 0.15 h.
+    rate = grid.BEYOND_SAMPLES_PER_SECOND["ppo", "MountainCarContinuous"]
+    training = 8 * 20_000 / 200 / 3600 + 30 * 20_000 / rate / 3600
+    assert f"{training:8.2f}h" in row and row.endswith("(measured: random)")
+    assert f"{38 * 20_000 / (training * 3600):.0f}" in row.split()
 
 
 def test_run_samples_reads_a_timestep_budget_and_an_episode_budget():
