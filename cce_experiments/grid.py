@@ -540,8 +540,10 @@ def run_ray(pending: list[Run], address: str | None, workers: int,
 
     runtime_env = {"working_dir": str(ROOT), "excludes": RAY_EXCLUDES}
     if address is None:
-        ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False,
-                 runtime_env=runtime_env)
+        # "local": a cluster of its own, even where another local one runs (without it,
+        # ray.init() joins the last one started on this machine and refuses num_cpus).
+        ray.init(address="local", num_cpus=workers, include_dashboard=False,
+                 log_to_driver=False, runtime_env=runtime_env)
     else:
         ray.init(address=address, log_to_driver=False, runtime_env=runtime_env)
     try:
