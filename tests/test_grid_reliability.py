@@ -565,8 +565,11 @@ def test_ray_returns_large_files_whole_and_never_marks_a_bad_run_done(tmp_path):
 
 
 @pytest.mark.slow
-def test_stopping_a_ray_grid_cancels_its_tasks_and_their_processes(tmp_path):
+def test_stopping_a_ray_grid_cancels_its_tasks_and_their_processes(tmp_path, monkeypatch):
+    """Also: without --ray-address the grid starts a cluster of its own, even where RAY_ADDRESS
+    (or the last cluster started on the machine) names another one."""
     pytest.importorskip("ray")
+    monkeypatch.setenv("RAY_ADDRESS", "127.0.0.1:9")  # nothing listens there
     from tests.sleeping_grid import SLEEPER
 
     run = plan.Run("sleeper", "husky", "x", "cce/HuskyEven-v0", "cce", 0,
@@ -577,8 +580,9 @@ def test_stopping_a_ray_grid_cancels_its_tasks_and_their_processes(tmp_path):
                               args=([run], None, 1, results.append, stop))
     driver.start()
     try:
-        wait_for(lambda: (tmp_path / "pids").exists()
-                 and (tmp_path / "pids").read_text().count(" ") == 1, seconds=300)
+        wait_for(lambda: not driver.is_alive() or ((tmp_path / "pids").exists()
+                 and (tmp_path / "pids").read_text().count(" ") == 1), seconds=300)
+        assert driver.is_alive(), "the grid ended before its run started (see its traceback)"
         pids = [int(pid) for pid in (tmp_path / "pids").read_text().split()]
         stop.set()
         driver.join(timeout=120)
