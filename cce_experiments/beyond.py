@@ -374,13 +374,44 @@ def plain_words(primary: list[Result], done: int, planned: int) -> list[str]:
     if random_cells:
         beat = [r for r in random_cells if r.verdict(True) == "better"]
         lost = [r for r in random_cells if r.verdict(True) == "worse"]
-        lines.append(
-            f"- **Random K against CCE:** CCE beat random K in {len(beat)} of "
-            f"{len(random_cells)} cells and lost to it in {len(lost)}"
-            + ("; no cell resolved CCE as better than random K, so the entropy signal showed "
-               "no effect of its own beyond varying K." if not beat else
-               f" ({names(beat)}): there the entropy signal did more than varying K."))
+        line = (f"- **Random K against CCE:** CCE beat random K in {len(beat)} of "
+                f"{len(random_cells)} cells and lost to it in {len(lost)}")
+        if not beat:
+            line += ("; no cell resolved CCE as better than random K, so the entropy signal "
+                     "showed no effect of its own beyond varying K.")
+        else:
+            line += f" ({names(beat)}). " + random_k_caveat(beat, primary)
+        lines.append(line)
     return lines
+
+
+def random_k_caveat(beat: list[Result], primary: list[Result]) -> str:
+    """What a win over random K does and does not show. MAC's lengths are short (K = 2^J,
+    J ~ Geometric(1/2): half of them 2, a quarter 4), so CCE can beat them by being longer;
+    the entropy signal shows an effect of its own only where CCE also beat the cell's fixed
+    K, which no win has to have done."""
+    def fixed_results(win: Result) -> list[Result]:
+        return [r for r in primary if (r.registered.env, r.registered.learner, r.registered.cce)
+                == (win.registered.env, win.registered.learner, win.registered.cce)
+                and r.registered.baseline.startswith("fixed-")
+                and not r.registered.baseline.endswith("-maxent")]
+
+    also_fixed = [w for w in beat if any(r.verdict(True) == "better" for r in fixed_results(w))]
+    not_fixed = [w for w in beat if fixed_results(w) and w not in also_fixed]
+    no_fixed = [w for w in beat if not fixed_results(w)]
+    parts = ["MAC's lengths are mostly short (K = 2^J, J ~ Geometric(1/2): half of them 2, a "
+             "quarter 4), so a win over them can come from CCE's longer trajectories alone"]
+    if not_fixed:
+        parts.append(f"in {len(not_fixed)} of these cells CCE was not resolved above the "
+                     "cell's fixed K, so there the win is over random K's lengths, not "
+                     "evidence for the entropy signal")
+    if no_fixed:
+        parts.append(f"{len(no_fixed)} of them {'has' if len(no_fixed) == 1 else 'have'} no "
+                     "fixed K in the round to tell the two apart")
+    if also_fixed:
+        parts.append(f"in {len(also_fixed)} CCE also beat the fixed K: there the entropy "
+                     "signal did more than setting a longer K")
+    return "; ".join(parts) + "."
 
 
 def planned_cells_table() -> list[str]:
@@ -553,6 +584,10 @@ def readme_lines(records: Records) -> list[str]:
                      f"{len(with_data)} of {len(results)} | {verdicts.count('better')} · "
                      f"{verdicts.count('worse')} · {verdicts.count('none')} | {closest} | "
                      f"{fixed_beside_published(records, results)} |")
+    beat = [r for r in primary if r.registered.baseline == RANDOM_METHOD
+            and r.verdict(adjusted=True) == "better"]
+    if beat:
+        lines += ["", f"Where CCE beat random K (MAC): {random_k_caveat(beat, primary)}"]
     return lines
 
 

@@ -191,6 +191,30 @@ def test_no_difference_is_called_none_and_random_k_is_summarised(tmp_path):
                "better than random K" in line for line in lines)
 
 
+def test_a_win_over_random_k_alone_is_not_called_evidence_for_the_entropy_signal(tmp_path):
+    """CCE beats random K on the gridworld but ties fixed 4 there: the page says the win is
+    over random K's short lengths; where CCE also beats fixed 4, it credits the signal."""
+    runs = planned(tmp_path)
+    rng = np.random.default_rng(1)
+    steps = {"cce": 10, "random": 60, "fixed-4": 10}
+    for seed in range(10):
+        for method, length in steps.items():
+            lengths = (length + rng.integers(0, 2, size=60)).tolist()
+            write_run(runs[f"actor-critic__GridWorld5x5__{method}__s{seed}"], [1.0] * 60,
+                      lengths)
+    records = beyond.load_records(tmp_path / plan.BEYOND_PROFILE / "runs", tmp_path / "none")
+    line = beyond.plain_words(beyond.compute(records), len(records.runs), 350)[-1]
+    assert "CCE beat random K in 1 of 1 cells" in line
+    assert ("in 1 of these cells CCE was not resolved above the cell's fixed K, so there the "
+            "win is over random K's lengths, not evidence for the entropy signal.") in line
+    for seed in range(10):  # fixed 4 now as slow as random K: CCE beats both
+        write_run(runs[f"actor-critic__GridWorld5x5__fixed-4__s{seed}"], [1.0] * 60,
+                  (60 + rng.integers(0, 2, size=60)).tolist())
+    records = beyond.load_records(tmp_path / plan.BEYOND_PROFILE / "runs", tmp_path / "none")
+    line = beyond.plain_words(beyond.compute(records), len(records.runs), 350)[-1]
+    assert "in 1 CCE also beat the fixed K: there the entropy signal did more" in line
+
+
 def test_holm_counts_every_registered_comparison_even_without_data(tmp_path):
     """One comparison with data and 32 without: its p is multiplied by 33, not by 1."""
     doorkey_runs(tmp_path, cce=0.50, fixed=0.49)
