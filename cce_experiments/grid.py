@@ -427,8 +427,9 @@ def execute_remote(run: Run, chunk_bytes: int = RETURNED_CHUNK_BYTES) -> Iterato
     ``working_dir`` (the task's working directory). Then it yields every file of the folder
     in pieces of at most ``chunk_bytes`` (``("file", name, bytes)``, a file's pieces in
     order, an empty file as one empty piece), and last ``("result", result)``, where it ran
-    added as ``worker``. The scratch folder is deleted only after every piece has gone, so
-    no file is lost however large; ``done`` and ``run.json`` are the driver's to write.
+    added as ``worker``. The scratch folder is deleted after every piece has gone (so no
+    file is lost however large) and before the result; ``done`` and ``run.json`` are the
+    driver's to write.
     """
     import ray
 
@@ -445,9 +446,11 @@ def execute_remote(run: Run, chunk_bytes: int = RETURNED_CHUNK_BYTES) -> Iterato
                 yield ("file", name, piece)
                 while piece := handle.read(chunk_bytes):
                     yield ("file", name, piece)
-        yield ("result", result | {"worker": {
-            "node_id": ray.get_runtime_context().get_node_id(), "host": socket.gethostname(),
-            "folder": str(folder)}})
+    # The scratch folder is gone before the result goes: a driver that has the result can
+    # end (and its cluster shut down) without leaving the folder behind on the worker.
+    yield ("result", result | {"worker": {
+        "node_id": ray.get_runtime_context().get_node_id(), "host": socket.gethostname(),
+        "folder": str(folder)}})
 
 
 class ReturnedRun:
