@@ -116,6 +116,9 @@ def test_a_resolved_gain_is_named_with_its_baseline_and_survives_holm(tmp_path):
     assert ("Where CCE helped** (after Holm over the round's 33 comparisons): DoorKey5x5, SB3 "
             "PPO (zoo settings), against fixed 128.") in text
     assert "Where CCE hurt:** nowhere." in text
+    assert ("**The secondary outcome** (samples to the published score or to 80 % success, "
+            "episodes to the goal; its own Holm family): CCE better in 1 (DoorKey5x5, SB3 PPO "
+            "(zoo settings), against fixed 128), worse in none.") in text
     row = next(line for line in text.splitlines()
                if line.startswith("| DoorKey5x5 | SB3 PPO (zoo settings) | CCE vs fixed 128 |"))
     assert "| 0.95 [0.95, 0.96] | 0.20 [0.20, 0.21] | +0.75 [+0.75, +0.75] · 1.00 · **better**" \
