@@ -25,6 +25,7 @@ Example:
 from __future__ import annotations
 
 import math
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -480,40 +481,53 @@ def comparison_table(primary: list[Result], secondary: list[Result]) -> list[str
     return lines
 
 
-def sanity_table(records: Records) -> list[str]:
-    """Our fixed-K baseline beside each published number."""
-    lines = ["| env | learner | our fixed K | its final score (IQM [95 % CI], seeds) | "
-             "published |", "|---|---|---|---|---|"]
-    seen = set()
+@dataclass
+class FixedScore:
+    """Our usual fixed K's final scores for one env and learner of the round."""
+
+    registered: Registered  # the cell's first registered comparison
+    method: str
+    outcome: Outcome
+    values: list[float]
+
+
+def fixed_scores(records: Records) -> list[FixedScore]:
+    """Per env and learner of the round (not the Husky controls, which have no published
+    number), in the page's order: the learner's usual fixed K and its runs' primary outcome."""
+    scores, seen = [], set()
     for registered in registered_comparisons():
         if registered.husky or (registered.env, registered.learner) in seen:
             continue
         seen.add((registered.env, registered.learner))
         method = fixed_baseline(registered)
         outcome = primary_outcome(registered)
-        values = [outcome.value(r)[0] for r in records.cell(registered, method, False)]
+        scores.append(FixedScore(registered, method, outcome, [
+            outcome.value(r)[0] for r in records.cell(registered, method, False)]))
+    return scores
+
+
+def sanity_table(records: Records) -> list[str]:
+    """Our fixed-K baseline beside each published number."""
+    lines = ["| env | learner | our fixed K | its final score (IQM [95 % CI], seeds) | "
+             "published |", "|---|---|---|---|---|"]
+    for score in fixed_scores(records):
+        registered, outcome = score.registered, score.outcome
         lines.append(f"| {registered.env} | {learner_label(registered.learner)} | "
-                     f"{method_label(method)} | "
-                     f"{format_estimate(iqm_with_ci(values), outcome.decimals)} "
+                     f"{method_label(score.method)} | "
+                     f"{format_estimate(iqm_with_ci(score.values), outcome.decimals)} "
                      f"({outcome.name}) | {published_text(published(registered))} |")
     return lines
 
 
 def progress_table(records: Records) -> list[str]:
     """Runs done of planned per learner, env and method."""
-    done: dict[tuple[str, ...], int] = {}
-    for record in records.runs:
-        key = tuple(record.name.split("__")[:3])
-        done[key] = done.get(key, 0) + 1
-    planned: dict[tuple[str, ...], int] = {}
-    for run in build_runs(BEYOND_PROFILE):
-        key = tuple(run.name.split("__")[:3])
-        planned[key] = planned.get(key, 0) + 1
+    done = Counter(tuple(record.name.split("__")[:3]) for record in records.runs)
+    planned = Counter(tuple(run.name.split("__")[:3]) for run in build_runs(BEYOND_PROFILE))
     lines = ["| learner | env | method | runs done of planned |", "|---|---|---|---|"]
     for (learner, env, method), count in planned.items():
         lines.append(f"| {learner_label(learner, env in HUSKY_ENVS)} | {env} | "
                      f"{method_label(method)} | "
-                     f"{done.get((learner, env, method), 0)} of {count} |")
+                     f"{done[learner, env, method]} of {count} |")
     return lines
 
 
@@ -564,14 +578,9 @@ def readme_lines(records: Records) -> list[str]:
     """The README's table of the round: one line per env, with its runs done, the verdicts
     after Holm (primary outcome) of its comparisons, the comparison closest to resolved
     (smallest raw p) and our usual fixed K beside the published number."""
-    primary = compute(records)
-    planned: dict[str, int] = {}
-    for run in build_runs(BEYOND_PROFILE):
-        env = run.name.split("__")[1]
-        planned[env] = planned.get(env, 0) + 1
-    done: dict[str, int] = {}
-    for record in records.runs:
-        done[env_of(record)] = done.get(env_of(record), 0) + 1
+    primary, scores = compute(records), fixed_scores(records)
+    planned = Counter(run.name.split("__")[1] for run in build_runs(BEYOND_PROFILE))
+    done = Counter(env_of(record) for record in records.runs)
     lines = [f"Pre-registered ([the page](docs/beyond-the-paper.md)); "
              f"{len(records.runs)} of {records.planned} runs finished, so the verdicts are "
              + ("final." if len(records.runs) == records.planned else "not final yet."), "",
@@ -590,10 +599,11 @@ def readme_lines(records: Records) -> list[str]:
                        f"{method_label(registered.cce)} vs {method_label(registered.baseline)}"
                        f": {best.outcome.difference(best.comparison.difference)} "
                        f"({best.outcome.name})")
-        lines.append(f"| {env} | {done.get(env, 0)} of {planned.get(env, 0)} | "
+        env_scores = [score for score in scores if score.registered.env == env]
+        lines.append(f"| {env} | {done[env]} of {planned[env]} | "
                      f"{len(with_data)} of {len(results)} | {verdicts.count('better')} · "
                      f"{verdicts.count('worse')} · {verdicts.count('none')} | {closest} | "
-                     f"{fixed_beside_published(records, results)} |")
+                     f"{fixed_beside_published(env_scores)} |")
     beat = [r for r in primary if r.registered.baseline == RANDOM_METHOD
             and r.verdict(adjusted=True) == "better"]
     if beat:
@@ -601,26 +611,20 @@ def readme_lines(records: Records) -> list[str]:
     return lines
 
 
-def fixed_beside_published(records: Records, results: list[Result]) -> str:
+def fixed_beside_published(scores: list[FixedScore]) -> str:
     """``our PPO fixed 2048: 93.80 [93.13, 94.24]; published 88.3 ± 2.6`` for the first
-    learner of the env with fixed-K runs ("none published" where no one published one)."""
-    if not results or results[0].registered.husky:
+    learner of an env's :func:`fixed_scores` with runs ("none published" where no one
+    published one; "-" for the Husky controls)."""
+    if not scores:
         return "-"
-    seen = []
-    for result in results:
-        registered = result.registered
-        if registered.learner in seen:
-            continue
-        seen.append(registered.learner)
-        method = fixed_baseline(registered)
-        values = [result.outcome.value(r)[0] for r in records.cell(registered, method, False)]
-        reference = published(registered)
-        if values:
-            estimate = format_estimate(iqm_with_ci(values), result.outcome.decimals)
-            return (f"{learner_label(registered.learner)} {method_label(method)}: {estimate}; "
-                    + ("none published" if reference is None else
-                       f"published {published_score(reference)}"))
-    reference = published(results[0].registered)
+    for score in scores:
+        if score.values:
+            reference = published(score.registered)
+            estimate = format_estimate(iqm_with_ci(score.values), score.outcome.decimals)
+            return (f"{learner_label(score.registered.learner)} {method_label(score.method)}: "
+                    f"{estimate}; " + ("none published" if reference is None else
+                                       f"published {published_score(reference)}"))
+    reference = published(scores[0].registered)
     return "none published" if reference is None else (
         f"no runs yet; published {published_score(reference)}")
 
