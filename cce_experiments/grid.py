@@ -30,6 +30,7 @@ import re
 import shutil
 import signal
 import socket
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -677,8 +678,7 @@ def finished_rates(finished: list[Run]) -> dict[tuple[str, str, str], tuple[floa
         if summary["wall_time_s"] > 0 and summary["samples_used"] > 0:
             rates.setdefault(cell_key(run), []).append(
                 summary["samples_used"] / summary["wall_time_s"])
-    return {key: (sorted(values)[len(values) // 2], len(values))
-            for key, values in rates.items()}
+    return {key: (statistics.median(values), len(values)) for key, values in rates.items()}
 
 
 def projected_hours(run: Run, measured: dict[tuple[str, str, str], tuple[float, int]]
