@@ -590,12 +590,17 @@ def write_page(report: Report, output: Path, grid_log: Path | None = None) -> Pa
     return page_path
 
 
+def link_from(readme: Path, page: Path) -> str:
+    """How ``readme`` links to ``page``: relative where the page is under the README's folder,
+    the absolute path otherwise."""
+    page, folder = page.resolve(), readme.resolve().parent
+    return (page.relative_to(folder) if page.is_relative_to(folder) else page).as_posix()
+
+
 def replace_readme_table(readme: Path, results_json_path: Path) -> None:
     """Put the results table (:func:`cce_experiments.summary.readme_table`, from
     ``results_json_path``) between the README's markers (both must be there, once)."""
-    page = results_json_path.with_name("results.md").resolve()
-    link = (page.relative_to(readme.resolve().parent) if page.is_relative_to(
-        readme.resolve().parent) else page).as_posix()
+    link = link_from(readme, results_json_path.with_name("results.md"))
     table = readme_table(json.loads(results_json_path.read_text()), link)
     replace_between_markers(readme, README_START, README_END, table)
 

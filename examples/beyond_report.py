@@ -58,7 +58,7 @@ def main(argv: list[str] | None = None) -> int:
                                    else args.output.parent / "figures" / "beyond")
     page, records = write_page(args.runs_dir, args.grid_runs_dir, args.output, figures)
     if args.readme is not None:
-        write_readme_table(args.readme, records)
+        write_readme_table(args.readme, records, page)
     for problem in records.unreadable:
         print(f"warning: left out, unreadable: {problem}", file=sys.stderr)
     print(f"wrote {page} from {len(records.runs)} of {records.planned} planned runs "

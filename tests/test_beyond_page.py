@@ -166,6 +166,7 @@ def test_the_command_writes_the_readme_table_between_its_markers(tmp_path, capsy
                         "--output", str(tmp_path / "page.md"), "--readme", str(readme)]) == 0
     text = readme.read_text()
     assert "old" not in text and text.endswith("\n\ntail\n")
+    assert "([the page](page.md))" in text  # the page written, relative to the README
     assert "0 of 350 runs finished" in text and "the round's table in" in capsys.readouterr().out
     with pytest.raises(SystemExit):  # a README without the markers is refused, not rewritten
         report.main(["--runs-dir", str(runs_dir), "--output", str(tmp_path / "p.md"),
@@ -241,10 +242,11 @@ def test_the_command_writes_the_page(tmp_path, capsys):
 
 def test_the_committed_page_is_what_the_committed_runs_give(tmp_path):
     """docs/beyond-the-paper.md regenerates from the committed runs with no diff."""
-    page, records = beyond.write_page(page=tmp_path / "beyond-the-paper.md",
-                                figures=tmp_path / "figures" / "beyond")
+    # The repository's layout under tmp_path: README.md beside docs/.
+    page, records = beyond.write_page(page=tmp_path / "docs" / "beyond-the-paper.md",
+                                      figures=tmp_path / "docs" / "figures" / "beyond")
     assert page.read_text() == beyond.PAGE.read_text()
     readme = tmp_path / "README.md"
     readme.write_text((plan.ROOT / "README.md").read_text())
-    beyond.write_readme_table(readme, records)
+    beyond.write_readme_table(readme, records, page)
     assert readme.read_text() == (plan.ROOT / "README.md").read_text()
