@@ -299,7 +299,7 @@ BEYOND_ENVS: dict[str, BeyondEnv] = {env.short: env for env in (
                      '{"continuing_task": false}'),
               note="gymnasium-robotics' sparse reward (1 at the goal); continuing_task=False: "
                    "the goal ends the episode. No published number for it"),
-    BeyondEnv("dm_control/cartpole-swingup_sparse-v0", "CartpoleSwingupSparse", 1000,
+    BeyondEnv("shimmy:dm_control/cartpole-swingup_sparse-v0", "CartpoleSwingupSparse", 1000,
               ("--total-timesteps", 500_000), 10, "mean_return",
               flags=("--flatten-obs", "--max-episode-steps", "1000"),
               published={"ppo": Published(51.3, 58.4, 1_000_000, "CleanRL's PPO "

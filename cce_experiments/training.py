@@ -453,6 +453,16 @@ ENV_PACKAGES = ("gymnasium_robotics", "cce_envs", "ale_py", "minigrid", "shimmy"
                 "panda_gym", "metaworld")
 
 
+def entry_point_package(entry_point: Any) -> str:
+    """The top-level package of a registered entry point: ``"module.sub:Class"`` as a string,
+    or a callable (Shimmy registers ``functools.partial`` objects, whose own module is
+    ``functools``: the wrapped function's is the package's)."""
+    if isinstance(entry_point, str):
+        return entry_point.split(":")[0].split(".")[0]
+    function = getattr(entry_point, "func", entry_point)
+    return str(getattr(function, "__module__", "") or "").split(".")[0]
+
+
 def env_id_suggestions(env_id: str) -> list[str]:
     """The ids ``env_id`` may have meant: its name as registered by an installed package of
     :data:`ENV_PACKAGES` (``gymnasium_robotics:PointMaze_UMaze-v3``) or under a namespace
@@ -472,7 +482,7 @@ def env_id_suggestions(env_id: str) -> list[str]:
     for registered, spec in gym.registry.items():
         if registered != name and registered.rpartition("/")[2] != name:
             continue
-        package = str(spec.entry_point).split(":")[0].split(".")[0]
+        package = entry_point_package(spec.entry_point)
         if registered.startswith("cce/") or package == "gymnasium":
             found.append(registered)
         else:

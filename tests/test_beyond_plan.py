@@ -5,6 +5,8 @@ paper.md is the registration these check)."""
 from __future__ import annotations
 
 import re
+import subprocess
+import sys
 from collections import Counter
 from pathlib import Path
 
@@ -13,6 +15,7 @@ import pytest
 from cce_experiments import formats, grid, paper, plan
 from cce_wrappers import schedule_for_horizon
 from tests.scripts import script
+from tests.test_algos import ROOT, subprocess_env
 from tests.test_beyond_page import write_run
 
 reproduce = script("examples/reproduce.py")
@@ -39,7 +42,7 @@ def test_the_round_has_the_registered_cells():
         ("sb3-sac", "MountainCarContinuous-v0"): five, ("sac", "MountainCarContinuous-v0"): five,
         ("ppo", "gymnasium_robotics:PointMaze_UMaze-v3"): ten,
         ("sac", "gymnasium_robotics:PointMaze_UMaze-v3"): five,
-        ("ppo-cleanrl-settings", "dm_control/cartpole-swingup_sparse-v0"): five,
+        ("ppo-cleanrl-settings", "shimmy:dm_control/cartpole-swingup_sparse-v0"): five,
         ("actor-critic", "cce/GridWorld5x5-v0"): ten,
         ("reinforce-defaults", "cce/HuskyEvenArrival-v0"): ten,
         ("reinforce-defaults", "cce/HuskyUnevenArrival-v0"): ten,
@@ -52,7 +55,7 @@ def test_the_round_has_the_registered_cells():
                                                            "fixed-128-maxent"}
     assert methods["sac", "MountainCarContinuous-v0"] == {"cce", "fixed-1", "random",
                                                           "fixed-1-maxent"}
-    assert methods["ppo-cleanrl-settings", "dm_control/cartpole-swingup_sparse-v0"] == {
+    assert methods["ppo-cleanrl-settings", "shimmy:dm_control/cartpole-swingup_sparse-v0"] == {
         "cce", "fixed-2048"}
     assert methods["actor-critic", "cce/GridWorld5x5-v0"] == {"cce", "fixed-4", "fixed-20",
                                                               "random"}
@@ -60,6 +63,17 @@ def test_the_round_has_the_registered_cells():
     assert methods["reinforce-defaults", "cce/HuskyUnevenArrival-v0"] == {"fixed-180", "random"}
     assert methods["ppo", "cce/HuskyUnevenArrival-v0"] == {"random"}
     assert len(runs()) == 350 and len({run.name for run in runs()}) == 350
+
+
+def test_every_env_of_the_round_is_found_by_its_id_alone_in_a_fresh_interpreter():
+    """As a run's script finds it: nothing imported but what the id's ``module:`` prefix (or
+    its ``cce/`` namespace) names. DeepMind Control's ids exist only once Shimmy is imported."""
+    ids = sorted({run.env_id for run in runs()})
+    code = ("import sys, gymnasium as gym\nfrom cce_experiments.formats import env_name\n"
+            "for env_id in sys.argv[1:]:\n    gym.spec(env_name(env_id))")
+    result = subprocess.run([sys.executable, "-c", code, *ids], capture_output=True, text=True,
+                            env=subprocess_env(), timeout=300, cwd=ROOT)
+    assert result.returncode == 0, result.stderr[-2000:]
 
 
 def test_cce_takes_k0_and_alpha_by_the_rule_except_the_papers_gridworld():

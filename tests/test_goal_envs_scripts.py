@@ -15,6 +15,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import subprocess
 from pathlib import Path
@@ -102,3 +103,16 @@ def test_an_id_without_its_namespace_is_answered_with_it(tmp_path: Path) -> None
     message = refused("reinforce", tmp_path, env_id="HuskyEven-v0")
     assert "did you mean --env-id cce/HuskyEven-v0?" in message
     assert training.env_id_suggestions("NoSuchEnv-v0") == []
+
+
+def test_an_id_that_a_package_registers_through_a_partial_is_answered_with_the_package() -> None:
+    """Shimmy registers DeepMind Control's ids with ``functools.partial`` entry points: the
+    prefix to suggest is the wrapped function's package, never ``functools``."""
+    assert training.entry_point_package("gymnasium_robotics.envs.maze:PointMazeEnv") == \
+        "gymnasium_robotics"
+    assert training.entry_point_package(functools.partial(training.env_id_suggestions)) == \
+        "cce_experiments"
+    pytest.importorskip("shimmy")
+    pytest.importorskip("dm_control")
+    assert training.env_id_suggestions("dm_control/cartpole-swingup_sparse-v0") == [
+        "shimmy:dm_control/cartpole-swingup_sparse-v0"]
