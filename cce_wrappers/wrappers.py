@@ -190,9 +190,14 @@ class TrajectoryBoundaryWrapper(
         self._episode_limit_at = self.samples_used + self._episode_step_limit
         if self._probe_states is not None:
             self._probe_states.observe(observation)
-        if (self.boundary_at_episode_end or seed is not None or self._length_open
-                or not self._trajectory_started):
+        if self.boundary_at_episode_end or seed is not None or not self._trajectory_started:
             self._open_trajectory()
+        elif self._length_open:
+            # Spanning, and the last step's boundary opened a trajectory that starts here: its
+            # length is chosen again as before a first step, not drawn anew. A second draw
+            # would shift a random length's sequence in only the sub-envs whose episode ended
+            # on a boundary, while the sub-envs of one learner must step K times together.
+            self._choose_length(opening=False)
         else:  # spanning: the trajectory goes on into this episode
             self._next_check_at = min(self._trajectory_end, self._episode_limit_at)
         info[TRAJECTORY_LENGTH] = self._trajectory_length

@@ -12,6 +12,8 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 from gymnasium.vector import SyncVectorEnv
 from gymnasium.wrappers import TimeLimit
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from cce_wrappers import (
     POLICY_ENTROPY,
@@ -128,6 +130,59 @@ def test_algorithm_1_boundaries_come_at_each_episodes_drawn_length(distribution)
         flagged.append(episode_flags)
     assert flagged == algorithm_1_boundaries(drawn, episode_lengths, [True] * len(drawn))
     assert len(set(drawn)) > 1
+
+
+def spanning_lengths(episode_lengths: list[int | None], seed: int, steps: int) -> list[int]:
+    """Spanning mode, the env reset as soon as an episode ends (as SB3's vector envs reset a
+    sub-env): the length of each trajectory that ended within ``steps`` steps."""
+    env = RandomTrajectoryLength(TimeLimit(ScheduledEpisodeEnv(episode_lengths), 1000),
+                                 max_episode_steps=1000, seed=seed,
+                                 boundary_at_episode_end=False)
+    env.reset(seed=0)
+    lengths = []
+    for _ in range(steps):
+        _, _, terminated, truncated, info = env.step(env.action_space.sample())
+        if info[TRAJECTORY_BOUNDARY]:
+            lengths.append(info[TRAJECTORY_LENGTH])
+        if terminated or truncated:
+            env.reset()
+    return lengths
+
+
+@settings(max_examples=60, deadline=None)
+@given(episode_lengths=st.lists(st.integers(1, 40), min_size=1, max_size=6),
+       seed=st.integers(0, 2**32 - 1))
+def test_spanning_draws_one_length_per_trajectory_wherever_the_episodes_end(
+        episode_lengths, seed):
+    """The lengths of the same seed are one sequence whether episodes end inside a trajectory,
+    on its boundary (a reset just after the boundary draws nothing more) or never: so
+    the sub-envs of a vector env, seeded alike and stepped together, keep the same K although
+    their episodes end at different steps."""
+    endless = spanning_lengths([None], seed, 400)
+    ending = spanning_lengths(episode_lengths, seed, 400)
+    assert ending == endless
+
+
+def test_sub_envs_stepped_together_flag_the_same_steps_whatever_their_episodes():
+    """SB3's vector envs wrap every sub-env in its own wrapper with the same ``seed=``: their
+    boundaries must come at the same steps, or the learner's rollout has no single K."""
+    schedules = [[2], [4, 3], [8, 1, 7], [16], [None], [5, 11], [2, 2, 4], [32, 6]]
+    envs = [RandomTrajectoryLength(TimeLimit(ScheduledEpisodeEnv(lengths), 1000),
+                                   max_episode_steps=1000, seed=7,
+                                   boundary_at_episode_end=False) for lengths in schedules]
+    for env in envs:
+        env.reset(seed=0)
+    boundaries = 0
+    for _ in range(2000):
+        flags = []
+        for env in envs:
+            _, _, terminated, truncated, info = env.step(env.action_space.sample())
+            flags.append(info[TRAJECTORY_BOUNDARY])
+            if terminated or truncated:
+                env.reset()
+        assert len(set(flags)) == 1, flags
+        boundaries += flags[0]
+    assert boundaries > 100
 
 
 def test_reset_with_a_seed_makes_the_lengths_deterministic_and_reports_do_not_draw():
