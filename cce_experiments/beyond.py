@@ -45,6 +45,7 @@ from cce_experiments.plan import (
     HUSKY_CONTROL_CELLS,
     RANDOM_METHOD,
     RESULTS,
+    BeyondCells,
     BeyondEnv,
     Published,
     build_runs,
@@ -455,10 +456,26 @@ def published_text(reference: Published | None) -> str:
     return f"{published_score(reference)} ({reference.source})"
 
 
+def unlike_budget(registered: Registered, reference: Published) -> str:
+    """``; ours at 500,000 samples: not like for like`` where the cell trains on another
+    sample budget than the published score was reached at (DMC's cut), else ``""``."""
+    flag, budget = BEYOND_ENVS[registered.env].budget
+    cell = registered_cell(registered)
+    budget = cell.budget if cell is not None and cell.budget is not None else budget
+    if flag != "--total-timesteps" or budget == reference.samples:
+        return ""
+    return f"; ours at {budget:,} samples: not like for like"
+
+
+def registered_cell(registered: Registered) -> BeyondCells | None:
+    """The pre-registered block of a comparison's learner and env (None: a Husky control)."""
+    return next((c for c in BEYOND_CELLS if (c.learner, c.env) == (registered.learner,
+                                                                     registered.env)), None)
+
+
 def fixed_baseline(registered: Registered) -> str | None:
     """The learner's usual fixed K of a cell (the baseline set beside the published number)."""
-    cell = next((c for c in BEYOND_CELLS if (c.learner, c.env) == (registered.learner,
-                                                                     registered.env)), None)
+    cell = registered_cell(registered)
     if cell is None:
         return None
     return next((m for m in cell.methods if m.startswith("fixed-") and "maxent" not in m), None)
@@ -512,10 +529,12 @@ def sanity_table(records: Records) -> list[str]:
              "published |", "|---|---|---|---|---|"]
     for score in fixed_scores(records):
         registered, outcome = score.registered, score.outcome
+        reference = published(registered)
         lines.append(f"| {registered.env} | {learner_label(registered.learner)} | "
                      f"{method_label(score.method)} | "
                      f"{format_estimate(iqm_with_ci(score.values), outcome.decimals)} "
-                     f"({outcome.name}) | {published_text(published(registered))} |")
+                     f"({outcome.name}) | {published_text(published(registered))}"
+                     f"{unlike_budget(registered, reference) if reference else ''} |")
     return lines
 
 
@@ -624,10 +643,12 @@ def fixed_beside_published(scores: list[FixedScore]) -> str:
             estimate = format_estimate(iqm_with_ci(score.values), score.outcome.decimals)
             return (f"{learner_label(score.registered.learner)} {method_label(score.method)}: "
                     f"{estimate}; " + ("none published" if reference is None else
-                                       f"published {published_score(reference)}"))
+                                       f"published {published_score(reference)}"
+                                       f"{unlike_budget(score.registered, reference)}"))
     reference = published(scores[0].registered)
     return "none published" if reference is None else (
-        f"no runs yet; published {published_score(reference)}")
+        f"no runs yet; published {published_score(reference)}"
+        f"{unlike_budget(scores[0].registered, reference)}")
 
 
 # -- figures ------------------------------------------------------------------------------------

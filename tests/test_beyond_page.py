@@ -250,3 +250,18 @@ def test_the_committed_page_is_what_the_committed_runs_give(tmp_path):
     readme.write_text((plan.ROOT / "README.md").read_text())
     beyond.write_readme_table(readme, records, page)
     assert readme.read_text() == (plan.ROOT / "README.md").read_text()
+
+
+def test_a_published_number_at_another_budget_is_marked_not_like_for_like():
+    """DMC trains on 500k samples (the registered cut), CleanRL's number is at 1M; the other
+    envs train on the budget their published number was reached at."""
+    by_cell = {(r.env, r.learner): r for r in beyond.registered_comparisons()}
+    dmc = by_cell["CartpoleSwingupSparse", "ppo-cleanrl-settings"]
+    assert beyond.unlike_budget(dmc, beyond.published(dmc)) == (
+        "; ours at 500,000 samples: not like for like")
+    for env, learner in [("MountainCarContinuous", "sb3-ppo"), ("MountainCarContinuous", "sac"),
+                         ("DoorKey5x5", "ppo-8-envs")]:
+        registered = by_cell[env, learner]
+        assert beyond.unlike_budget(registered, beyond.published(registered)) == ""
+    assert "not like for like" in beyond.fixed_beside_published(
+        [beyond.FixedScore(dmc, "fixed-2048", beyond.primary_outcome(dmc), [])])
