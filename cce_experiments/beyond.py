@@ -431,8 +431,8 @@ def planned_cells_table() -> list[str]:
              "|---|---|---|---|---|---|"]
     for cell in BEYOND_CELLS:
         env = BEYOND_ENVS[cell.env]
-        budget = env.budget[1] if cell.budget is None else cell.budget
-        unit = "samples" if env.budget[0] == "--total-timesteps" else "episodes"
+        flag, budget = cell.budget_flag()
+        unit = "samples" if flag == "--total-timesteps" else "episodes"
         lines.append(f"| {env.short} | {learner_label(cell.learner)} | "
                      f"{', '.join(map(method_label, cell.methods))} | {len(cell.seeds)} | "
                      f"{budget:,} {unit} | "
@@ -456,12 +456,14 @@ def published_text(reference: Published | None) -> str:
     return f"{published_score(reference)} ({reference.source})"
 
 
-def unlike_budget(registered: Registered, reference: Published) -> str:
+def unlike_budget(registered: Registered, reference: Published | None) -> str:
     """``; ours at 500,000 samples: not like for like`` where the cell trains on another
-    sample budget than the published score was reached at (DMC's cut), else ``""``."""
-    flag, budget = BEYOND_ENVS[registered.env].budget
+    sample budget than the published score was reached at (DMC's cut), else ``""`` (and
+    where nothing was published, or the comparison is a Husky control's)."""
     cell = registered_cell(registered)
-    budget = cell.budget if cell is not None and cell.budget is not None else budget
+    if reference is None or cell is None:
+        return ""
+    flag, budget = cell.budget_flag()
     if flag != "--total-timesteps" or budget == reference.samples:
         return ""
     return f"; ours at {budget:,} samples: not like for like"
@@ -533,8 +535,8 @@ def sanity_table(records: Records) -> list[str]:
         lines.append(f"| {registered.env} | {learner_label(registered.learner)} | "
                      f"{method_label(score.method)} | "
                      f"{format_estimate(iqm_with_ci(score.values), outcome.decimals)} "
-                     f"({outcome.name}) | {published_text(published(registered))}"
-                     f"{unlike_budget(registered, reference) if reference else ''} |")
+                     f"({outcome.name}) | {published_text(reference)}"
+                     f"{unlike_budget(registered, reference)} |")
     return lines
 
 

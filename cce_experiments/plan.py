@@ -362,6 +362,11 @@ class BeyondCells:
     seeds: tuple[int, ...]
     budget: int | None = None  # the budget flag's value; None: the env's
 
+    def budget_flag(self) -> tuple[str, int]:
+        """The budget flag and its value for this block's runs (its own, else the env's)."""
+        flag, value = BEYOND_ENVS[self.env].budget
+        return flag, value if self.budget is None else self.budget
+
 
 def usual_methods(k: int) -> tuple[str, ...]:
     """CCE, the learner's usual fixed K, random K and fixed K with an entropy bonus."""
@@ -464,9 +469,9 @@ def beyond_runs(cells: Iterable[BeyondCells], runs_root: Path) -> list[Run]:
         learner, env = BEYOND_LEARNERS[block.learner], BEYOND_ENVS[block.env]
         for method, seed in itertools.product(block.methods, block.seeds):
             name = f"{block.learner}__{env.short}__{method}__s{seed}"
-            budget = env.budget[1] if block.budget is None else block.budget
+            flag, budget = block.budget_flag()
             train = [PYTHON, *learner.command, "--env-id", env.env_id, "--seed", str(seed),
-                     env.budget[0], str(budget), "--output-dir", RUNS_DIR,
+                     flag, str(budget), "--output-dir", RUNS_DIR,
                      "--run-name", name, *learner.flags]
             if learner.sb3:  # the zoo's settings; its own evaluation, from 10000 + seed
                 train += ["--eval-episodes", str(env.eval_episodes),
